@@ -20,7 +20,11 @@ export ROS_LOG_DIR="${ROS_LOG_DIR:-$_hmmapf_root/log/ros}"
 # Large images over best-effort QoS need a bigger shared-memory segment (docs/interfaces.md).
 export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$_hmmapf_root/config/fastdds_loopback.xml}"
 if [[ -f "$_hmmapf_root/install/setup.bash" ]]; then
+  # colcon's setup scripts read unset variables: allow that even under `set -u`.
+  case $- in *u*) _hmmapf_nounset=1; set +u ;; *) _hmmapf_nounset=0 ;; esac
   # shellcheck disable=SC1091
   source "$_hmmapf_root/install/setup.bash"
+  [[ $_hmmapf_nounset == 1 ]] && set -u
+  unset _hmmapf_nounset
 fi
 unset _hmmapf_root
