@@ -1,0 +1,23 @@
+"""Where the tests find data: the tiny hand-written files and the real CMU walking data."""
+
+import os
+from pathlib import Path
+
+import pytest
+
+TEST_DATA = Path(__file__).resolve().parent / 'data'
+REPO = Path(__file__).resolve().parent.parent
+
+
+def cmu_dir():
+    """The CMU walking folder (HMMAPF_CMU_DIR, else <repo>/../shared/data/cmu-walk), or skip."""
+    env = os.environ.get('HMMAPF_CMU_DIR')
+    candidates = [Path(env)] if env else []
+    candidates.append(REPO.parent / 'shared' / 'data' / 'cmu-walk')
+    # A git worktree may live one level deeper than the main clone (e.g. /work/wt/<name>).
+    candidates.append(REPO.parent.parent / 'shared' / 'data' / 'cmu-walk')
+    for path in candidates:
+        if (path / '07' / '07.asf').is_file():
+            return path
+    pytest.skip('CMU walking data not found: set HMMAPF_CMU_DIR or put a copy of '
+                f'shared/data/cmu-walk beside the clone (looked in {[str(c) for c in candidates]})')
