@@ -349,18 +349,18 @@ def _read_npz(path):
     if not path.is_file():
         raise ModelFileError(f'activity model file {str(path)!r} does not exist')
     try:
-        with np.load(path, allow_pickle=False) as z:
+        # Open the file ourselves: np.load(path) leaks its handle when the zip is unreadable.
+        with open(path, 'rb') as fh:
+            z = np.load(fh, allow_pickle=False)
             if not isinstance(z, np.lib.npyio.NpzFile):
                 raise ModelFileError(f'{str(path)!r} is not an npz archive (an activity model '
                                      'file is a zip of .npy members)')
-            return {k: z[k] for k in z.files}
+            with z:
+                return {k: z[k] for k in z.files}
     except ModelFileError:
         raise
-    except AttributeError:
-        # np.load returned a bare array (a .npy file), which has no context manager.
-        raise ModelFileError(f'{str(path)!r} is not an npz archive') from None
-    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error,
-            NotImplementedError) as e:
+    except (OSError, ValueError, EOFError, KeyError, TypeError, zipfile.BadZipFile,
+            zlib.error, NotImplementedError) as e:
         raise ModelFileError(f'{str(path)!r} is not a readable npz archive (truncated or '
                              f'corrupt?): {type(e).__name__}: {e}') from None
 
