@@ -100,8 +100,10 @@ def kmeans(X, n_clusters, rng, max_iter=100):
         centres[k] = X[idx]
         d2 = np.minimum(d2, ((X - centres[k]) ** 2).sum(axis=1))
     labels = np.full(n, -1)
+    x2 = (X ** 2).sum(axis=1, keepdims=True)
     for _ in range(max_iter):
-        dist = ((X[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
+        # Squared distances as |x|^2 - 2 x.c + |c|^2: one matrix product instead of (n, k, d).
+        dist = x2 - 2.0 * (X @ centres.T) + (centres ** 2).sum(axis=1)
         new = dist.argmin(axis=1)
         counts = np.bincount(new, minlength=n_clusters)
         for k in np.flatnonzero(counts == 0):
@@ -251,13 +253,17 @@ class GaussianHMM:
         means, covars, _, _ = self._fitted()
         key = (id(means), id(covars))
         if self._cache is None or self._cache[0] != key:
+            n, d = means.shape
             chol = np.linalg.cholesky(covars)
-            eye = np.broadcast_to(np.eye(means.shape[1]), covars.shape)
+            eye = np.broadcast_to(np.eye(d), covars.shape)
             # W_k = L_k^-T, so that ||(f - mu_k) W_k||^2 = (f - mu_k)^T Sigma_k^-1 (f - mu_k).
             inv_chol_t = np.swapaxes(np.linalg.solve(chol, eye), 1, 2)
-            log_norm = -0.5 * means.shape[1] * _LOG_2PI - np.log(
+            # All states at once: f W_k - mu_k W_k for every k is one (n, d) @ (d, N d) product.
+            w_all = np.ascontiguousarray(np.swapaxes(inv_chol_t, 0, 1).reshape(d, n * d))
+            mu_w = np.einsum('ki,kij->kj', means, inv_chol_t).reshape(n * d)
+            log_norm = -0.5 * d * _LOG_2PI - np.log(
                 np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
-            self._cache = (key, inv_chol_t, log_norm, chol)
+            self._cache = (key, w_all, mu_w, log_norm, chol)
         return self._cache[1:]
 
     # ---------------------------------------------------------------- emissions and lookup
@@ -277,10 +283,11 @@ class GaussianHMM:
         F = F[None, :] if F.ndim == 1 else F
         if F.ndim != 2 or F.shape[1] != means.shape[1]:
             raise ConfigError(f'F must have shape (n, {means.shape[1]}), got {F.shape}')
-        inv_chol_t, log_norm, _ = self._emission_cache()
-        diff = F[:, None, :] - means[None, :, :]
-        z = np.einsum('nki,kij->nkj', diff, inv_chol_t)
-        return log_norm[None, :] - 0.5 * np.einsum('nkj,nkj->nk', z, z)
+        w_all, mu_w, log_norm, _ = self._emission_cache()
+        z = F @ w_all
+        z -= mu_w
+        z *= z
+        return log_norm - 0.5 * z.reshape(F.shape[0], means.shape[0], means.shape[1]).sum(axis=2)
 
     def most_likely_state(self, F):
         """The state most likely to have emitted each feature vector (Sec. 6.2, step 1).
@@ -397,7 +404,7 @@ class GaussianHMM:
                 'startprob': np.full(n, 1.0 / n)}
 
     def _penalty(self):
-        chol = self._emission_cache()[2]
+        chol = self._emission_cache()[3]
         eye = np.broadcast_to(np.eye(chol.shape[1]), chol.shape)
         inv_chol = np.linalg.solve(chol, eye)
         return -0.5 * self.reg_covar * float((inv_chol ** 2).sum())
@@ -433,8 +440,10 @@ class GaussianHMM:
         means = self.means_.copy()
         covars = self.covars_.copy()
         means[live] = (gamma.T @ X)[live] / post[live, None]
-        diff = X[:, None, :] - means[None, :, :]
-        scatter = np.einsum('tk,tki,tkj->kij', gamma, diff, diff)
+        scatter = np.empty_like(covars)
+        for k in range(means.shape[0]):
+            diff = X - means[k]
+            scatter[k] = (gamma[:, k, None] * diff).T @ diff
         covars[live] = (scatter[live] + self.reg_covar * np.eye(d)) / post[live, None, None]
         covars = 0.5 * (covars + np.swapaxes(covars, 1, 2))
         rows = xi_sum.sum(axis=1, keepdims=True)
@@ -516,6 +525,6 @@ class GaussianHMM:
         states[0] = np.searchsorted(cum_pi, u[0], side='right')
         for t in range(1, n):
             states[t] = np.searchsorted(cum_a[states[t - 1]], u[t], side='right')
-        chol = self._emission_cache()[2]
+        chol = self._emission_cache()[3]
         z = rng.standard_normal((n, means.shape[1]))
         return means[states] + np.einsum('nij,nj->ni', chol[states], z), states
