@@ -305,6 +305,10 @@ class ActivityModel:
         try:
             with os.fdopen(fd, 'wb') as fh:
                 fh.write(buf.getvalue())
+            # mkstemp creates the file 0600; give it the usual permissions under the umask.
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)
             os.replace(tmp, path)
         except BaseException:
             if os.path.exists(tmp):
