@@ -35,8 +35,8 @@ def main(argv=None):
         print(f'model {args.model}: N = {hmm.n_states}, d = {hmm.n_features}')
     else:
         a = rng.normal(size=(30, 4, 4))
-        hmm = GaussianHMM.from_params(rng.normal(size=(30, 4)), a @ a.transpose(0, 2, 1) + np.eye(4),
-                                      np.full((30, 30), 1 / 30))
+        covars = a @ a.transpose(0, 2, 1) + np.eye(4)
+        hmm = GaussianHMM.from_params(rng.normal(size=(30, 4)), covars, np.full((30, 30), 1 / 30))
         print('random model: N = 30, d = 4')
     for n in (40, 200, 1000):
         F = rng.normal(size=(n, hmm.n_features))

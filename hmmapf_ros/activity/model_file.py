@@ -374,7 +374,7 @@ def _from_arrays(data, path):
     if 'format' not in data or data['format'].dtype.kind != 'U' or \
             str(data['format']) != FORMAT_TAG:
         raise ModelFileError(f'{where} is an npz archive but not an hmmapf_ros activity model '
-                             f"(no format tag {FORMAT_TAG!r}; keys {sorted(data)[:8]})")
+                             f'(no format tag {FORMAT_TAG!r}; keys {sorted(data)[:8]})')
     if 'format_version' not in data or data['format_version'].dtype.kind not in 'iu' or \
             data['format_version'].shape != ():
         raise ModelFileError(f'{where}: missing or malformed format_version')

@@ -123,7 +123,7 @@ def main(argv=None) -> int:
         for s in sorted({t.subject for t in trials}):
             names = [t.name for t in trials if t.subject == s]
             frames = sum(len(t.poses) for t in trials if t.subject == s)
-            say(f'  subject {s}: {frames} frames from {", ".join(names)}')
+            say(f'  subject {s}: {frames} frames from ' + ', '.join(names))
         say(f'eta = {settings.eta}, N = {settings.n_states} states, at most '
             f'{settings.max_iter} Baum-Welch iterations, tol {settings.tol:g}, '
             f'seed {settings.seed}')
@@ -143,9 +143,10 @@ def main(argv=None) -> int:
           f'{100 * model.subspace.variance_kept:.2f} %')
     print('log-likelihood per iteration: '
           + ' '.join(f'{ll:.2f}' for ll in p.log_likelihood_history))
+    stop = 'converged' if p.converged else 'iteration limit reached'
     print(f'final log-likelihood {p.final_log_likelihood:.4f} '
           f'({p.final_log_likelihood / p.training_frames:.4f} per frame) after {p.n_iter} '
-          f'iterations ({"converged" if p.converged else "iteration limit reached"})')
+          f'iterations ({stop})')
     print(f'training time {p.training_time_s:.1f} s')
     print(f'wrote {args.out} ({os.path.getsize(args.out) / 1024:.1f} KiB)')
     return 0
