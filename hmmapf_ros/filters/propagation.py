@@ -1,0 +1,210 @@
+"""Particle propagation: Gaussian diffusion (standard APF) and the HMM walk (HMM-APF).
+
+Layers are numbered as in the paper, r = R, R-1, ..., 1 (R first). Every spread shrinks with
+the layer by the survival rate tau (Eq. 10)::
+
+    P_r = tau ** (R - r) * P,        Sigma_i^r = tau ** (R - r) * Sigma_i
+
+so a standard deviation shrinks by sqrt(tau ** (R - r)). The HMM temperature shrinks the same
+way (Eq. 11)::
+
+    rho_T^r = tau ** (R - r) * rho_T
+
+and a particle whose features f were most likely emitted by state i makes (Eq. 12)::
+
+    K_i^r = ceil(log(1 - rho_T^r) / log(A_ii))
+
+transitions through A before emitting, so that the walk leaves state i with probability at
+least rho_T^r (1 - A_ii ** K >= rho_T^r).
+
+HMM-APF propagation of one particle at layer r (the four steps at the end of Sec. 6.2):
+
+1. find the state s_i most likely to have emitted the particle's features f,
+2. walk K_i^r transitions from s_i through A to a state s_j; if s_j != s_i, draw the new f
+   from N(mu_j, Sigma_j^r); if s_j == s_i, draw it from N(f, Sigma_i^r) (noise around the
+   particle's own estimate, so the training data does not dominate refinement),
+3. draw the 9 free parameters from N(omega', P_r) as the standard APF does,
+4. the new state is x = omega' || f (Eq. 3).
+
+The standard APF diffuses every parameter with N(x, P_r).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hmmapf_ros.errors import ConfigError
+
+#: Longest HMM walk per particle and layer: A_ii close to 1 would otherwise ask for very many.
+MAX_TRANSITIONS = 1000
+
+
+def layer_scale(layer, n_layers, survival_rate):
+    """Return tau ** (R - r), the factor of Eqs. 10 and 11 at layer r (R is the first layer).
+
+    Parameters
+    ----------
+    layer : int
+        r in [1, R].
+    n_layers : int
+        R.
+    survival_rate : float
+        tau.
+    """
+    if not 1 <= layer <= n_layers:
+        raise ConfigError(f'layer must be in [1, {n_layers}], got {layer}')
+    return float(survival_rate) ** (n_layers - layer)
+
+
+def transitions_required(self_transition_prob, temperature):
+    """K_i^r of Eq. 12: transitions needed to leave state i with probability >= rho.
+
+    Parameters
+    ----------
+    self_transition_prob : numpy.ndarray, shape (n,)
+        A_ii of each particle's state.
+    temperature : float
+        rho_T^r in [0, 1).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        int64 in [0, MAX_TRANSITIONS]; 0 when rho = 0 or A_ii = 0 (then the walk stays or
+        leaves at once without counting), MAX_TRANSITIONS when A_ii = 1.
+    """
+    a_ii = np.asarray(self_transition_prob, dtype=np.float64)
+    if not 0.0 <= temperature < 1.0:
+        raise ConfigError(f'temperature must be in [0, 1), got {temperature}')
+    if temperature == 0.0:
+        return np.zeros(a_ii.shape, dtype=np.int64)
+    with np.errstate(divide='ignore'):
+        log_a = np.log(np.clip(a_ii, 0.0, 1.0))
+    k = np.full(a_ii.shape, MAX_TRANSITIONS, dtype=np.float64)
+    leaving = log_a < 0.0
+    k[leaving] = np.ceil(np.log1p(-temperature) / log_a[leaving])
+    # A_ii = 0: the limit of Eq. 12 as A_ii -> 0 is one transition (which surely leaves i).
+    k[np.isneginf(log_a)] = 1
+    return np.clip(k, 0, MAX_TRANSITIONS).astype(np.int64)
+
+
+def walk_markov_chain(start_states, n_transitions, transmat, rng):
+    """Make n_transitions[i] transitions through A from start_states[i], for every particle.
+
+    Vectorised over particles: one categorical draw per step for the particles still walking.
+
+    Parameters
+    ----------
+    start_states : numpy.ndarray, shape (n,)
+    n_transitions : numpy.ndarray, shape (n,)
+    transmat : numpy.ndarray, shape (N, N)
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        The final states.
+    """
+    states = np.array(start_states, dtype=np.int64, copy=True)
+    steps = np.asarray(n_transitions, dtype=np.int64)
+    cdf = np.cumsum(transmat, axis=1)
+    cdf[:, -1] = 1.0
+    absorbing = np.diagonal(transmat) >= 1.0   # a walk that cannot leave its state may stop
+    for step in range(int(steps.max(initial=0))):
+        walking = (steps > step) & ~absorbing[states]
+        if not walking.any():
+            break
+        current = states[walking]
+        draws = rng.random(current.size)
+        # The first column whose cumulative probability exceeds the draw.
+        nxt = (cdf[current] <= draws[:, None]).sum(axis=1)
+        states[walking] = np.minimum(nxt, transmat.shape[0] - 1)
+    return states
+
+
+@dataclass(frozen=True)
+class DiffusionPropagator:
+    """Gaussian diffusion x' ~ N(x, P_r) with a diagonal P (standard APF, Sec. 6.2, Eq. 10).
+
+    Attributes
+    ----------
+    noise_std : numpy.ndarray, shape (d,)
+        sqrt of P's diagonal at the first layer (r = R), in the state's units.
+    """
+
+    noise_std: np.ndarray
+
+    def __post_init__(self):
+        std = np.asarray(self.noise_std, dtype=np.float64)
+        if std.ndim != 1 or not np.all(np.isfinite(std)) or np.any(std < 0):
+            raise ConfigError(f'noise_std must be a finite, non-negative vector, got {std!r}')
+        object.__setattr__(self, 'noise_std', std)
+
+    def propagate(self, states, scale, rng):
+        """Return states + N(0, scale * P) noise; ``scale`` is tau ** (R - r) (Eq. 10).
+
+        Returns
+        -------
+        states : numpy.ndarray, shape (n, d)
+        hmm_states : None
+        """
+        noise = rng.standard_normal(states.shape) * (np.sqrt(scale) * self.noise_std)
+        return states + noise, None
+
+
+@dataclass(frozen=True)
+class HmmPropagator:
+    """The HMM-guided propagation of Sec. 6.2 over states x = omega' || f (Eq. 3).
+
+    Attributes
+    ----------
+    hmm : hmmapf_ros.activity.hmm.GaussianHMM
+        The fitted activity HMM over the eta PCA features.
+    free_noise_std : numpy.ndarray, shape (9,)
+        sqrt of P's diagonal for the 9 free parameters at the first layer.
+    temperature : float
+        rho_T in [0, 1).
+    """
+
+    hmm: object
+    free_noise_std: np.ndarray
+    temperature: float
+
+    def __post_init__(self):
+        std = np.asarray(self.free_noise_std, dtype=np.float64)
+        if std.shape != (9,) or not np.all(np.isfinite(std)) or np.any(std < 0):
+            raise ConfigError(f'free_noise_std must be 9 finite values >= 0, got {std!r}')
+        object.__setattr__(self, 'free_noise_std', std)
+        if not 0.0 <= self.temperature < 1.0:
+            raise ConfigError(f'temperature (rho_T) must be in [0, 1), got {self.temperature}')
+        chol = np.linalg.cholesky(np.asarray(self.hmm.covars_, dtype=np.float64))
+        object.__setattr__(self, '_covariance_cholesky', chol)
+
+    def propagate(self, states, scale, rng):
+        """Propagate states at a layer whose Eq. 10/11 factor is ``scale`` = tau ** (R - r).
+
+        Parameters
+        ----------
+        states : numpy.ndarray, shape (n, 9 + eta)
+        scale : float
+        rng : numpy.random.Generator
+
+        Returns
+        -------
+        states : numpy.ndarray, shape (n, 9 + eta)
+        hmm_states : numpy.ndarray, shape (n,)
+            The state s_j each particle's new features were emitted from (or stayed in).
+        """
+        free, features = states[:, :9], states[:, 9:]
+        start = self.hmm.most_likely_state(features)                          # step 1
+        transmat = self.hmm.transmat_
+        k = transitions_required(transmat[start, start], scale * self.temperature)  # Eqs. 11-12
+        final = walk_markov_chain(start, k, transmat, rng)                    # step 2
+        stayed = final == start
+        centre = np.where(stayed[:, None], features, self.hmm.means_[final])
+        z = rng.standard_normal(features.shape)
+        # Sigma_j^r = scale * Sigma_j (Eq. 10): its Cholesky factor is sqrt(scale) * L_j.
+        new_features = centre + np.sqrt(scale) * np.einsum(
+            'nij,nj->ni', self._covariance_cholesky[final], z)
+        new_free = free + rng.standard_normal(free.shape) * (
+            np.sqrt(scale) * self.free_noise_std)                             # step 3
+        return np.concatenate([new_free, new_features], axis=1), final        # step 4
