@@ -1,0 +1,476 @@
+"""Calibrated pinhole cameras with plumb_bob (or rational) lens distortion.
+
+A :class:`Camera` holds what a ``sensor_msgs/CameraInfo`` message and the pose of the camera's
+``<name>_optical`` frame in the world say about one camera: the intrinsic matrix ``K``, the
+distortion coefficients ``D`` (``plumb_bob``: k1 k2 p1 p2 k3; ``rational_polynomial``: k1 k2 p1
+p2 k3 k4 k5 k6), the image size and the extrinsic pose ``(R_world_cam, t_world_cam)``. The optical
+frame has x right, y down and z forward; ``p_world = R_world_cam @ p_cam + t_world_cam``.
+
+Projection follows the OpenCV/ROS distortion model (the same as Bouguet's toolbox used by the
+reference tracker). For a camera-frame point ``(X, Y, Z)`` with ``Z > 0``::
+
+    x = X / Z, y = Y / Z, r2 = x^2 + y^2
+    radial = (1 + k1 r2 + k2 r2^2 + k3 r2^3) / (1 + k4 r2 + k5 r2^2 + k6 r2^3)
+    x' = x radial + 2 p1 x y + p2 (r2 + 2 x^2)
+    y' = y radial + p1 (r2 + 2 y^2) + 2 p2 x y
+    u = fx x' + s y' + cx,  v = fy y' + cy
+
+Points with ``Z <= MIN_DEPTH_M`` are never reported as visible. The model does not rectify: the
+``R`` and ``P`` fields written out describe an unrectified monocular camera (``R = I``,
+``P = [K | 0]``).
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from hmmapf_ros.errors import CalibrationError, ConfigError
+
+MIN_DEPTH_M = 1e-6
+"""Points closer to the image plane than this (metres, along z of the optical frame) are behind."""
+
+_QUATERNION_NORM_TOL = 1e-3
+_ROTATION_TOL = 1e-6
+
+
+def _as_matrix(value, shape, what):
+    try:
+        array = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise CalibrationError(f'{what} must be numeric with shape {shape}, got {value!r}') from exc
+    if array.size != int(np.prod(shape)):
+        raise CalibrationError(
+            f'{what} must have {int(np.prod(shape))} values (shape {shape}), got shape '
+            f'{array.shape}')
+    array = array.reshape(shape)
+    if not np.all(np.isfinite(array)):
+        raise CalibrationError(f'{what} must be finite, got {array.tolist()}')
+    return array
+
+
+def _as_size(value, what):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        if isinstance(value, (float, np.floating)) and float(value).is_integer():
+            value = int(value)
+        else:
+            raise CalibrationError(f'{what} must be an integer number of pixels, got {value!r}')
+    value = int(value)
+    if value <= 0:
+        raise CalibrationError(f'{what} must be > 0 pixels, got {value}')
+    return value
+
+
+def _validate_k(k):
+    if abs(k[2, 2]) < 1e-12:
+        raise CalibrationError(f'K is singular (K[2,2] = 0): {k.tolist()}')
+    if abs(k[2, 0]) > 1e-9 * abs(k[2, 2]) or abs(k[2, 1]) > 1e-9 * abs(k[2, 2]) or \
+            abs(k[1, 0]) > 1e-9 * abs(k[2, 2]):
+        raise CalibrationError(
+            f'K must be upper triangular with last row (0, 0, 1), got {k.tolist()}')
+    k = k / k[2, 2]
+    if k[0, 0] <= 0.0 or k[1, 1] <= 0.0:
+        raise CalibrationError(
+            f'K must have positive focal lengths fx, fy, got fx={k[0, 0]}, fy={k[1, 1]}')
+    return k
+
+
+def _validate_d(d):
+    d = np.asarray(d, dtype=np.float64).ravel()
+    if d.size == 0:
+        return np.zeros(5)
+    if d.size == 4:
+        return np.concatenate([d, [0.0]])
+    if d.size in (5, 8):
+        return d.copy()
+    raise CalibrationError(
+        'D must hold 0, 4 or 5 plumb_bob coefficients (k1 k2 p1 p2 [k3]) or 8 rational_polynomial '
+        f'coefficients (k1 k2 p1 p2 k3 k4 k5 k6), got {d.size}: {d.tolist()}')
+
+
+def _validate_rotation(r):
+    err = np.max(np.abs(r.T @ r - np.eye(3)))
+    if err > _ROTATION_TOL:
+        raise CalibrationError(
+            f'R_world_cam must be orthonormal (max |R^T R - I| = {err:.3g} > {_ROTATION_TOL})')
+    if np.linalg.det(r) < 0.0:
+        raise CalibrationError('R_world_cam must be a rotation (det = +1), got a reflection')
+    return r
+
+
+def quaternion_to_matrix(orientation_xyzw):
+    """Rotation matrix of a quaternion given as (x, y, z, w), as in geometry_msgs/Quaternion.
+
+    Parameters
+    ----------
+    orientation_xyzw : array_like, shape (4,)
+        The quaternion. Normalised if its norm is within 1e-3 of 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 3), float64
+        The rotation matrix.
+
+    Raises
+    ------
+    CalibrationError
+        If the quaternion is not finite, zero or far from unit norm.
+    """
+    q = _as_matrix(orientation_xyzw, (4,), 'orientation (x, y, z, w)')
+    norm = float(np.linalg.norm(q))
+    if abs(norm - 1.0) > _QUATERNION_NORM_TOL:
+        raise CalibrationError(
+            f'orientation must be a unit quaternion (x, y, z, w), got norm {norm:.6g}: {q.tolist()}')
+    x, y, z, w = q / norm
+    return np.array([
+        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],
+        [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)],
+        [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)],
+    ])
+
+
+def matrix_to_quaternion(rotation):
+    """Unit quaternion (x, y, z, w) of a rotation matrix, with w >= 0.
+
+    Parameters
+    ----------
+    rotation : array_like, shape (3, 3)
+        A rotation matrix.
+
+    Returns
+    -------
+    numpy.ndarray, shape (4,), float64
+        The quaternion in geometry_msgs order (x, y, z, w).
+    """
+    r = np.asarray(rotation, dtype=np.float64)
+    trace = r[0, 0] + r[1, 1] + r[2, 2]
+    # Shepperd's method: divide by the largest of the four candidate magnitudes.
+    if trace > max(r[0, 0], r[1, 1], r[2, 2]):
+        s = 2.0 * math.sqrt(1.0 + trace)
+        q = [(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, s / 4.0]
+    elif r[0, 0] >= r[1, 1] and r[0, 0] >= r[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2])
+        q = [s / 4.0, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s, (r[2, 1] - r[1, 2]) / s]
+    elif r[1, 1] >= r[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2])
+        q = [(r[0, 1] + r[1, 0]) / s, s / 4.0, (r[1, 2] + r[2, 1]) / s, (r[0, 2] - r[2, 0]) / s]
+    else:
+        s = 2.0 * math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1])
+        q = [(r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, s / 4.0, (r[1, 0] - r[0, 1]) / s]
+    q = np.array(q)
+    q /= np.linalg.norm(q)
+    return -q if q[3] < 0.0 else q
+
+
+@dataclass(frozen=True, eq=False)
+class Camera:
+    """A calibrated camera: intrinsics, distortion, image size and pose in the world.
+
+    Parameters
+    ----------
+    name : str
+        Camera name; its optical frame is ``<name>_optical``.
+    K : array_like, shape (3, 3)
+        Intrinsic matrix ``[[fx, s, cx], [0, fy, cy], [0, 0, 1]]`` in pixels (a K with another
+        positive K[2,2] is divided by it).
+    D : array_like, shape (0,), (4,), (5,) or (8,)
+        Distortion coefficients: none, plumb_bob without or with k3, or rational_polynomial.
+        Stored as (5,) (plumb_bob, k3 = 0 when 4 are given) or (8,).
+    width, height : int
+        Image size in pixels.
+    R_world_cam : array_like, shape (3, 3)
+        Rotation of the optical frame in the world (columns = the optical axes in world).
+    t_world_cam : array_like, shape (3,)
+        Position of the optical centre in the world, metres.
+
+    Raises
+    ------
+    CalibrationError
+        On non-finite or singular K, non-positive focal lengths, a D of another length,
+        width/height <= 0, a non-orthonormal R or wrong array sizes.
+    """
+
+    name: str
+    K: np.ndarray
+    D: np.ndarray
+    width: int
+    height: int
+    R_world_cam: np.ndarray
+    t_world_cam: np.ndarray
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise CalibrationError(f'camera name must be a non-empty string, got {self.name!r}')
+        k = _validate_k(_as_matrix(self.K, (3, 3), 'K'))
+        try:
+            d_in = np.array(self.D, dtype=np.float64).ravel()
+        except (TypeError, ValueError) as exc:
+            raise CalibrationError(f'D must be numeric, got {self.D!r}') from exc
+        if not np.all(np.isfinite(d_in)):
+            raise CalibrationError(f'D must be finite, got {d_in.tolist()}')
+        d = _validate_d(d_in)
+        width = _as_size(self.width, 'width')
+        height = _as_size(self.height, 'height')
+        r = _validate_rotation(_as_matrix(self.R_world_cam, (3, 3), 'R_world_cam'))
+        t = _as_matrix(self.t_world_cam, (3,), 't_world_cam')
+        for field, value in (('K', k), ('D', d), ('width', width), ('height', height),
+                             ('R_world_cam', r), ('t_world_cam', t)):
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+            object.__setattr__(self, field, value)
+
+    # ------------------------------------------------------------------ properties
+
+    @property
+    def fx(self):
+        """Focal length along x, pixels."""
+        return float(self.K[0, 0])
+
+    @property
+    def fy(self):
+        """Focal length along y, pixels."""
+        return float(self.K[1, 1])
+
+    @property
+    def cx(self):
+        """Principal point x, pixels."""
+        return float(self.K[0, 2])
+
+    @property
+    def cy(self):
+        """Principal point y, pixels."""
+        return float(self.K[1, 2])
+
+    @property
+    def distortion_model(self):
+        """``'plumb_bob'`` for 5 coefficients, ``'rational_polynomial'`` for 8."""
+        return 'rational_polynomial' if self.D.size == 8 else 'plumb_bob'
+
+    @property
+    def R_cam_world(self):
+        """Rotation mapping world vectors into the optical frame, (3, 3)."""
+        return self.R_world_cam.T
+
+    @property
+    def t_cam_world(self):
+        """Translation of the world-to-camera transform, (3,) metres."""
+        return -self.R_world_cam.T @ self.t_world_cam
+
+    # ------------------------------------------------------------------ projection
+
+    def world_to_camera(self, points_world):
+        """Express world points in the optical frame.
+
+        Parameters
+        ----------
+        points_world : array_like, shape (..., 3)
+            Points in the world, metres.
+
+        Returns
+        -------
+        numpy.ndarray, shape (..., 3), float64
+            The same points in the optical frame (x right, y down, z forward), metres.
+        """
+        p = np.asarray(points_world, dtype=np.float64)
+        if p.ndim == 0 or p.shape[-1] != 3:
+            raise ConfigError(f'points must have shape (..., 3), got {p.shape}')
+        # Row vectors: (p - t) R equals R^T (p - t) applied to each point.
+        return (p - self.t_world_cam) @ self.R_world_cam
+
+    def project_camera_points(self, points_cam):
+        """Project optical-frame points into the image with distortion.
+
+        Parameters
+        ----------
+        points_cam : array_like, shape (..., 3)
+            Points in the optical frame, metres.
+
+        Returns
+        -------
+        uv : numpy.ndarray, shape (..., 2), float64
+            Pixel coordinates (u right, v down; pixel centres at integers). NaN where
+            ``in_front`` is False.
+        in_front : numpy.ndarray, shape (...), bool
+            True where z > ``MIN_DEPTH_M``.
+        """
+        p = np.asarray(points_cam, dtype=np.float64)
+        z = p[..., 2]
+        with np.errstate(invalid='ignore'):
+            in_front = z > MIN_DEPTH_M
+        inv_z = 1.0 / np.where(in_front, z, 1.0)
+        x = p[..., 0] * inv_z
+        y = p[..., 1] * inv_z
+        d = self.D
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (d[0] + r2 * (d[1] + r2 * d[4]))
+        if d.size == 8:
+            radial = radial / (1.0 + r2 * (d[5] + r2 * (d[6] + r2 * d[7])))
+        xy2 = 2.0 * x * y
+        xd = x * radial + d[2] * xy2 + d[3] * (r2 + 2.0 * x * x)
+        yd = y * radial + d[2] * (r2 + 2.0 * y * y) + d[3] * xy2
+        k = self.K
+        uv = np.empty(p.shape[:-1] + (2,))
+        uv[..., 0] = k[0, 0] * xd + k[0, 1] * yd + k[0, 2]
+        uv[..., 1] = k[1, 1] * yd + k[1, 2]
+        uv[~in_front] = np.nan
+        return uv, in_front
+
+    def project(self, points_world):
+        """Project world points into the image (any leading shape, e.g. poses x cones x points).
+
+        Parameters
+        ----------
+        points_world : array_like, shape (..., 3)
+            Points in the world, metres.
+
+        Returns
+        -------
+        uv : numpy.ndarray, shape (..., 2), float64
+            Pixel coordinates; NaN where ``in_front`` is False.
+        in_front : numpy.ndarray, shape (...), bool
+            False for points with z_cam <= ``MIN_DEPTH_M`` (or non-finite): never visible.
+        """
+        return self.project_camera_points(self.world_to_camera(points_world))
+
+    # ------------------------------------------------------------------ derived cameras
+
+    def scaled(self, factor):
+        """The same camera for an image resized by ``factor`` (e.g. 0.5 for half resolution).
+
+        The new size is ``round(width * factor) x round(height * factor)``; K is rescaled per
+        axis by the exact size ratio, keeping pixel centres consistent with ``cv2.resize``
+        (``u' = (u + 0.5) * s - 0.5``). Distortion and pose are unchanged.
+
+        Parameters
+        ----------
+        factor : float
+            Resize factor, > 0.
+
+        Returns
+        -------
+        Camera
+            The resized camera (``self`` when factor is 1).
+        """
+        factor = float(factor)
+        if not math.isfinite(factor) or factor <= 0.0:
+            raise CalibrationError(f'scale factor must be finite and > 0, got {factor}')
+        if factor == 1.0:
+            return self
+        width = int(round(self.width * factor))
+        height = int(round(self.height * factor))
+        if width < 1 or height < 1:
+            raise CalibrationError(
+                f'scale factor {factor} shrinks the {self.width}x{self.height} image to nothing')
+        sx = width / self.width
+        sy = height / self.height
+        k = self.K.copy()
+        k[0, 0] *= sx
+        k[0, 1] *= sx
+        k[0, 2] = (k[0, 2] + 0.5) * sx - 0.5
+        k[1, 1] *= sy
+        k[1, 2] = (k[1, 2] + 0.5) * sy - 0.5
+        return Camera(self.name, k, self.D, width, height, self.R_world_cam, self.t_world_cam)
+
+    # ------------------------------------------------------------------ conversions
+
+    @classmethod
+    def from_camera_info(cls, name, width, height, k, d, position, orientation_xyzw):
+        """Build a camera from CameraInfo fields and a geometry_msgs/Pose of its optical frame.
+
+        Parameters
+        ----------
+        name : str
+            Camera name.
+        width, height : int
+            ``CameraInfo.width``, ``CameraInfo.height``.
+        k : array_like, shape (9,)
+            ``CameraInfo.k``, row-major K.
+        d : array_like, shape (0,), (4,), (5,) or (8,)
+            ``CameraInfo.d``.
+        position : array_like, shape (3,)
+            Optical centre in the world, metres (``Pose.position``).
+        orientation_xyzw : array_like, shape (4,)
+            Orientation of the optical frame in the world (``Pose.orientation``), normalised
+            if within 1e-3 of unit norm.
+
+        Returns
+        -------
+        Camera
+        """
+        k = _as_matrix(k, (3, 3), 'k (9 row-major values)')
+        return cls(name, k, np.asarray(d, dtype=np.float64), width, height,
+                   quaternion_to_matrix(orientation_xyzw),
+                   _as_matrix(position, (3,), 'position'))
+
+    def camera_info_fields(self):
+        """The CameraInfo fields of this camera.
+
+        Returns
+        -------
+        dict
+            ``width``, ``height`` (int), ``distortion_model`` (str), ``d`` (list of 5 or 8
+            floats), ``k`` (9 floats, row-major), ``r`` (9 floats, identity), ``p`` (12 floats,
+            ``[K | 0]`` row-major).
+        """
+        p = np.zeros((3, 4))
+        p[:, :3] = self.K
+        return {
+            'width': self.width,
+            'height': self.height,
+            'distortion_model': self.distortion_model,
+            'd': [float(v) for v in self.D],
+            'k': [float(v) for v in self.K.ravel()],
+            'r': [float(v) for v in np.eye(3).ravel()],
+            'p': [float(v) for v in p.ravel()],
+        }
+
+    def pose_fields(self):
+        """The geometry_msgs/Pose of the optical frame in the world.
+
+        Returns
+        -------
+        position : numpy.ndarray, shape (3,), float64
+            Metres.
+        orientation_xyzw : numpy.ndarray, shape (4,), float64
+            Unit quaternion with w >= 0.
+        """
+        return self.t_world_cam.copy(), matrix_to_quaternion(self.R_world_cam)
+
+    @classmethod
+    def look_at(cls, name, K, D, width, height, eye, target, up=(0.0, 0.0, 1.0)):
+        """A camera at ``eye`` whose optical axis points at ``target``, image-up along ``up``.
+
+        Parameters
+        ----------
+        name : str
+            Camera name.
+        K, D, width, height
+            As for :class:`Camera`.
+        eye, target : array_like, shape (3,)
+            Optical centre and a point on the optical axis, metres (world).
+        up : array_like, shape (3,)
+            World direction that appears upward in the image (default world z).
+
+        Returns
+        -------
+        Camera
+        """
+        eye = _as_matrix(eye, (3,), 'eye')
+        target = _as_matrix(target, (3,), 'target')
+        up = _as_matrix(up, (3,), 'up')
+        z = target - eye
+        if np.linalg.norm(z) < 1e-9:
+            raise CalibrationError('look_at needs target != eye')
+        z /= np.linalg.norm(z)
+        x = np.cross(z, up)
+        if np.linalg.norm(x) < 1e-9:
+            raise CalibrationError('look_at needs an up direction not parallel to the view axis')
+        x /= np.linalg.norm(x)
+        y = np.cross(z, x)
+        return cls(name, K, D, width, height, np.column_stack([x, y, z]), eye)
+
+    def __repr__(self):
+        return (f'Camera(name={self.name!r}, {self.width}x{self.height}, fx={self.fx:.6g}, '
+                f'fy={self.fy:.6g}, cx={self.cx:.6g}, cy={self.cy:.6g}, '
+                f'{self.distortion_model} D={np.round(self.D, 6).tolist()}, '
+                f't_world_cam={np.round(self.t_world_cam, 4).tolist()})')
