@@ -297,22 +297,30 @@ class Camera:
         z = p[..., 2]
         with np.errstate(invalid='ignore'):
             in_front = z > MIN_DEPTH_M
-        inv_z = 1.0 / np.where(in_front, z, 1.0)
+        all_in_front = bool(in_front.all())
+        inv_z = 1.0 / (z if all_in_front else np.where(in_front, z, 1.0))
         x = p[..., 0] * inv_z
         y = p[..., 1] * inv_z
         d = self.D
-        r2 = x * x + y * y
+        xx = x * x
+        yy = y * y
+        r2 = xx + yy
         radial = 1.0 + r2 * (d[0] + r2 * (d[1] + r2 * d[4]))
         if d.size == 8:
-            radial = radial / (1.0 + r2 * (d[5] + r2 * (d[6] + r2 * d[7])))
+            radial /= 1.0 + r2 * (d[5] + r2 * (d[6] + r2 * d[7]))
         xy2 = 2.0 * x * y
-        xd = x * radial + d[2] * xy2 + d[3] * (r2 + 2.0 * x * x)
-        yd = y * radial + d[2] * (r2 + 2.0 * y * y) + d[3] * xy2
+        xd = x * radial
+        xd += d[2] * xy2 + d[3] * (r2 + 2.0 * xx)
+        yd = y * radial
+        yd += d[2] * (r2 + 2.0 * yy) + d[3] * xy2
         k = self.K
         uv = np.empty(p.shape[:-1] + (2,))
-        uv[..., 0] = k[0, 0] * xd + k[0, 1] * yd + k[0, 2]
+        uv[..., 0] = k[0, 0] * xd + k[0, 2]
+        if k[0, 1] != 0.0:
+            uv[..., 0] += k[0, 1] * yd
         uv[..., 1] = k[1, 1] * yd + k[1, 2]
-        uv[~in_front] = np.nan
+        if not all_in_front:
+            uv[~in_front] = np.nan
         return uv, in_front
 
     def project(self, points_world):

@@ -91,6 +91,27 @@ class CameraEvidence:
             cache[name] = np.pad(getattr(self, name), 1)
         return cache[name]
 
+    def padded_cost(self, name):
+        """The squared residual ``(1 - V)^2`` of a map, padded with 1 (outside = V of 0), cached.
+
+        Parameters
+        ----------
+        name : {'silhouette', 'edges'}
+            Which map V.
+
+        Returns
+        -------
+        numpy.ndarray, (H + 2, W + 2) float64
+            ``(1 - V)^2`` at ``[1:-1, 1:-1]`` (computed in float64), ones around it.
+        """
+        cache = self.__dict__.setdefault('_padded_cost', {})
+        if name not in cache:
+            cost = np.pad((1.0 - getattr(self, name).astype(np.float64)) ** 2, 1,
+                          constant_values=1.0)
+            cost.setflags(write=False)
+            cache[name] = cost
+        return cache[name]
+
 
 def _check_int(name, value, lo):
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < lo:

@@ -1,0 +1,612 @@
+"""The weighting function of the annealed particle filter (paper section 6.1, Eqs. 8 and 9).
+
+Eq. 8 scores a pose x against image evidence V (a silhouette map and an edge map, both in
+[0, 1]) through points {xi} sampled on the projected body model::
+
+    -log p(z | x)  ~  1 / (W |{xi}|) * sum_xi (1 - V(xi))^2                       (Eq. 8)
+
+and, for monocular tracking, the foreground-ratio factor::
+
+    W = (1 - |g_z - g_x| / max(g_z, g_x))^gamma                                    (Eq. 9)
+
+where g_z is the foreground fraction of the silhouette map and g_x that of the pose's
+projection; gamma = 0 gives W = 1 (standard APF weighting).
+
+**Projection of a cone (as the reference, PARSEC bodytrack).** Each truncated elliptical cone
+is drawn as a quadrilateral: at the cone's mid-point the line of sight from the camera centre is
+expressed in the cone frame, the cross-section is mapped to a unit circle (x / s_x, y / s_y) and
+the direction perpendicular to the line of sight within it, ``u``, picks the two outline points
+``+-r (s_x u_x, s_y u_y)`` of each end section. The four 3D corners (proximal -u, distal -u,
+distal +u, proximal +u) are projected with the full camera model (distortion included) and the
+quad between them is the cone's image. This was chosen over projecting sampled surface points
+because it needs four projections per cone instead of dozens, its samples are evenly spread in
+the image, and its two long sides are the cone's silhouette edges, which is what the edge term
+samples. It slightly misplaces the outline of a cone seen nearly end-on.
+
+**Samples.** On each quad, with ``a`` the fraction along the axis and ``b`` across it, a point
+is the bilinear blend of the corners. The silhouette term uses an ``n_axial x n_across`` grid
+of cell centres, ``a = (i + 1/2) / n_axial``, ``b = (j + 1/2) / n_across`` (interior points);
+the edge term uses ``n_edge`` points ``a = i / (n_edge - 1)`` on each of the two long sides
+(b = 0 and b = 1). Every cone gets the same number of samples (so each cone weighs equally,
+unlike the reference's fixed pixel step, which lets the torso dominate). Maps are read by
+nearest pixel (the reference's rounding) or bilinearly; a sample outside the image reads
+FG = 0 / E = 0, i.e. costs 1. A cone with any corner behind the camera is wholly outside.
+
+**Normalisation.** Per camera c, with all 10 cones' samples pooled,
+
+    e_sil,c  = mean over silhouette samples of (1 - FG)^2
+    e_edge,c = mean over edge samples of (1 - E)^2           (0 if ``use_edges`` is False)
+    log w    = -(1 / C) * sum_c (e_sil,c + e_edge,c) / W_c
+
+so log w lies in [-2, 0] when W = 1, and it is -inf when W_c = 0. Eq. 8 divides by W, which
+has no effect on a pose whose error is exactly 0 (the model wholly inside the silhouette, the
+"sitting back" of the paper's section 8); ``ratio_mode='multiply'`` uses instead
+``log w = -(1 / C) * sum_c (e_c - log W_c)``, i.e. ``w = W exp(-e)`` per camera.
+Annealing raises w to a power beta (Eq. 6), so the overall scale is immaterial.
+
+**g_x.** The projected area of the pose is estimated as the sum over cones of the quad's area
+(shoelace formula) times the fraction of its silhouette samples that fall inside the image,
+divided by the image area and clipped to 1. Overlapping cones are counted twice (an
+overestimate where limbs cross the torso); ``g_x_method='union'`` removes overlap by counting
+each silhouette sample of cone k only if it lies in no quad of cones 0..k-1 (cost ~n_cones^2
+point-in-quad tests per sample; meant for monocular use).
+
+**Zero weights.** Non-finite poses, poses outside ``limits`` (when given and
+``use_limits``), and self-intersecting poses (``reject_self_intersection``) get log w = -inf;
+no NaN is ever returned.
+
+:func:`log_weights` is vectorised over particles (one Python loop over cameras only);
+:func:`log_weights_loop` is a plain per-particle, per-camera, per-sample version for tests.
+"""
+
+from dataclasses import dataclass
+import math
+import numbers
+
+import numpy as np
+
+from hmmapf_ros.body import (forward_kinematics, forward_kinematics_loop, JointLimits, N_CONES,
+                             self_intersecting)
+from hmmapf_ros.body.kinematics import as_pose_array
+from hmmapf_ros.errors import ConfigError, EvidenceError
+from hmmapf_ros.evidence import CameraEvidence
+
+# Where samples of cones that cannot be projected are put: far outside any image.
+_FAR_PX = -1.0e7
+# Below this |line of sight| within the cross-section (cone seen end-on) u is fixed to x.
+_END_ON_TOL = 1e-12
+INTERPOLATIONS = ('nearest', 'bilinear')
+G_X_METHODS = ('area', 'union')
+RATIO_MODES = ('divide', 'multiply')
+
+
+@dataclass(frozen=True)
+class WeightingSettings:
+    """Settings of the weighting function (Eqs. 8, 9).
+
+    Attributes
+    ----------
+    n_axial : int
+        Silhouette samples per cone along its axis (>= 1).
+    n_across : int
+        Silhouette samples per cone across it (>= 1).
+    n_edge : int
+        Edge samples on each of a cone's two outline sides (>= 2).
+    use_edges : bool
+        Add the edge term (False: silhouette only, the paper's monocular weighting).
+    gamma : float
+        Exponent of the foreground-ratio factor W of Eq. 9 (>= 0; 0 gives W = 1).
+    interpolation : {'nearest', 'bilinear'}
+        How maps are read at sample points.
+    g_x_method : {'area', 'union'}
+        Estimate of the pose's foreground fraction g_x (see the module docstring).
+    ratio_mode : {'divide', 'multiply'}
+        How W enters: ``'divide'`` is Eq. 8 as printed, ``-log w = e / W`` (no effect when the
+        error e is 0, e.g. for a model wholly inside the silhouette); ``'multiply'`` uses
+        ``w = W exp(-e)``, i.e. ``-log w = e - log W``, which penalises size mismatch even then.
+    use_limits : bool
+        Reject poses outside the joint limits passed to :func:`log_weights`.
+    reject_self_intersection : bool
+        Reject self-intersecting poses.
+    """
+
+    n_axial: int = 8
+    n_across: int = 4
+    n_edge: int = 10
+    use_edges: bool = True
+    gamma: float = 0.0
+    interpolation: str = 'nearest'
+    g_x_method: str = 'area'
+    ratio_mode: str = 'divide'
+    use_limits: bool = True
+    reject_self_intersection: bool = True
+
+    def __post_init__(self):
+        for name, lo in (('n_axial', 1), ('n_across', 1), ('n_edge', 2)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < lo:
+                raise ConfigError(f'{name} must be an integer >= {lo}, got {value!r}')
+        if isinstance(self.gamma, bool) or not isinstance(self.gamma, numbers.Real) or \
+                not math.isfinite(self.gamma) or self.gamma < 0:
+            raise ConfigError(f'gamma must be a finite number >= 0, got {self.gamma!r}')
+        if self.interpolation not in INTERPOLATIONS:
+            raise ConfigError(
+                f'interpolation must be one of {INTERPOLATIONS}, got {self.interpolation!r}')
+        if self.g_x_method not in G_X_METHODS:
+            raise ConfigError(
+                f'g_x_method must be one of {G_X_METHODS}, got {self.g_x_method!r}')
+        if self.ratio_mode not in RATIO_MODES:
+            raise ConfigError(f'ratio_mode must be one of {RATIO_MODES}, got {self.ratio_mode!r}')
+        for name in ('use_edges', 'use_limits', 'reject_self_intersection'):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f'{name} must be a bool, got {getattr(self, name)!r}')
+
+    @property
+    def silhouette_fractions(self):
+        """(a, b) of the silhouette samples of one cone, each (n_axial * n_across,)."""
+        a = (np.arange(self.n_axial) + 0.5) / self.n_axial
+        b = (np.arange(self.n_across) + 0.5) / self.n_across
+        aa, bb = np.meshgrid(a, b, indexing='ij')
+        return aa.ravel(), bb.ravel()
+
+    @property
+    def edge_fractions(self):
+        """(a, b) of the edge samples of one cone, each (2 * n_edge,): side b = 0, then b = 1."""
+        a = np.linspace(0.0, 1.0, self.n_edge)
+        return np.concatenate([a, a]), np.repeat([0.0, 1.0], self.n_edge)
+
+
+@dataclass(frozen=True, eq=False)
+class WeightingTerms:
+    """The parts of the weighting function for n particles and C cameras.
+
+    Attributes
+    ----------
+    log_weights : numpy.ndarray, (n,) float64
+        log w per particle (-inf for rejected poses).
+    silhouette_error : numpy.ndarray, (n, C) float64
+        e_sil per particle and camera, in [0, 1].
+    edge_error : numpy.ndarray, (n, C) float64
+        e_edge per particle and camera, in [0, 1] (computed even if unused).
+    g_x : numpy.ndarray, (n, C) float64
+        Estimated foreground fraction of each pose's projection.
+    g_z : numpy.ndarray, (C,) float64
+        Foreground fraction of each camera's silhouette map.
+    W : numpy.ndarray, (n, C) float64
+        The factor of Eq. 9.
+    valid : numpy.ndarray, (n,) bool
+        False for poses rejected before weighting (NaN, limits, self-intersection).
+    """
+
+    log_weights: np.ndarray
+    silhouette_error: np.ndarray
+    edge_error: np.ndarray
+    g_x: np.ndarray
+    g_z: np.ndarray
+    W: np.ndarray
+    valid: np.ndarray
+
+
+def _bilinear_weights(a, b):
+    # Corner order: 0 proximal -u, 1 distal -u, 2 distal +u, 3 proximal +u.
+    return np.stack([(1 - a) * (1 - b), a * (1 - b), a * b, (1 - a) * b], axis=1)   # (S, 4)
+
+
+def cone_quads(geometry, shape, camera):
+    """Project every cone of every pose into a camera as a quadrilateral (vectorised).
+
+    Parameters
+    ----------
+    geometry : BodyGeometry
+        Posed body of n poses.
+    shape : BodyShape
+        The shape it was posed with.
+    camera : Camera
+        The camera.
+
+    Returns
+    -------
+    quads : numpy.ndarray, (n, 10, 4, 2) float64
+        Pixel corners: proximal -u, distal -u, distal +u, proximal +u (NaN where a corner is
+        behind the camera).
+    visible : numpy.ndarray, (n, 10) bool
+        True where all four corners are in front of the camera.
+    """
+    R = geometry.R_world_part
+    t = geometry.t_world_part
+    lengths = shape.cone_axis_lengths_m                       # (10,)
+    sx, sy = shape.scales[:, 0], shape.scales[:, 1]
+    axis = R[..., :, 2]                                      # (n, 10, 3)
+    mid = t + axis * (0.5 * lengths)[:, None]
+    sight = np.einsum('ncji,ncj->nci', R, mid - camera.t_world_cam)   # R^T (mid - eye)
+    dx = sight[..., 0] / sx
+    dy = sight[..., 1] / sy
+    norm = np.hypot(dx, dy)
+    end_on = ~(norm > _END_ON_TOL)
+    safe = np.where(end_on, 1.0, norm)
+    ux = np.where(end_on, 1.0, -dy / safe)
+    uy = np.where(end_on, 0.0, dx / safe)
+    side = R[..., :, 0] * (sx * ux)[..., None] + R[..., :, 1] * (sy * uy)[..., None]
+    r_prox = shape.radii_m[:, 0][:, None]
+    r_dist = shape.radii_m[:, 1][:, None]
+    far = t + axis * lengths[:, None]
+    corners = np.stack([t - r_prox * side, far - r_dist * side, far + r_dist * side,
+                        t + r_prox * side], axis=2)            # (n, 10, 4, 3)
+    quads, in_front = camera.project(corners)
+    return quads, np.all(in_front, axis=-1)
+
+
+def _quad_areas(quads):
+    # Half the cross product of the diagonals: the area of a simple quadrilateral.
+    d1 = quads[..., 2, :] - quads[..., 0, :]
+    d2 = quads[..., 3, :] - quads[..., 1, :]
+    return 0.5 * np.abs(d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0])
+
+
+def _sample_2d(quads, weights):
+    """Sample points of quads (n, K, 4, 2) at bilinear weights (S, 4) -> (n, K, 2, S)."""
+    n, k = quads.shape[:2]
+    corners = np.ascontiguousarray(np.swapaxes(quads, -1, -2)).reshape(-1, 4)
+    return (corners @ weights.T).reshape(n, k, 2, weights.shape[0])
+
+
+def _lookup(padded, u, v, width, height, interpolation='bilinear'):
+    """Read a zero-padded map (H + 2, W + 2) bilinearly; outside the image reads 0."""
+    flat = padded.ravel()
+    stride = width + 2
+    uc = np.clip(u, -1.0, width)
+    vc = np.clip(v, -1.0, height)
+    u0 = np.floor(uc)
+    v0 = np.floor(vc)
+    fu = uc - u0
+    fv = vc - v0
+    i00 = ((v0 + 1.0) * stride + (u0 + 1.0)).astype(np.intp)
+    # At the far clip (u0 = W or v0 = H) the fraction is 0, so the neighbour is only guarded.
+    du = (u0 < width).astype(np.intp)
+    dv = (v0 < height).astype(np.intp) * stride
+    m00 = flat[i00].astype(np.float64)
+    m01 = flat[i00 + du].astype(np.float64)
+    m10 = flat[i00 + dv].astype(np.float64)
+    m11 = flat[i00 + dv + du].astype(np.float64)
+    return (1 - fv) * ((1 - fu) * m00 + fu * m01) + fv * ((1 - fu) * m10 + fu * m11)
+
+
+def _inside_quads(u, v, quads):
+    """Whether points (n, K, P) lie in each convex quad (n, Q, 4, 2) -> (n, K, P, Q) bool."""
+    x0 = quads[:, None, None, :, :, 0]
+    y0 = quads[:, None, None, :, :, 1]
+    x1 = np.roll(x0, -1, axis=-1)
+    y1 = np.roll(y0, -1, axis=-1)
+    cross = (x1 - x0) * (v[..., :, None, None] - y0) - (y1 - y0) * (u[..., :, None, None] - x0)
+    return np.all(cross >= 0, axis=-1) | np.all(cross <= 0, axis=-1)
+
+
+def _check_inputs(poses, evidence, settings, limits):
+    q = as_pose_array(poses)
+    if settings is None:
+        settings = WeightingSettings()
+    if not isinstance(settings, WeightingSettings):
+        raise ConfigError(f'settings must be WeightingSettings, got {type(settings).__name__}')
+    evidence = list(evidence)
+    if not evidence:
+        raise EvidenceError('the weighting function needs evidence from at least one camera')
+    for ev in evidence:
+        if not isinstance(ev, CameraEvidence):
+            raise EvidenceError(f'evidence must be CameraEvidence, got {type(ev).__name__}')
+    if limits is not None and not isinstance(limits, JointLimits):
+        raise ConfigError(f'limits must be JointLimits or None, got {type(limits).__name__}')
+    return q, evidence, settings
+
+
+def foreground_ratio_factor(g_z, g_x, gamma):
+    """W of Eq. 9: ``(1 - |g_z - g_x| / max(g_z, g_x))^gamma``.
+
+    Parameters
+    ----------
+    g_z : float or numpy.ndarray
+        Foreground fraction of the image evidence, in [0, 1].
+    g_x : float or numpy.ndarray
+        Foreground fraction of the pose's projection, in [0, 1] (broadcast with g_z).
+    gamma : float
+        Exponent >= 0; gamma = 0 gives W = 1 everywhere.
+
+    Returns
+    -------
+    numpy.ndarray, float64
+        W in [0, 1]; 1 where both fractions are 0.
+    """
+    g_z = np.asarray(g_z, dtype=np.float64)
+    g_x = np.asarray(g_x, dtype=np.float64)
+    if gamma == 0.0:
+        return np.ones(np.broadcast_shapes(g_z.shape, g_x.shape))
+    top = np.maximum(g_z, g_x)
+    safe = np.where(top > 0.0, top, 1.0)
+    ratio = np.where(top > 0.0, np.abs(g_z - g_x) / safe, 0.0)
+    return np.clip(1.0 - ratio, 0.0, 1.0) ** gamma
+
+
+def _combine(e_sil, e_edge, W, use_edges, ratio_mode):
+    """log w = -(1 / C) sum_c e_c / W_c (or e_c - log W_c); -inf where any W_c is 0."""
+    err = e_sil + e_edge if use_edges else e_sil
+    zero = W <= 0.0
+    safe_w = np.where(zero, 1.0, W)
+    if ratio_mode == 'divide':
+        per_camera = err / safe_w
+    else:
+        per_camera = err - np.log(safe_w)
+    out = -np.mean(per_camera, axis=1)
+    out[np.any(zero, axis=1)] = -np.inf
+    return out
+
+
+def weighting_terms(poses, shape, evidence, settings=None, limits=None):
+    """Evaluate Eqs. 8 and 9 for many particles and cameras, returning every term.
+
+    Parameters
+    ----------
+    poses : array_like, (n, 31) or (31,)
+        Particle poses (radians; indices 3-5 metres).
+    shape : BodyShape
+        The body shape.
+    evidence : sequence of CameraEvidence
+        One per camera (C >= 1).
+    settings : WeightingSettings, optional
+        Defaults to ``WeightingSettings()``.
+    limits : JointLimits, optional
+        Joint limits; applied when given and ``settings.use_limits``.
+
+    Returns
+    -------
+    WeightingTerms
+    """
+    q, evidence, s = _check_inputs(poses, evidence, settings, limits)
+    n = q.shape[0]
+    valid = np.all(np.isfinite(q), axis=1)
+    q = np.where(valid[:, None], q, 0.0)
+    geometry = forward_kinematics(q, shape)
+    if limits is not None and s.use_limits:
+        valid &= limits.contains(q)
+    if s.reject_self_intersection:
+        valid &= ~self_intersecting(geometry, shape)
+
+    w_sil = _bilinear_weights(*s.silhouette_fractions)
+    w_edge = _bilinear_weights(*s.edge_fractions)
+    n_cam = len(evidence)
+    e_sil = np.empty((n, n_cam))
+    e_edge = np.empty((n, n_cam))
+    g_x = np.empty((n, n_cam))
+    g_z = np.empty(n_cam)
+    w_all = np.concatenate([w_sil, w_edge]) if s.use_edges else w_sil
+    n_sil = w_sil.shape[0]
+    for c, ev in enumerate(evidence):
+        cam = ev.camera
+        quads, visible = cone_quads(geometry, shape, cam)
+        quads = np.where(visible[..., None, None], quads, _FAR_PX)
+        union = s.gamma > 0.0 and s.g_x_method == 'union'
+        if s.interpolation == 'nearest':
+            # Padded pixel = floor(u + 1/2) + 1. The sample weights sum to 1, so the shift can
+            # be added to the corners. Clipping keeps far points on the border (cost 1) and
+            # makes the truncating cast a floor.
+            uv = _sample_2d(quads + 1.5, w_all)                      # (n, 10, 2, S)
+            if union:
+                u_sil, v_sil = uv[..., 0, :n_sil] - 1.5, uv[..., 1, :n_sil] - 1.5
+            np.minimum(uv, np.array([[cam.width + 1.0], [cam.height + 1.0]]), out=uv)
+            np.maximum(uv, 0.0, out=uv)
+            iuv = uv.astype(np.intp)
+            col, row = iuv[..., 0, :], iuv[..., 1, :]
+            idx = row * (cam.width + 2) + col                           # (n, 10, S)
+            cost = ev.padded_cost('silhouette').ravel()[idx[..., :n_sil]]
+            e_sil[:, c] = cost.reshape(n, -1).mean(axis=1)
+            if s.use_edges:
+                cost = ev.padded_cost('edges').ravel()[idx[..., n_sil:]]
+                e_edge[:, c] = cost.reshape(n, -1).mean(axis=1)
+            if s.gamma > 0.0:
+                sil_col, sil_row = col[..., :n_sil], row[..., :n_sil]
+                inside = (sil_col >= 1) & (sil_col <= cam.width) & (sil_row >= 1) & \
+                    (sil_row <= cam.height)
+        else:
+            uv = _sample_2d(quads, w_all)
+            u, v = uv[..., 0, :], uv[..., 1, :]
+            if union:
+                u_sil, v_sil = u[..., :n_sil], v[..., :n_sil]
+            fg = _lookup(ev.padded('silhouette'), u[..., :n_sil], v[..., :n_sil], cam.width,
+                         cam.height, 'bilinear')
+            e_sil[:, c] = ((1.0 - fg) ** 2).reshape(n, -1).mean(axis=1)
+            if s.use_edges:
+                edge = _lookup(ev.padded('edges'), u[..., n_sil:], v[..., n_sil:], cam.width,
+                               cam.height, 'bilinear')
+                e_edge[:, c] = ((1.0 - edge) ** 2).reshape(n, -1).mean(axis=1)
+            if s.gamma > 0.0:
+                us, vs = u[..., :n_sil], v[..., :n_sil]
+                inside = (us >= -0.5) & (us < cam.width - 0.5) & (vs >= -0.5) & \
+                    (vs < cam.height - 0.5)
+        if not s.use_edges:
+            e_edge[:, c] = 0.0
+        g_z[c] = ev.foreground_fraction
+        if s.gamma > 0.0:
+            if union:
+                # Drop samples already covered by an earlier cone: count the union once.
+                cover = _inside_quads(u_sil, v_sil, quads) & visible[:, None, None, :]
+                earlier = np.tril(np.ones((N_CONES, N_CONES), dtype=bool), k=-1)
+                inside &= ~np.any(cover & earlier[None, :, None, :], axis=-1)
+            area = _quad_areas(quads) * np.mean(inside, axis=2)
+            g_x[:, c] = np.minimum(np.sum(area, axis=1) / (cam.width * cam.height), 1.0)
+        else:
+            g_x[:, c] = np.nan
+    W = foreground_ratio_factor(g_z[None, :], np.nan_to_num(g_x), s.gamma)
+    out = _combine(e_sil, e_edge, W, s.use_edges, s.ratio_mode)
+    out[~valid] = -np.inf
+    return WeightingTerms(out, e_sil, e_edge, g_x, g_z, W, valid)
+
+
+def log_weights(poses, shape, evidence, settings=None, limits=None):
+    """The log-weight of each particle (Eq. 8, with Eq. 9's W), vectorised.
+
+    Parameters
+    ----------
+    poses : array_like, (n, 31) or (31,)
+        Particle poses (radians; indices 3-5 metres).
+    shape : BodyShape
+        The body shape.
+    evidence : sequence of CameraEvidence
+        One per camera.
+    settings : WeightingSettings, optional
+        Defaults to ``WeightingSettings()``.
+    limits : JointLimits, optional
+        Joint limits; applied when given and ``settings.use_limits``.
+
+    Returns
+    -------
+    numpy.ndarray, (n,) float64
+        log w in [-2 / min W, 0], or -inf for rejected poses. Never NaN.
+    """
+    return weighting_terms(poses, shape, evidence, settings, limits).log_weights
+
+
+# ---------------------------------------------------------------------------- loop version
+
+
+def _loop_quad(R, t, length, r_prox, r_dist, sx, sy, camera):
+    mid = t + R[:, 2] * (0.5 * length)
+    sight = R.T @ (mid - camera.t_world_cam)
+    dx, dy = sight[0] / sx, sight[1] / sy
+    norm = math.hypot(dx, dy)
+    if norm > _END_ON_TOL:
+        ux, uy = -dy / norm, dx / norm
+    else:
+        ux, uy = 1.0, 0.0
+    side = R[:, 0] * (sx * ux) + R[:, 1] * (sy * uy)
+    far = t + R[:, 2] * length
+    corners = [t - r_prox * side, far - r_dist * side, far + r_dist * side, t + r_prox * side]
+    quad = []
+    for p in corners:
+        uv, in_front = camera.project(p)
+        if not in_front:
+            return None
+        quad.append((float(uv[0]), float(uv[1])))
+    return quad
+
+
+def _loop_point(quad, a, b):
+    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = quad
+    u = (1 - a) * (1 - b) * x0 + a * (1 - b) * x1 + a * b * x2 + (1 - a) * b * x3
+    v = (1 - a) * (1 - b) * y0 + a * (1 - b) * y1 + a * b * y2 + (1 - a) * b * y3
+    return u, v
+
+
+def _loop_read(image, u, v, interpolation):
+    height, width = image.shape
+
+    def pixel(x, y):
+        if 0 <= x < width and 0 <= y < height:
+            return float(image[y, x])
+        return 0.0
+
+    if interpolation == 'nearest':
+        return pixel(math.floor(u + 0.5), math.floor(v + 0.5))
+    u = min(max(u, -1.0), float(width))
+    v = min(max(v, -1.0), float(height))
+    x, y = math.floor(u), math.floor(v)
+    fu, fv = u - x, v - y
+    return ((1 - fv) * ((1 - fu) * pixel(x, y) + fu * pixel(x + 1, y))
+            + fv * ((1 - fu) * pixel(x, y + 1) + fu * pixel(x + 1, y + 1)))
+
+
+def _loop_inside(u, v, quad):
+    signs = []
+    for k in range(4):
+        x0, y0 = quad[k]
+        x1, y1 = quad[(k + 1) % 4]
+        signs.append((x1 - x0) * (v - y0) - (y1 - y0) * (u - x0))
+    return all(s >= 0 for s in signs) or all(s <= 0 for s in signs)
+
+
+def log_weights_loop(poses, shape, evidence, settings=None, limits=None):
+    """Plain-loop reference version of :func:`log_weights` (slow; for tests).
+
+    Loops over particles, cameras, cones and samples one at a time, using the per-pose
+    forward kinematics of :func:`hmmapf_ros.body.forward_kinematics_loop`.
+
+    Parameters
+    ----------
+    poses, shape, evidence, settings, limits
+        As for :func:`log_weights`.
+
+    Returns
+    -------
+    numpy.ndarray, (n,) float64
+    """
+    q, evidence, s = _check_inputs(poses, evidence, settings, limits)
+    sil_a, sil_b = s.silhouette_fractions
+    edge_a, edge_b = s.edge_fractions
+    lengths = shape.cone_axis_lengths_m
+    out = np.empty(q.shape[0])
+    for i, pose in enumerate(q):
+        if not all(math.isfinite(x) for x in pose):
+            out[i] = -math.inf
+            continue
+        if limits is not None and s.use_limits and not limits.contains(pose)[0]:
+            out[i] = -math.inf
+            continue
+        geometry = forward_kinematics_loop(pose, shape)
+        if s.reject_self_intersection and self_intersecting(geometry, shape)[0]:
+            out[i] = -math.inf
+            continue
+        total = 0.0
+        rejected = False
+        for ev in evidence:
+            cam = ev.camera
+            sil_sum, sil_count, edge_sum, edge_count = 0.0, 0, 0.0, 0
+            area_sum = 0.0
+            quads = []
+            for k in range(N_CONES):
+                quads.append(_loop_quad(
+                    geometry.R_world_part[0, k], geometry.t_world_part[0, k], lengths[k],
+                    shape.radii_m[k, 0], shape.radii_m[k, 1], shape.scales[k, 0],
+                    shape.scales[k, 1], cam))
+            for k, quad in enumerate(quads):
+                n_inside = 0
+                for a, b in zip(sil_a, sil_b):
+                    sil_count += 1
+                    if quad is None:
+                        sil_sum += 1.0
+                        continue
+                    u, v = _loop_point(quad, a, b)
+                    fg = _loop_read(ev.silhouette, u, v, s.interpolation)
+                    sil_sum += (1.0 - fg) ** 2
+                    if -0.5 <= u < cam.width - 0.5 and -0.5 <= v < cam.height - 0.5:
+                        if s.g_x_method == 'union' and any(
+                                quads[j] is not None and _loop_inside(u, v, quads[j])
+                                for j in range(k)):
+                            continue
+                        n_inside += 1
+                for a, b in zip(edge_a, edge_b):
+                    edge_count += 1
+                    if quad is None:
+                        edge_sum += 1.0
+                        continue
+                    u, v = _loop_point(quad, a, b)
+                    e = _loop_read(ev.edges, u, v, s.interpolation)
+                    edge_sum += (1.0 - e) ** 2
+                if quad is not None:
+                    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = quad
+                    area = 0.5 * abs((x2 - x0) * (y3 - y1) - (y2 - y0) * (x3 - x1))
+                    area_sum += area * n_inside / len(sil_a)
+            err = sil_sum / sil_count
+            if s.use_edges:
+                err += edge_sum / edge_count
+            w = 1.0
+            if s.gamma > 0.0:
+                g_x = min(area_sum / (cam.width * cam.height), 1.0)
+                g_z = ev.foreground_fraction
+                top = max(g_z, g_x)
+                ratio = abs(g_z - g_x) / top if top > 0.0 else 0.0
+                w = min(max(1.0 - ratio, 0.0), 1.0) ** s.gamma
+            if w <= 0.0:
+                rejected = True
+            elif s.ratio_mode == 'divide':
+                total += err / w
+            else:
+                total += err - math.log(w)
+        out[i] = -math.inf if rejected else -total / len(evidence)
+    return out
