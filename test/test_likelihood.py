@@ -41,7 +41,8 @@ def _background(rng):
 
 
 def _noisy(rng, image, sigma=3.0):
-    return np.clip(image + rng.normal(scale=sigma, size=image.shape), 0, 255).astype(np.uint8)
+    noise = rng.standard_normal(image.shape, dtype=np.float32) * np.float32(sigma)
+    return np.clip(image + noise, 0, 255).astype(np.uint8)
 
 
 def _scene(rng, pose=POSE):
@@ -51,7 +52,7 @@ def _scene(rng, pose=POSE):
     evidence = []
     for cam in cameras:
         background = _background(rng)
-        extractor.learn_background(cam.name, (_noisy(rng, background) for _ in range(25)),
+        extractor.learn_background(cam.name, (_noisy(rng, background) for _ in range(15)),
                                    'bgr8')
         frame = render_cone_image(pose, SHAPE, cam, background.astype(np.uint8))
         evidence.append(extractor.extract(cam.name, _noisy(rng, frame.astype(np.float64)),
