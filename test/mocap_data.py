@@ -19,5 +19,6 @@ def cmu_dir():
     for path in candidates:
         if (path / '07' / '07.asf').is_file():
             return path
+    looked = [str(c) for c in candidates]
     pytest.skip('CMU walking data not found: set HMMAPF_CMU_DIR or put a copy of '
-                f'shared/data/cmu-walk beside the clone (looked in {[str(c) for c in candidates]})')
+                f'shared/data/cmu-walk beside the clone (looked in {looked})')

@@ -1,6 +1,6 @@
 """Forward kinematics of the 31-DOF, 10-cone body model.
 
-The model is the one the paper uses (Darby, Li & Costen 2008, Sec. 3: "a kinematic tree
+The model is the one the paper uses (Darby, Li & Costen 2008, Sec. 4: "a kinematic tree
 containing 10 truncated cones ... fully described by the 31 parameters in omega_m"), which is
 Balan et al.'s model as implemented by PARSEC bodytrack. Conventions:
 
@@ -12,7 +12,7 @@ Balan et al.'s model as implemented by PARSEC bodytrack. Conventions:
   along -x (a hanging arm is reached with shoulder y of about -84 deg left, +84 deg right).
 
 The 15 virtual markers are the joint centres of HumanEva's ``error.m`` (the absolute error of
-the paper's Sec. 5 is the mean distance between these and the motion-capture markers).
+the paper's Sec. 7 is the mean distance between these and the motion-capture markers).
 
 Two implementations are provided: :func:`forward_kinematics`, vectorised over any number of
 poses, and :func:`forward_kinematics_loop`, a plain per-pose version that builds every matrix

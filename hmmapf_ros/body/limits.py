@@ -2,7 +2,7 @@
 
 The paper gives zero weight to particles "describing a pose requiring the intersection of limbs"
 and, for known-subject tracking, to those "that exceed joint angle limits learned from the
-training data" (Sec. 4, with Eq. 8). :class:`JointLimits` holds per-DOF limits, checked on the
+training data" (Sec. 6.1, Eqs. 8-9). :class:`JointLimits` holds per-DOF limits, checked on the
 circle for angles so that a range straddling +-pi (the left shoulder z of CMU walking) works.
 :func:`self_intersecting` follows bodytrack's geometry check (left forearm vs torso, right
 forearm vs torso, left calf vs right calf), vectorised over poses.

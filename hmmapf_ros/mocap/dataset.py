@@ -1,8 +1,8 @@
 """The CMU-derived walking dataset: 31-DOF poses, ground-truth markers, the CMU bones.
 
 The paper trains its activity model on MoCap frames converted to 31-DOF joint-angle vectors
-(Sec. 3, the set Omega before Eq. 1) and measures tracking error against 15 MoCap joint markers
-(Sec. 5). This module holds those frames for CMU subjects 07, 35 and 39 (46 walking trials at
+(Sec. 4, the set Omega before Eq. 1) and measures tracking error against 15 MoCap joint markers
+(Sec. 7). This module holds those frames for CMU subjects 07, 35 and 39 (46 walking trials at
 60 Hz): per trial the fitted poses, the ground-truth markers computed from the CMU skeleton
 itself (not from the fit), the fit residual, and the CMU bones for rendering.
 

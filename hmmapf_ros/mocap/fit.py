@@ -1,7 +1,7 @@
 """Fit the 31-DOF body model to Acclaim (CMU) motion capture, frame by frame.
 
 The paper converts every MoCap frame into "joint angle vectors describing the corresponding
-configurations of a 31-DOF body model" (Sec. 3, the set Omega before Eq. 1). The two
+configurations of a 31-DOF body model" (Sec. 4, the set Omega before Eq. 1). The two
 parameterisations differ (rest frames, XYZ vs ZXY order, inverted local rotations), so angles
 are not copied across: the model is fitted to the CMU joint positions (cmu-mocap.md Sec. 3.2-3.3).
 
@@ -159,7 +159,7 @@ def cmu_targets(pose):
 
 
 def subject_limb_lengths(markers):
-    """Per-subject limb lengths: means over frames of the CMU joint distances (Sec. 3.2).
+    """Per-subject limb lengths: mean CMU joint distances over frames (cmu-mocap.md Sec. 3.2).
 
     Parameters
     ----------
