@@ -340,6 +340,36 @@ class Camera:
         """
         return self.project_camera_points(self.world_to_camera(points_world))
 
+    def pixel_rays(self, uv):
+        """Back-project pixels to viewing rays in the world (the inverse of :meth:`project`).
+
+        The distortion is inverted with OpenCV's iterative ``undistortPoints``.
+
+        Parameters
+        ----------
+        uv : array_like, shape (n, 2)
+            Pixel coordinates.
+
+        Returns
+        -------
+        origins : numpy.ndarray, shape (n, 3)
+            The camera centre (the same for every ray), metres in the world.
+        directions : numpy.ndarray, shape (n, 3)
+            Unit directions in the world of the rays through the pixels.
+        """
+        import cv2
+        pixels = np.asarray(uv, dtype=np.float64)
+        if pixels.ndim != 2 or pixels.shape[1] != 2:
+            raise ConfigError(f'uv must have shape (n, 2), got {pixels.shape}')
+        normalised = cv2.undistortPoints(
+            pixels.reshape(-1, 1, 2), self.K, self.D,
+            criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12))
+        rays_cam = np.concatenate([normalised.reshape(-1, 2), np.ones((len(pixels), 1))],
+                                  axis=1)
+        directions = rays_cam @ self.R_world_cam.T
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        return np.tile(self.t_world_cam, (len(pixels), 1)), directions
+
     # ------------------------------------------------------------------ derived cameras
 
     def scaled(self, factor):

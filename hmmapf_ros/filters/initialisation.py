@@ -1,0 +1,227 @@
+"""Automatic initialisation and lost-track detection (beyond the paper, which starts from
+ground truth).
+
+Initialisation from silhouettes alone:
+
+1. Locate the person. Each camera that sees enough foreground gives a ray through its
+   silhouette's centroid and one through the silhouette's bottom (the feet). With two or more
+   cameras the body centre is the point closest to the centroid rays (least squares); with one,
+   the feet ray meets the floor (z = 0). The pelvis height is the model's mean pose's.
+2. Search heading and walking phase. Candidates combine ``n_headings`` headings (the global z
+   rotation) with every HMM state mean as the walking phase (features f = mu_k, Eq. 1), at the
+   located position: ``n_headings * N`` poses, all weighed in one call of the weighting function.
+3. Hand the best hypotheses to the filter as a weighted starting distribution, then refine with
+   a few filter steps on the same frame.
+
+Lost-track detection watches the best log-weight of each step: the track is lost when it stays,
+for ``patience`` consecutive frames, below both a floor and the running median of recent good
+frames minus a margin.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hmmapf_ros.body import FREE_DOF_INDICES
+from hmmapf_ros.errors import ConfigError
+from hmmapf_ros.filters.annealing import find_beta, normalised_log_weights
+
+
+@dataclass(frozen=True)
+class InitialisationSettings:
+    """Settings of the automatic initialisation.
+
+    Attributes
+    ----------
+    n_headings : int
+        Headings tried, evenly spaced over the full turn.
+    min_foreground_px : int
+        A camera takes part in locating the person only with at least this many foreground
+        pixels (of its possibly scaled evidence).
+    n_hypotheses : int
+        How many of the best candidates start the filter.
+    refine_steps : int
+        Filter steps on the initialising frame after seeding it.
+    """
+
+    n_headings: int = 12
+    min_foreground_px: int = 50
+    n_hypotheses: int = 40
+    refine_steps: int = 3
+
+    def __post_init__(self):
+        for name, low in (('n_headings', 1), ('min_foreground_px', 1), ('n_hypotheses', 1),
+                          ('refine_steps', 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+                raise ConfigError(f'{name} must be an integer >= {low}, got {value!r}')
+
+
+def _closest_point_to_rays(origins, directions):
+    """The point minimising the summed squared distance to lines (origins + s * directions)."""
+    d = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+    projector = np.eye(3)[None, :, :] - d[:, :, None] * d[:, None, :]
+    a = projector.sum(axis=0)
+    b = np.einsum('nij,nj->i', projector, origins)
+    return np.linalg.solve(a, b)
+
+
+def locate_person(evidence, min_foreground_px=50):
+    """Estimate the person's horizontal position from silhouettes (step 1 of the module doc).
+
+    Parameters
+    ----------
+    evidence : sequence of hmmapf_ros.evidence.CameraEvidence
+    min_foreground_px : int
+
+    Returns
+    -------
+    numpy.ndarray, shape (2,) or None
+        World (x, y) in metres, or None if no camera sees enough foreground (or the rays are
+        degenerate).
+    """
+    centres, bottoms = [], []
+    for item in evidence:
+        mask = item.silhouette > 0.5
+        if int(mask.sum()) < min_foreground_px:
+            continue
+        v, u = np.nonzero(mask)
+        centroid = np.array([[u.mean(), v.mean()]])
+        low = v >= np.percentile(v, 97)
+        bottom = np.array([[np.median(u[low]), v[low].mean()]])
+        centres.append(item.camera.pixel_rays(centroid))
+        bottoms.append(item.camera.pixel_rays(bottom))
+    if not centres:
+        return None
+    if len(centres) >= 2:
+        origins = np.concatenate([o for o, _ in centres])
+        directions = np.concatenate([d for _, d in centres])
+        try:
+            return _closest_point_to_rays(origins, directions)[:2]
+        except np.linalg.LinAlgError:
+            return None
+    origin, direction = bottoms[0][0][0], bottoms[0][1][0]
+    if direction[2] >= -1e-6:           # the feet ray must go down to meet the floor
+        return None
+    s = -origin[2] / direction[2]
+    return (origin + s * direction)[:2]
+
+
+def candidate_poses(model, position_xy, n_headings, mean_pose=None):
+    """Poses for every (heading, HMM state) pair at a position (step 2 of the module doc).
+
+    Parameters
+    ----------
+    model : hmmapf_ros.activity.model_file.ActivityModel
+    position_xy : array_like, shape (2,)
+    n_headings : int
+    mean_pose : array_like, shape (31,), optional
+        Reconstruction mean (default the model's).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n_headings * N, 31)
+    """
+    mean = np.asarray(model.subspace.mean_pose if mean_pose is None else mean_pose, float)
+    headings = np.arange(n_headings) * (2 * np.pi / n_headings)
+    n_states = model.hmm.n_states
+    free = np.tile(mean[list(FREE_DOF_INDICES)], (n_headings * n_states, 1))
+    free[:, 2] = np.repeat(headings, n_states)
+    free[:, 3:5] = np.asarray(position_xy, dtype=np.float64)
+    features = np.tile(model.hmm.means_, (n_headings, 1))
+    return model.subspace.reconstruct(free, features, mean)
+
+
+def initialise_from_silhouettes(tracker, model, evidence, log_likelihood, settings,
+                                target_survival=0.5):
+    """Seed a filter from silhouettes and refine it on the same frame (see the module doc).
+
+    Parameters
+    ----------
+    tracker : hmmapf_ros.filters.AnnealedParticleFilter
+    model : ActivityModel
+    evidence : sequence of CameraEvidence
+    log_likelihood : callable
+        The frame's weighting function, poses (n, 31) -> (n,).
+    settings : InitialisationSettings
+    target_survival : float
+        Survival rate used to weight the seed hypotheses.
+
+    Returns
+    -------
+    hmmapf_ros.filters.Estimate or None
+        The estimate after refinement, or None if the person could not be located.
+    """
+    position = locate_person(evidence, settings.min_foreground_px)
+    if position is None:
+        return None
+    mean_pose = getattr(tracker.space, 'mean_pose', None)
+    candidates = candidate_poses(model, position, settings.n_headings, mean_pose)
+    log_w = np.asarray(log_likelihood(candidates), dtype=np.float64)
+    if not np.isfinite(log_w).any():
+        return None
+    order = np.argsort(-log_w)[:settings.n_hypotheses]
+    best = log_w[order]
+    weights = np.exp(normalised_log_weights(best, find_beta(best, target_survival)))
+    tracker.initialise(poses=candidates[order], weights=weights)
+    estimate = None
+    for _ in range(max(1, settings.refine_steps)):
+        estimate = tracker.step(log_likelihood)
+    return estimate
+
+
+@dataclass(frozen=True)
+class MonitorSettings:
+    """Settings of the lost-track detector.
+
+    Attributes
+    ----------
+    floor : float
+        A best log-weight below this is poor (log w of Eq. 8 lies in [-2, 0]).
+    margin : float
+        ... and so is one this far below the running median of recent good frames.
+    patience : int
+        Consecutive poor frames that make the track lost.
+    window : int
+        Good frames in the running median.
+    """
+
+    floor: float = -0.7
+    margin: float = 0.25
+    patience: int = 5
+    window: int = 30
+
+    def __post_init__(self):
+        if not np.isfinite(self.floor) or not np.isfinite(self.margin) or self.margin < 0:
+            raise ConfigError(f'floor and margin must be finite (margin >= 0), got '
+                              f'{self.floor}, {self.margin}')
+        for name in ('patience', 'window'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ConfigError(f'{name} must be an integer >= 1, got {value!r}')
+
+
+class TrackMonitor:
+    """Decides from the best log-weight of each step whether the track is lost."""
+
+    def __init__(self, settings=None):
+        self.settings = settings or MonitorSettings()
+        self.reset()
+
+    def reset(self):
+        """Forget the history (after a (re-)initialisation)."""
+        self._good = []
+        self._poor_run = 0
+
+    def update(self, best_log_weight):
+        """Record one step's best log-weight; return True if the track is now lost."""
+        s = self.settings
+        reference = np.median(self._good) if self._good else 0.0
+        poor = (not np.isfinite(best_log_weight)) or (
+            best_log_weight < s.floor and best_log_weight < reference - s.margin)
+        if poor:
+            self._poor_run += 1
+        else:
+            self._poor_run = 0
+            self._good = (self._good + [float(best_log_weight)])[-s.window:]
+        return self._poor_run >= s.patience

@@ -1,0 +1,60 @@
+"""Sequences rendered from OUR cone model (render-and-recover tests of the trackers).
+
+The evidence is exact: silhouettes are the rasterised cones, edges the edge map of a flat
+rendering. What a tracker gets wrong on these comes from the filter, not from the images.
+"""
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from hmmapf_ros.activity.model_file import ActivityModel
+from hmmapf_ros.body import default_body_shape, forward_kinematics
+from hmmapf_ros.camera import Camera
+from hmmapf_ros.evidence import CameraEvidence, edge_map
+from hmmapf_ros.mocap.dataset import load_motion_dataset
+from hmmapf_ros.render.cone_raster import rasterise_silhouette, render_cone_image
+
+DATA = Path(__file__).resolve().parents[2] / 'hmmapf_ros' / 'data'
+WIDTH, HEIGHT = 320, 240
+
+
+def shipped_model(name='walk_unknown.npz'):
+    """The shipped activity model (trained without the held-out trials)."""
+    return ActivityModel.load(DATA / name)
+
+
+class ConeScene:
+    """A held-out trial's first frames seen by cameras around the walk, as cone renderings."""
+
+    def __init__(self, trial_name='07_01', n_frames=60, n_cameras=2):
+        dataset = load_motion_dataset()
+        trial = dataset.trials[trial_name]
+        self.poses = trial.poses[:n_frames]
+        self.shape = default_body_shape().with_lengths(dataset.limb_lengths_m(trial.subject))
+        centre = self.poses[:, 3:6].mean(axis=0)
+        centre[2] = 0.9
+        k = [[300.0, 0.0, 160.0], [0.0, 300.0, 120.0], [0.0, 0.0, 1.0]]
+        eyes = [(3.5, 0.5, 1.2), (-0.5, 3.5, 1.2), (-3.5, -0.5, 1.2), (0.5, -3.5, 1.2)]
+        self.cameras = [Camera.look_at(f'cam{i}', k, np.zeros(5), WIDTH, HEIGHT,
+                                       eye=centre + np.array(eye), target=centre)
+                        for i, eye in enumerate(eyes[:n_cameras])]
+        self.background = np.full((HEIGHT, WIDTH, 3), 90, np.uint8)
+        self.evidence = [self.evidence_at(pose) for pose in self.poses]
+        self.true_markers = forward_kinematics(self.poses, self.shape).markers
+
+    def evidence_at(self, pose):
+        """Exact evidence of one pose in every camera."""
+        out = []
+        for camera in self.cameras:
+            silhouette = rasterise_silhouette(pose, self.shape, camera).astype(np.float32)
+            image = render_cone_image(pose, self.shape, camera, self.background)
+            edges = edge_map(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY))
+            out.append(CameraEvidence(camera, silhouette, edges))
+        return out
+
+
+def marker_error_mm(markers, truth):
+    """Mean Euclidean distance over the 15 markers, mm."""
+    return float(np.linalg.norm(markers - truth, axis=-1).mean() * 1000.0)
