@@ -1,0 +1,1 @@
+"""Evaluation: the paper's error measures (Sec. 7), experiments, plots and benchmarks."""
