@@ -243,14 +243,46 @@ def _quad_areas(quads):
     return 0.5 * np.abs(d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0])
 
 
-def _sample_2d(quads, weights):
-    """Sample points of quads (n, K, 4, 2) at bilinear weights (S, 4) -> (n, K, 2, S)."""
-    n, k = quads.shape[:2]
-    corners = np.ascontiguousarray(np.swapaxes(quads, -1, -2)).reshape(-1, 4)
-    return (corners @ weights.T).reshape(n, k, 2, weights.shape[0])
+def _nearest(cost, uv, width, height):
+    """Nearest-pixel lookup of a padded cost map at shifted sample coordinates.
+
+    Parameters
+    ----------
+    cost : numpy.ndarray, (H + 2, W + 2)
+        Cost map, padded with the cost of an out-of-image sample.
+    uv : numpy.ndarray, (2, N, S) float64
+        Sample coordinates plus 1.5 (so that the padded pixel is their floor); clobbered.
+    width, height : int
+        Image size.
+
+    Returns
+    -------
+    values : numpy.ndarray, (N, S)
+        Cost at each sample.
+    inside : numpy.ndarray, (N, S) bool
+        Whether the sample's pixel lies in the image.
+    """
+    u, v = uv[0], uv[1]
+    # Clipping keeps far samples on the border and makes the truncating cast a floor.
+    np.clip(u, 0.0, width + 1.0, out=u)
+    np.clip(v, 0.0, height + 1.0, out=v)
+    col = u.astype(np.intp)
+    row = v.astype(np.intp)
+    inside = (col >= 1) & (col <= width) & (row >= 1) & (row <= height)
+    row *= width + 2
+    row += col
+    return np.take(cost.ravel(), row), inside
 
 
-def _lookup(padded, u, v, width, height, interpolation='bilinear'):
+def _bilinear_cost(padded, uv, width, height):
+    """Bilinear lookup of a zero-padded map V at (2, N, S) samples -> ((1 - V)^2, inside)."""
+    u, v = uv[0], uv[1]
+    inside = (u >= -0.5) & (u < width - 0.5) & (v >= -0.5) & (v < height - 0.5)
+    value = _lookup(padded, u, v, width, height)
+    return (1.0 - value) ** 2, inside
+
+
+def _lookup(padded, u, v, width, height):
     """Read a zero-padded map (H + 2, W + 2) bilinearly; outside the image reads 0."""
     flat = padded.ravel()
     stride = width + 2
@@ -272,12 +304,12 @@ def _lookup(padded, u, v, width, height, interpolation='bilinear'):
 
 
 def _inside_quads(u, v, quads):
-    """Whether points (n, K, P) lie in each convex quad (n, Q, 4, 2) -> (n, K, P, Q) bool."""
-    x0 = quads[:, None, None, :, :, 0]
-    y0 = quads[:, None, None, :, :, 1]
+    """Whether points (n, P) lie in each convex quad (n, Q, 4, 2) -> (n, P, Q) bool."""
+    x0 = quads[:, None, :, :, 0]
+    y0 = quads[:, None, :, :, 1]
     x1 = np.roll(x0, -1, axis=-1)
     y1 = np.roll(y0, -1, axis=-1)
-    cross = (x1 - x0) * (v[..., :, None, None] - y0) - (y1 - y0) * (u[..., :, None, None] - x0)
+    cross = (x1 - x0) * (v[:, :, None, None] - y0) - (y1 - y0) * (u[:, :, None, None] - x0)
     return np.all(cross >= 0, axis=-1) | np.all(cross <= 0, axis=-1)
 
 
@@ -376,59 +408,47 @@ def weighting_terms(poses, shape, evidence, settings=None, limits=None):
     e_edge = np.empty((n, n_cam))
     g_x = np.empty((n, n_cam))
     g_z = np.empty(n_cam)
-    w_all = np.concatenate([w_sil, w_edge]) if s.use_edges else w_sil
-    n_sil = w_sil.shape[0]
+    w_sil_t = np.ascontiguousarray(w_sil.T)                       # (4, S_sil)
+    w_edge_t = np.ascontiguousarray(w_edge.T)                     # (4, S_edge)
+    nearest = s.interpolation == 'nearest'
+    union = s.gamma > 0.0 and s.g_x_method == 'union'
     for c, ev in enumerate(evidence):
         cam = ev.camera
         quads, visible = cone_quads(geometry, shape, cam)
         quads = np.where(visible[..., None, None], quads, _FAR_PX)
-        union = s.gamma > 0.0 and s.g_x_method == 'union'
-        if s.interpolation == 'nearest':
-            # Padded pixel = floor(u + 1/2) + 1. The sample weights sum to 1, so the shift can
-            # be added to the corners. Clipping keeps far points on the border (cost 1) and
-            # makes the truncating cast a floor.
-            uv = _sample_2d(quads + 1.5, w_all)                      # (n, 10, 2, S)
-            if union:
-                u_sil, v_sil = uv[..., 0, :n_sil] - 1.5, uv[..., 1, :n_sil] - 1.5
-            np.minimum(uv, np.array([[cam.width + 1.0], [cam.height + 1.0]]), out=uv)
-            np.maximum(uv, 0.0, out=uv)
-            iuv = uv.astype(np.intp)
-            col, row = iuv[..., 0, :], iuv[..., 1, :]
-            idx = row * (cam.width + 2) + col                           # (n, 10, S)
-            cost = ev.padded_cost('silhouette').ravel()[idx[..., :n_sil]]
-            e_sil[:, c] = cost.reshape(n, -1).mean(axis=1)
-            if s.use_edges:
-                cost = ev.padded_cost('edges').ravel()[idx[..., n_sil:]]
-                e_edge[:, c] = cost.reshape(n, -1).mean(axis=1)
-            if s.gamma > 0.0:
-                sil_col, sil_row = col[..., :n_sil], row[..., :n_sil]
-                inside = (sil_col >= 1) & (sil_col <= cam.width) & (sil_row >= 1) & \
-                    (sil_row <= cam.height)
+        # Corners as (2, n * 10, 4): u and v blocks, so samples come out contiguous per axis.
+        # For nearest lookup the padded pixel is floor(u + 1/2) + 1; as the sample weights sum
+        # to 1, the shift is added to the corners.
+        corners = np.ascontiguousarray(np.moveaxis(quads + 1.5 if nearest else quads, -1, 0))
+        corners = corners.reshape(2, n * N_CONES, 4)
+        uv_sil = corners @ w_sil_t                                   # (2, n * 10, S_sil)
+        if union:
+            shift = 1.5 if nearest else 0.0
+            u_sil = uv_sil[0].reshape(n, N_CONES, -1) - shift
+            v_sil = uv_sil[1].reshape(n, N_CONES, -1) - shift
+        if nearest:
+            cost, inside = _nearest(ev.padded_cost('silhouette'), uv_sil, cam.width, cam.height)
         else:
-            uv = _sample_2d(quads, w_all)
-            u, v = uv[..., 0, :], uv[..., 1, :]
-            if union:
-                u_sil, v_sil = u[..., :n_sil], v[..., :n_sil]
-            fg = _lookup(ev.padded('silhouette'), u[..., :n_sil], v[..., :n_sil], cam.width,
-                         cam.height, 'bilinear')
-            e_sil[:, c] = ((1.0 - fg) ** 2).reshape(n, -1).mean(axis=1)
-            if s.use_edges:
-                edge = _lookup(ev.padded('edges'), u[..., n_sil:], v[..., n_sil:], cam.width,
-                               cam.height, 'bilinear')
-                e_edge[:, c] = ((1.0 - edge) ** 2).reshape(n, -1).mean(axis=1)
-            if s.gamma > 0.0:
-                us, vs = u[..., :n_sil], v[..., :n_sil]
-                inside = (us >= -0.5) & (us < cam.width - 0.5) & (vs >= -0.5) & \
-                    (vs < cam.height - 0.5)
-        if not s.use_edges:
+            cost, inside = _bilinear_cost(ev.padded('silhouette'), uv_sil, cam.width,
+                                          cam.height)
+        e_sil[:, c] = cost.reshape(n, -1).mean(axis=1)
+        if s.use_edges:
+            uv_edge = corners @ w_edge_t
+            if nearest:
+                cost, _ = _nearest(ev.padded_cost('edges'), uv_edge, cam.width, cam.height)
+            else:
+                cost, _ = _bilinear_cost(ev.padded('edges'), uv_edge, cam.width, cam.height)
+            e_edge[:, c] = cost.reshape(n, -1).mean(axis=1)
+        else:
             e_edge[:, c] = 0.0
         g_z[c] = ev.foreground_fraction
         if s.gamma > 0.0:
+            inside = inside.reshape(n, N_CONES, -1)
             if union:
                 # Drop samples already covered by an earlier cone: count the union once.
-                cover = _inside_quads(u_sil, v_sil, quads) & visible[:, None, None, :]
-                earlier = np.tril(np.ones((N_CONES, N_CONES), dtype=bool), k=-1)
-                inside &= ~np.any(cover & earlier[None, :, None, :], axis=-1)
+                for k in range(1, N_CONES):
+                    cover = _inside_quads(u_sil[:, k], v_sil[:, k], quads[:, :k])
+                    inside[:, k] &= ~np.any(cover & visible[:, None, :k], axis=-1)
             area = _quad_areas(quads) * np.mean(inside, axis=2)
             g_x[:, c] = np.minimum(np.sum(area, axis=1) / (cam.width * cam.height), 1.0)
         else:
