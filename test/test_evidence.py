@@ -170,6 +170,12 @@ def test_extractor_errors():
         extractor.extract('a', np.zeros((H, W, 3), np.uint8), 'rgb8')
     # Edges need no background model.
     assert extractor.edges('b', np.zeros((H, W, 3), np.uint8), 'rgb8').max() == 0.0
+    extractor.add_background_frame('b', np.zeros((H, W, 3), np.uint8), 'rgb8')
+    with pytest.raises(EvidenceError, match='rgb8'):
+        extractor.extract('b', np.zeros((H, W, 3), np.uint8), 'bgr8')
+    extractor.reset_background('b')
+    assert extractor.n_background_frames('b') == 0
+    extractor.add_background_frame('b', np.zeros((H, W, 3), np.uint8), 'bgr8')
     with pytest.raises(ConfigError, match='unique'):
         EvidenceExtractor([_camera('a'), _camera('a')])
     with pytest.raises(ConfigError):

@@ -279,8 +279,7 @@ class EvidenceExtractor:
 
     def _prepare(self, state, image, encoding):
         image = check_image(image, encoding, state.camera.width, state.camera.height)
-        if state.encoding and encoding != state.encoding and \
-                'mono8' in (encoding, state.encoding):
+        if state.encoding and encoding != state.encoding:
             raise EvidenceError(
                 f'camera {state.camera.name!r} learned its background from {state.encoding} '
                 f'frames, got a {encoding} frame')
@@ -288,14 +287,10 @@ class EvidenceExtractor:
             image = cv2.resize(image, (state.scaled.width, state.scaled.height),
                                interpolation=cv2.INTER_AREA)
         gray = to_gray(image, encoding)
-        if not self.settings.use_colour or encoding == 'mono8':
-            model_input = gray
-        elif encoding == 'rgb8':
-            # The background model sees every frame in BGR order, whatever the encoding.
-            model_input = image[:, :, ::-1]
-        else:
-            model_input = image
-        return np.ascontiguousarray(model_input), gray
+        # MOG2 treats the channels alike, so colour frames go in as they come (the encoding of
+        # a camera's frames is fixed when it learns its first background frame).
+        model_input = gray if not self.settings.use_colour else image
+        return model_input, gray
 
     def add_background_frame(self, name, image, encoding):
         """Learn one background-only frame.

@@ -152,11 +152,13 @@ def edge_map(gray, threshold=16.0, blur_taps=7, blur_sigma_px=4.0, normalise=Tru
     # same as 'mag2 > threshold - 1/128' for the default (and any 1/64-multiple) threshold.
     _, binary = cv2.threshold(mag2, threshold - 1.0 / 128.0, 1.0, cv2.THRESH_BINARY)
     kernel = _gaussian_kernel(blur_taps, blur_sigma_px)
-    blurred = cv2.sepFilter2D(binary, cv2.CV_32F, kernel, kernel, borderType=cv2.BORDER_REFLECT_101)
+    row_kernel = kernel
     if normalise:
-        blurred *= np.float32(1.0 / edge_response_of_step(blur_taps, blur_sigma_px))
-        np.minimum(blurred, np.float32(1.0), out=blurred)
-    np.maximum(blurred, np.float32(0.0), out=blurred)
+        row_kernel = kernel * np.float32(1.0 / edge_response_of_step(blur_taps, blur_sigma_px))
+    blurred = cv2.sepFilter2D(binary, cv2.CV_32F, row_kernel, kernel,
+                              borderType=cv2.BORDER_REFLECT_101)
+    # The kernel is positive, so only the top needs clipping (rounding can overshoot 1 too).
+    np.minimum(blurred, np.float32(1.0), out=blurred)
     return blurred
 
 
@@ -172,7 +174,8 @@ def clean_foreground(mask, open_px=3, close_px=5, min_blob_area_px=64):
     close_px : int
         Side of the square closing kernel that fills pinholes (0 or 1 = none).
     min_blob_area_px : int
-        Connected foreground components (8-connected) smaller than this many pixels are removed.
+        Foreground blobs whose outer contour encloses less than this area (pixels) are removed
+        with everything inside them.
 
     Returns
     -------
@@ -184,13 +187,12 @@ def clean_foreground(mask, open_px=3, close_px=5, min_blob_area_px=64):
     if close_px > 1:
         fg = cv2.morphologyEx(fg, cv2.MORPH_CLOSE, _square(close_px))
     if min_blob_area_px > 1:
-        n_labels, labels, stats, _ = cv2.connectedComponentsWithStats(fg, connectivity=8)
-        small = stats[1:, cv2.CC_STAT_AREA] < min_blob_area_px
-        if small.any():
-            keep = np.ones(n_labels, dtype=np.uint8)
-            keep[0] = 0
-            keep[1:][small] = 0
-            fg = keep[labels]
+        # Outer contours are much cheaper than labelling every pixel; a blob's area is that of
+        # its outer contour polygon (about its pixel count minus half its perimeter).
+        contours, _ = cv2.findContours(fg, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        small = [c for c in contours if cv2.contourArea(c) < min_blob_area_px]
+        if small:
+            cv2.drawContours(fg, small, -1, 0, thickness=cv2.FILLED)
     out = np.empty(fg.shape, dtype=np.float32)
     out[...] = fg
     return out
