@@ -58,3 +58,16 @@ class ConeScene:
 def marker_error_mm(markers, truth):
     """Mean Euclidean distance over the 15 markers, mm."""
     return float(np.linalg.norm(markers - truth, axis=-1).mean() * 1000.0)
+
+
+def textured_background(rng, width=WIDTH, height=HEIGHT):
+    """A smooth random texture (uint8 BGR) that the cones' flat colours never match."""
+    grey = cv2.resize(rng.uniform(60, 200, (height // 12, width // 12)), (width, height),
+                      interpolation=cv2.INTER_CUBIC)
+    return np.clip(grey[:, :, None] + rng.uniform(-6, 6, size=3), 0, 255).astype(np.uint8)
+
+
+def noisy(rng, image, sigma=2.0):
+    """The image with Gaussian sensor noise (uint8)."""
+    noise = rng.standard_normal(image.shape).astype(np.float32) * np.float32(sigma)
+    return np.clip(image + noise, 0, 255).astype(np.uint8)

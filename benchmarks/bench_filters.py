@@ -1,0 +1,122 @@
+"""Per-frame time of one filter step (issue: trackers), split by stage.
+
+    python benchmarks/bench_filters.py [--frames 30] [--repeats 3]
+
+Setting: 2 cameras with 640x480 evidence of a cone-model rendering of held-out trial 07_01,
+the shipped unknown-subject model, HMM-APF and standard APF at 40 x 5, 200 x 5 and 1000 x 5
+particles. Evidence extraction is excluded (it is measured by bench_measurement.py). The
+stages: propagation (HMM walk or diffusion), kinematics/projection (forward kinematics and the
+cones' image quads, measured on the same poses), weighting (the rest of Eq. 8: sampling the maps,
+limits, self-intersection), resampling (resampling, crossover, the beta bisection), estimate.
+Single-threaded numpy (OPENBLAS/OMP threads pinned to 1 by this script).
+"""
+
+import os
+
+for _var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ.setdefault(_var, '1')
+
+import argparse  # noqa: E402
+from pathlib import Path  # noqa: E402
+import platform  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+from hmmapf_ros.activity.model_file import ActivityModel  # noqa: E402
+from hmmapf_ros.body import default_body_shape, forward_kinematics  # noqa: E402
+from hmmapf_ros.camera import Camera  # noqa: E402
+from hmmapf_ros.evidence import CameraEvidence, edge_map  # noqa: E402
+from hmmapf_ros.filters import FilterSettings, make_filter  # noqa: E402
+from hmmapf_ros.likelihood import cone_quads, WeightingSettings  # noqa: E402
+from hmmapf_ros.mocap.dataset import load_motion_dataset  # noqa: E402
+from hmmapf_ros.render.cone_raster import rasterise_silhouette, render_cone_image  # noqa: E402
+from hmmapf_ros.tracking import FrameLikelihood  # noqa: E402
+
+DATA = Path(__file__).resolve().parents[1] / 'hmmapf_ros' / 'data'
+
+
+def cpu_model():
+    """The CPU model name from /proc/cpuinfo (or the platform's processor string)."""
+    try:
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                return line.split(':', 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or 'unknown'
+
+
+def scene(n_frames):
+    dataset = load_motion_dataset()
+    trial = dataset.trials['07_01']
+    poses = trial.poses[:n_frames]
+    shape = default_body_shape().with_lengths(dataset.limb_lengths_m(trial.subject))
+    centre = poses[:, 3:6].mean(axis=0)
+    centre[2] = 0.9
+    k = [[600.0, 0.0, 320.0], [0.0, 600.0, 240.0], [0.0, 0.0, 1.0]]
+    cameras = [Camera.look_at(f'cam{i}', k, np.zeros(5), 640, 480, eye=centre + eye,
+                              target=centre)
+               for i, eye in enumerate((np.array([3.5, 0.5, 1.2]), np.array([-0.5, 3.5, 1.2])))]
+    background = np.full((480, 640, 3), 90, np.uint8)
+    frames = []
+    for pose in poses:
+        frames.append([CameraEvidence(
+            c, rasterise_silhouette(pose, shape, c).astype(np.float32),
+            edge_map(cv2.cvtColor(render_cone_image(pose, shape, c, background),
+                                  cv2.COLOR_BGR2GRAY))) for c in cameras])
+    return poses, shape, cameras, frames
+
+
+def run(kind, n_particles, model, poses, shape, cameras, frames, repeats):
+    settings = FilterSettings(kind=kind, n_particles=n_particles, n_layers=5)
+    totals = []
+    stages = {}
+    for repeat in range(repeats):
+        tracker = make_filter(model, shape, settings, np.random.default_rng(repeat))
+        tracker.initialise(poses[0])
+        for evidence in frames:
+            likelihood = FrameLikelihood(shape, evidence, WeightingSettings())
+            t0 = time.perf_counter()
+            estimate = tracker.step(likelihood)
+            totals.append(time.perf_counter() - t0)
+            for key, value in estimate.timing_s.items():
+                stages.setdefault(key, []).append(value)
+            # kinematics/projection of the same number of poses, 5 layers' worth
+            t1 = time.perf_counter()
+            for _ in range(settings.n_layers):
+                geometry = forward_kinematics(estimate.particle_poses, shape)
+                for camera in cameras:
+                    cone_quads(geometry, shape, camera)
+            stages.setdefault('kinematics/projection', []).append(time.perf_counter() - t1)
+    median = {k: 1000 * float(np.median(v)) for k, v in stages.items()}
+    median['weighting (rest)'] = median['weighting'] - median['kinematics/projection']
+    return 1000 * float(np.median(totals)), median
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--frames', type=int, default=30)
+    parser.add_argument('--repeats', type=int, default=3)
+    args = parser.parse_args(argv)
+    model = ActivityModel.load(DATA / 'walk_unknown.npz')
+    poses, shape, cameras, frames = scene(args.frames)
+    print(f'CPU: {cpu_model()}, {os.cpu_count()} cores; single-threaded numpy')
+    print(f'{args.frames} frames x {args.repeats} runs, 2 cameras of 640x480 evidence; '
+          'median ms per frame (evidence extraction excluded)')
+    print(f'{"filter":>8} {"B x R":>9} {"step":>7} {"propag.":>8} {"kin/proj":>9} '
+          f'{"weight":>7} {"resamp.":>8} {"estim.":>7}')
+    for kind in ('hmm_apf', 'apf'):
+        for n in (40, 200, 1000):
+            total, m = run(kind, n, model, poses, shape, cameras, frames, args.repeats)
+            print(f'{kind:>8} {f"{n} x 5":>9} {total:7.2f} {m["propagation"]:8.2f} '
+                  f'{m["kinematics/projection"]:9.2f} {m["weighting (rest)"]:7.2f} '
+                  f'{m["resampling"]:8.2f} {m["estimate"]:7.2f}')
+            sys.stdout.flush()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,202 @@
+"""Live tracking from synchronised camera frames, ROS-free (the ``tracker`` node's core).
+
+Per synchronised set of frames, :class:`LiveTracker`
+
+1. keeps one background model per camera and feeds it the first ``background_frames`` frames
+   of that camera (the paper learns its Gaussian-mixture background from background-only
+   images); a camera takes part in tracking once its background is learned,
+2. extracts each camera's silhouette and edge maps in worker threads (OpenCV releases the GIL),
+3. runs :class:`hmmapf_ros.tracking.Tracker` on the evidence.
+
+A frame that cannot be used (wrong encoding, size not matching the calibration, corrupt) is
+skipped for that set and reported in :attr:`LiveResult.problems`; the other cameras go on.
+A camera whose image size changes starts a new background model.
+"""
+
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+import time
+
+import numpy as np
+
+from hmmapf_ros.errors import ConfigError, HmmapfError
+from hmmapf_ros.evidence import CameraEvidence, EvidenceExtractor, EvidenceSettings
+from hmmapf_ros.tracking import Tracker, TrackerSettings
+
+LIVE_STATUSES = ('waiting_for_background',)
+
+
+@dataclass(frozen=True)
+class CameraFrame:
+    """One camera's frame of a synchronised set.
+
+    Attributes
+    ----------
+    camera : hmmapf_ros.camera.Camera
+        Its calibration at full resolution (from camera_info and camera_pose, or a file).
+    image : numpy.ndarray
+        (H, W, 3) or (H, W) uint8.
+    encoding : str
+        'rgb8', 'bgr8' or 'mono8'.
+    stamp_ns : int
+        The frame's header stamp.
+    """
+
+    camera: object
+    image: object
+    encoding: str
+    stamp_ns: int
+
+
+@dataclass(frozen=True)
+class LiveSettings:
+    """Settings of :class:`LiveTracker`.
+
+    Attributes
+    ----------
+    background_frames : int
+        Frames per camera that train its background model before it is used for tracking.
+    evidence_threads : int
+        Worker threads for the per-camera evidence.
+    evidence : EvidenceSettings
+    tracker : TrackerSettings
+    """
+
+    background_frames: int = 30
+    evidence_threads: int = 2
+    evidence: EvidenceSettings = field(default_factory=EvidenceSettings)
+    tracker: TrackerSettings = field(default_factory=TrackerSettings)
+
+    def __post_init__(self):
+        for name in ('background_frames', 'evidence_threads'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ConfigError(f'{name} must be an integer >= 1, got {value!r}')
+
+
+@dataclass(frozen=True)
+class LiveResult:
+    """The outcome of one set.
+
+    Attributes
+    ----------
+    status : str
+        'waiting_for_background' or one of :data:`hmmapf_ros.tracking.STATUSES`.
+    frame : hmmapf_ros.tracking.FrameResult or None
+        The tracker's result (None while waiting for the background).
+    stamp_ns : int
+        The set's stamp (the first frame's).
+    cameras_used : tuple of str
+        Cameras whose evidence entered the filter step.
+    problems : tuple of (str, str)
+        (camera, what was wrong) for every frame that was skipped.
+    timing_s : dict of str to float
+        ``evidence/<camera>`` per camera, ``evidence`` (wall, all cameras), ``tracking``.
+    """
+
+    status: str
+    frame: object
+    stamp_ns: int
+    cameras_used: tuple
+    problems: tuple
+    timing_s: dict
+
+
+def _same_calibration(a, b):
+    """bool: whether two cameras have the same size, intrinsics, distortion and pose."""
+    return (a.width, a.height) == (b.width, b.height) and all(
+        np.array_equal(getattr(a, f), getattr(b, f)) for f in ('K', 'D', 'R_world_cam',
+                                                                  't_world_cam'))
+
+
+class LiveTracker:
+    """Background learning, evidence and tracking for a rig of cameras (see module doc).
+
+    Parameters
+    ----------
+    model : hmmapf_ros.activity.model_file.ActivityModel
+    shape : hmmapf_ros.body.BodyShape
+    settings : LiveSettings
+    rng : numpy.random.Generator
+    """
+
+    def __init__(self, model, shape, settings, rng):
+        self.settings = settings
+        self.tracker = Tracker(model, shape, settings.tracker, rng)
+        self._extractors = {}        # camera name -> (EvidenceExtractor, the camera it was made for)
+        self._pool = ThreadPoolExecutor(max_workers=settings.evidence_threads,
+                                        thread_name_prefix='evidence')
+
+    def close(self):
+        """Stop the worker threads."""
+        self._pool.shutdown(wait=True)
+
+    def background_progress(self):
+        """dict: background frames learned so far per camera."""
+        return {name: ex.n_background_frames(name) for name, (ex, _) in self._extractors.items()}
+
+    def _extractor(self, camera):
+        """The camera's extractor and the camera it was made for (new if the size changed)."""
+        entry = self._extractors.get(camera.name)
+        if entry is None or (entry[1].width, entry[1].height) != (camera.width, camera.height):
+            entry = (EvidenceExtractor([camera], self.settings.evidence), camera)
+            self._extractors[camera.name] = entry
+        return entry
+
+    def _evidence(self, frame):
+        start = time.perf_counter()
+        extractor, made_for = self._extractor(frame.camera)
+        name = frame.camera.name
+        if extractor.n_background_frames(name) < self.settings.background_frames:
+            extractor.add_background_frame(name, frame.image, frame.encoding)
+            return None, time.perf_counter() - start
+        evidence = extractor.extract(name, frame.image, frame.encoding)
+        if not _same_calibration(frame.camera, made_for):
+            # The calibration changed since this camera's extractor was made (same image size,
+            # so its background model still holds): weigh against the latest calibration.
+            camera = frame.camera.scaled(self.settings.evidence.scale)
+            evidence = CameraEvidence(camera, evidence.silhouette, evidence.edges)
+        return evidence, time.perf_counter() - start
+
+    def process(self, frames, initial_pose=None):
+        """Process one synchronised set.
+
+        Parameters
+        ----------
+        frames : sequence of CameraFrame
+            One per camera that delivered a frame for this instant.
+        initial_pose : array_like, shape (31,), optional
+            (Re)start the filter from this pose (e.g. ground truth).
+
+        Returns
+        -------
+        LiveResult
+        """
+        if not frames:
+            raise ConfigError('process() needs at least one camera frame')
+        start = time.perf_counter()
+        futures = [(f, self._pool.submit(self._evidence, f)) for f in frames]
+        evidence, problems, timing = [], [], {}
+        learning = False
+        for frame, future in futures:
+            name = frame.camera.name
+            try:
+                item, seconds = future.result()
+            except HmmapfError as error:
+                problems.append((name, str(error)))
+                continue
+            timing[f'evidence/{name}'] = seconds
+            if item is None:
+                learning = True
+            else:
+                evidence.append((name, item))
+        timing['evidence'] = time.perf_counter() - start
+        stamp = frames[0].stamp_ns
+        if not evidence:
+            status = 'waiting_for_background' if learning else 'no_person'
+            return LiveResult(status, None, stamp, (), tuple(problems), timing)
+        t0 = time.perf_counter()
+        result = self.tracker.process([e for _, e in evidence], initial_pose)
+        timing['tracking'] = time.perf_counter() - t0
+        return LiveResult(result.status, result, stamp, tuple(n for n, _ in evidence),
+                          tuple(problems), timing)
