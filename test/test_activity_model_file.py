@@ -163,3 +163,11 @@ def test_save_writes_the_exact_path(model, tmp_path):
     model.save(path)
     assert path.is_file() and not (tmp_path / 'model.bin.npz').exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ['model.bin']
+
+
+def test_limits_convert_to_the_body_joint_limits(model):
+    limits = model.joint_limits()
+    np.testing.assert_array_equal(limits.lower, model.joint_lower)
+    np.testing.assert_array_equal(limits.upper, model.joint_upper)
+    assert model.noise_covariance.shape == (31, 31)
+    np.testing.assert_array_equal(np.diag(model.noise_covariance), model.noise_std ** 2)

@@ -17,13 +17,12 @@ def _by_subject(trials):
     return out
 
 
-def test_pose_layout_matches_the_body_package():
-    body = pytest.importorskip('hmmapf_ros.body')
-    assert sub.FREE_DOF_INDICES == tuple(body.FREE_DOF_INDICES)
-    assert sub.LEARNED_DOF_INDICES == tuple(body.LEARNED_DOF_INDICES)
-    assert sub.N_DOF == body.N_DOF
-    assert sub.TRANSLATION_DOF_INDICES == tuple(body.TRANSLATION_DOF_INDICES)
-    assert body.DOF_NAMES[sub.HEADING_DOF_INDEX] == 'pelvis_rz'
+def test_pose_layout_is_the_papers():
+    # Eq. 3: omega' = global rotation and translation (0-5) and the head (28-30).
+    assert sub.FREE_DOF_INDICES == (0, 1, 2, 3, 4, 5, 28, 29, 30)
+    assert sub.LEARNED_DOF_INDICES == tuple(range(6, 28))
+    assert sub.N_LEARNED == 22 and sub.N_DOF == 31
+    assert sub.TRANSLATION_DOF_INDICES == (3, 4, 5) and sub.HEADING_DOF_INDEX == 2
 
 
 def test_wrap_angle_known_answers():

@@ -51,7 +51,7 @@ def test_joint_limits_known_answers_and_seam():
     inside = poses[:1].copy()
     inside[0, LSHOULDER_RZ] = -np.pi + 0.3                # = pi + 0.3 - 2 pi: inside
     assert within_limits(inside, lower, upper)[0]
-    body = pytest.importorskip('hmmapf_ros.body')
+    from hmmapf_ros import body
     limits = body.JointLimits(lower=lower, upper=upper)
     test_poses = np.concatenate([poses, outside, inside])
     np.testing.assert_array_equal(limits.contains(test_poses),

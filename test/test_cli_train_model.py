@@ -1,13 +1,11 @@
 """End-to-end test of the train_model command line on a small synthetic dataset file."""
 
 import numpy as np
-import pytest
 
 from activity_synth import synth_trials
 from hmmapf_ros.activity import ActivityModel
 from hmmapf_ros.cli.train_model import main
-
-dataset_mod = pytest.importorskip('hmmapf_ros.mocap.dataset')
+from hmmapf_ros.mocap import dataset as dataset_mod
 
 
 def _write_dataset(path, rng, subjects=('07', '35', '39'), trials_per_subject=2, n_frames=80):

@@ -27,15 +27,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hmmapf_ros.body import DOF_NAMES, FREE_DOF_INDICES, LEARNED_DOF_INDICES, N_DOF, \
+    TRANSLATION_DOF_INDICES
 from hmmapf_ros.errors import ConfigError
 
-# The pose layout of hmmapf_ros.body (docs/architecture.md): kept here as well so that this
-# module stands alone; test_activity_subspace checks them against hmmapf_ros.body.
-N_DOF = 31
-FREE_DOF_INDICES = (0, 1, 2, 3, 4, 5, 28, 29, 30)
-LEARNED_DOF_INDICES = tuple(i for i in range(N_DOF) if i not in FREE_DOF_INDICES)
-TRANSLATION_DOF_INDICES = (3, 4, 5)
-HEADING_DOF_INDEX = 2
+FREE_DOF_INDICES = tuple(int(i) for i in FREE_DOF_INDICES)
+LEARNED_DOF_INDICES = tuple(int(i) for i in LEARNED_DOF_INDICES)
+TRANSLATION_DOF_INDICES = tuple(int(i) for i in TRANSLATION_DOF_INDICES)
+#: The global heading (rotation about world z), unlimited like the translation.
+HEADING_DOF_INDEX = DOF_NAMES.index('pelvis_rz')
 N_FREE = len(FREE_DOF_INDICES)
 N_LEARNED = len(LEARNED_DOF_INDICES)
 
