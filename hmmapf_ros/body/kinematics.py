@@ -129,6 +129,38 @@ def euler_zxy(ax, ay, az):
     return out
 
 
+def _euler_zxy_transposed(ax, ay, az):
+    """``E(ax, ay, az)^T`` for 1-D angle arrays, built directly (contiguous, no transpose)."""
+    cx, sx = np.cos(ax), np.sin(ax)
+    cy, sy = np.cos(ay), np.sin(ay)
+    cz, sz = np.cos(az), np.sin(az)
+    sxsy = sx * sy
+    sxcy = sx * cy
+    out = np.empty(ax.shape + (3, 3))
+    out[:, 0, 0] = cz * cy - sz * sxsy
+    out[:, 1, 0] = -sz * cx
+    out[:, 2, 0] = cz * sy + sz * sxcy
+    out[:, 0, 1] = sz * cy + cz * sxsy
+    out[:, 1, 1] = cz * cx
+    out[:, 2, 1] = sz * sy - cz * sxcy
+    out[:, 0, 2] = -cx * sy
+    out[:, 1, 2] = sx
+    out[:, 2, 2] = cx * cy
+    return out
+
+
+def _ry_transposed(ay):
+    """``Ry(ay)^T = Ry(-ay)`` for a 1-D angle array (the hinge joints)."""
+    c, s = np.cos(ay), np.sin(ay)
+    out = np.zeros(ay.shape + (3, 3))
+    out[:, 0, 0] = c
+    out[:, 0, 2] = -s
+    out[:, 1, 1] = 1.0
+    out[:, 2, 0] = s
+    out[:, 2, 2] = c
+    return out
+
+
 def as_pose_array(poses):
     """Validate poses and return them as an (n, 31) float64 array.
 
@@ -177,8 +209,10 @@ def forward_kinematics(poses, shape):
 
     def inv_e(i, j, k):
         # E(a)^T for the DOF indices (None = angle fixed at 0).
+        if i is None and k is None:
+            return _ry_transposed(q[:, j])
         cols = [q[:, c] if c is not None else zero for c in (i, j, k)]
-        return np.swapaxes(euler_zxy(*cols), -1, -2)
+        return _euler_zxy_transposed(*cols)
 
     R_p = euler_zxy(q[:, 0], q[:, 1], q[:, 2])
     t_p = q[:, 3:6]
