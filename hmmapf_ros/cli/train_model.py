@@ -118,7 +118,7 @@ def main(argv=None) -> int:
                                   f'{subjects}: pass --subjects SS')
             subject = subjects[0]
         n_frames = sum(len(t.poses) for t in trials)
-        say(f'training a {args.mode}-subject model on {len(trials)} trials, {n_frames} frames '
+        say(f'training the {args.mode}-subject model on {len(trials)} trials, {n_frames} frames '
             f'({n_frames / trials[0].fps:.1f} s at {trials[0].fps:g} Hz):')
         for s in sorted({t.subject for t in trials}):
             names = [t.name for t in trials if t.subject == s]
