@@ -1,0 +1,222 @@
+"""hmmapf_ros.bags.reader: topics, counts, order, content, windows, and bad bags."""
+
+import shutil
+import zlib
+
+import numpy as np
+import pytest
+
+from helpers.bags import CUSTOM_TYPE, image_pixels, T0_NS, write_test_bag
+from hmmapf_ros.bags.reader import BagReader, header_stamp_ns, with_header_stamp
+from hmmapf_ros.errors import BagError
+
+
+@pytest.fixture(scope='module')
+def bag(tmp_path_factory):
+    return write_test_bag(tmp_path_factory.mktemp('reader') / 'bag', n_frames=4)
+
+
+def test_topics_types_and_counts(bag):
+    with BagReader(bag.path) as reader:
+        topics = reader.topics
+        assert {name: (info.type_name, info.message_count) for name, info in topics.items()} \
+            == bag.topics()
+        assert reader.message_count == len(bag.messages)
+        assert all(info.definition_format == 'ros2msg' for info in topics.values())
+        latched = {name for name, info in topics.items() if info.transient_local}
+        assert latched == {'/dataset/description', '/cam0/camera_pose', '/cam1/camera_pose'}
+        assert reader.start_time_ns == T0_NS
+        assert reader.end_time_ns == bag.frame_stamps_ns[-1]
+        assert reader.duration_s == pytest.approx(3 / 30.0, abs=1e-9)
+
+
+def test_messages_in_log_time_order_with_their_bytes(bag):
+    with BagReader(bag.path) as reader:
+        messages = list(reader.messages())
+    assert [(m.topic, m.type_name, m.log_time_ns) for m in messages] == \
+        [m[:3] for m in bag.messages]
+    assert [zlib.crc32(m.data) for m in messages] == [m[3]['crc'] for m in bag.messages]
+    times = [m.log_time_ns for m in messages]
+    assert times == sorted(times)
+
+
+def test_deserialised_content(bag):
+    with BagReader(bag.path) as reader:
+        by_topic = {}
+        for message in reader.messages():
+            by_topic.setdefault(message.topic, []).append(reader.deserialize(message))
+    image = by_topic['/cam1/image_raw'][2]
+    assert (image.height, image.width, image.encoding, image.step) == (24, 32, 'rgb8', 96)
+    np.testing.assert_array_equal(image.data.reshape(24, 32, 3), image_pixels(1, 2, 24, 32))
+    assert image.header.frame_id == 'cam1_optical'
+    markers = by_topic['/ground_truth/markers'][3]
+    expected = [m[3]['markers'] for m in bag.messages if m[0] == '/ground_truth/markers'][3]
+    np.testing.assert_array_equal([[p.x, p.y, p.z] for p in markers.positions], expected)
+    assert markers.names[0] == 'thorax' and markers.names[-1] == 'head'
+    widgets = by_topic['/acme/widget']
+    assert widgets[3].__msgtype__ == CUSTOM_TYPE
+    assert [w.value for w in widgets] == [0.0, 0.5, 1.0, 1.5]
+    assert widgets[3].label == 'widget 3'
+    np.testing.assert_array_equal(widgets[3].counts, [0, 1, 2])
+    assert by_topic['/dataset/description'][0].data.startswith('subject: test')
+
+
+def test_topic_filter_and_time_window(bag):
+    stamps = bag.frame_stamps_ns
+    with BagReader(bag.path) as reader:
+        images = list(reader.messages(topics=['/cam0/image_raw', '/cam1/camera_info']))
+        assert {m.topic for m in images} == {'/cam0/image_raw', '/cam1/camera_info'}
+        assert len(images) == 8
+        # Offset 1/30 s (frame 1) for 1.5 frame periods: frames 1 and 2 only.
+        window = list(reader.messages(topics=['/cam0/image_raw'], start_offset_s=1 / 30,
+                                      duration_s=1.5 / 30))
+        assert [m.log_time_ns for m in window] == list(stamps[1:3])
+        with pytest.raises(BagError, match='no topic /nope'):
+            list(reader.messages(topics=['/nope']))
+        with pytest.raises(BagError, match='duration_s must be >= 0'):
+            list(reader.messages(duration_s=-1.0))
+
+
+def test_bare_mcap_file(tmp_path):
+    bag = write_test_bag(tmp_path / 'bare', n_frames=2, bare_mcap=True, compressed=False)
+    assert bag.path.suffix == '.mcap' and bag.path.is_file()
+    with BagReader(bag.path) as reader:
+        assert {n: (i.type_name, i.message_count) for n, i in reader.topics.items()} == \
+            bag.topics()
+        messages = list(reader.messages())
+        assert [zlib.crc32(m.data) for m in messages] == [m[3]['crc'] for m in bag.messages]
+        assert reader.deserialize(messages[-1]).label == 'widget 1'
+
+
+def test_header_stamp_in_cdr_bytes(bag):
+    with BagReader(bag.path) as reader:
+        assert reader.header_is_first_field('sensor_msgs/msg/Image')
+        assert reader.header_is_first_field(CUSTOM_TYPE)
+        assert not reader.header_is_first_field('std_msgs/msg/String')
+        assert reader.has_header('sensor_msgs/msg/CameraInfo')
+        message = next(reader.messages(topics=['/cam0/camera_info'], start_offset_s=0.05))
+        assert header_stamp_ns(message.data) == message.log_time_ns == bag.frame_stamps_ns[2]
+        new = with_header_stamp(message.data, 42 * 10**9 + 7)
+        decoded = reader.deserialize(message._replace(data=new))
+        assert (decoded.header.stamp.sec, decoded.header.stamp.nanosec) == (42, 7)
+        assert decoded.header.frame_id == 'cam0_optical'
+        assert len(new) == len(message.data)
+
+
+# -- bad bags ------------------------------------------------------------------------------
+
+def _open_and_read(path):
+    with BagReader(path) as reader:
+        return list(reader.messages())
+
+
+def test_missing_path(tmp_path):
+    with pytest.raises(BagError, match=r'bag .*nothere: no such file or directory'):
+        _open_and_read(tmp_path / 'nothere')
+
+
+def test_directory_that_is_not_a_bag(tmp_path):
+    with pytest.raises(BagError, match=r'not a rosbag2 bag directory \(no metadata.yaml\)'):
+        _open_and_read(tmp_path)
+
+
+def test_file_that_is_not_mcap(tmp_path):
+    path = tmp_path / 'notes.txt'
+    path.write_text('hello')
+    with pytest.raises(BagError, match='notes.txt: not a bag'):
+        _open_and_read(path)
+    fake = tmp_path / 'fake.mcap'
+    fake.write_bytes(b'this is not an mcap file at all' * 10)
+    with pytest.raises(BagError, match=r'fake.mcap: cannot be read.*truncated, corrupt'):
+        _open_and_read(fake)
+
+
+@pytest.mark.parametrize('keep', [0.5, 0.9, 0.999])
+def test_truncated_bag(tmp_path, bag, keep):
+    copy = tmp_path / 'truncated'
+    shutil.copytree(bag.path, copy)
+    mcap = next(copy.glob('*.mcap'))
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[:int(len(data) * keep)])
+    with pytest.raises(BagError, match=rf'bag {copy}: .*truncated'):
+        _open_and_read(copy)
+
+
+def test_corrupt_chunk_data(tmp_path):
+    bag = write_test_bag(tmp_path / 'bag', n_frames=3, width=64, height=48)
+    mcap = next(bag.path.glob('*.mcap'))
+    data = bytearray(mcap.read_bytes())
+    zstd_magic = bytes.fromhex('28b52ffd')
+    chunk_data = data.index(zstd_magic)
+    data[chunk_data:chunk_data + 16] = b'\xff' * 16
+    mcap.write_bytes(bytes(data))
+    with pytest.raises(BagError, match=rf'bag {bag.path}: corrupt data while reading'):
+        _open_and_read(bag.path)
+
+
+def test_corrupt_record_length(tmp_path):
+    bag = write_test_bag(tmp_path / 'bag', n_frames=2, compressed=False, bare_mcap=True)
+    data = bytearray(bag.path.read_bytes())
+    # The first chunk record (opcode 0x06) after the 8-byte magic and the header record.
+    header_length = int.from_bytes(data[9:17], 'little')
+    chunk = 8 + 9 + header_length
+    assert data[chunk] == 0x06
+    # Its first inner record: after start, end, uncompressed size, crc, '' and compressed size.
+    record = chunk + 9 + 8 + 8 + 8 + 4 + 4 + 8
+    data[record + 1:record + 9] = (2**40).to_bytes(8, 'little')
+    bag.path.write_bytes(bytes(data))
+    with pytest.raises(BagError, match=rf'bag {bag.path}: (cannot be read|corrupt)'):
+        _open_and_read(bag.path)
+
+
+def test_corrupt_metadata(tmp_path, bag):
+    copy = tmp_path / 'badmeta'
+    shutil.copytree(bag.path, copy)
+    (copy / 'metadata.yaml').write_text('rosbag2_bagfile_information: {version: 9}\n')
+    with pytest.raises(BagError, match=rf'bag {copy}: cannot be read'):
+        _open_and_read(copy)
+    (copy / 'metadata.yaml').write_text(': : [ not yaml')
+    with pytest.raises(BagError, match=rf'bag {copy}: cannot be read'):
+        _open_and_read(copy)
+
+
+def _write_mcap_without_schemas(path, type_name, known_data):
+    from mcap.writer import Writer
+    with open(path, 'wb') as stream:
+        writer = Writer(stream)
+        writer.start(profile='ros2', library='test')
+        schema = writer.register_schema(name=type_name, encoding='', data=b'')
+        channel = writer.register_channel(topic='/mystery', message_encoding='cdr',
+                                          schema_id=schema)
+        writer.add_message(channel, log_time=T0_NS, publish_time=T0_NS, data=b'\x00\x01\x00\x00')
+        string_schema = writer.register_schema(name='std_msgs/msg/String', encoding='', data=b'')
+        string_channel = writer.register_channel(topic='/chatter', message_encoding='cdr',
+                                                 schema_id=string_schema)
+        writer.add_message(string_channel, log_time=T0_NS + 1, publish_time=T0_NS + 1,
+                           data=known_data)
+        writer.finish()
+
+
+def test_type_without_definition(tmp_path):
+    from hmmapf_ros.bags.types import project_typestore
+    store = project_typestore()
+    hello = store.serialize_cdr(store.types['std_msgs/msg/String'](data='hello'),
+                                'std_msgs/msg/String')
+    path = tmp_path / 'mystery.mcap'
+    _write_mcap_without_schemas(path, CUSTOM_TYPE, hello)
+    with pytest.raises(BagError, match=rf'mystery.mcap: no definition of the message type of '
+                                       rf'/mystery \({CUSTOM_TYPE}\)'):
+        _open_and_read(path)
+    # A known type without a definition in the bag falls back to the Jazzy definitions.
+    known = tmp_path / 'known.mcap'
+    _write_mcap_without_schemas(known, 'std_msgs/msg/String', hello)
+    with BagReader(known) as reader:
+        message = next(reader.messages(topics=['/chatter']))
+        assert reader.topics['/chatter'].definition_format == ''
+        assert reader.deserialize(message).data == 'hello'
+
+
+def test_closed_reader_refuses(bag):
+    reader = BagReader(bag.path)
+    with pytest.raises(BagError, match='not open'):
+        reader.topics
