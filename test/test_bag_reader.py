@@ -6,7 +6,8 @@ import zlib
 import numpy as np
 import pytest
 
-from helpers.bags import CUSTOM_TYPE, image_pixels, T0_NS, write_test_bag
+from helpers.bags import (CUSTOM_TYPE, image_pixels, T0_NS, write_mcap_without_schemas,
+                          write_test_bag)
 from hmmapf_ros.bags.reader import BagReader, header_stamp_ns, with_header_stamp
 from hmmapf_ros.errors import BagError
 
@@ -180,36 +181,19 @@ def test_corrupt_metadata(tmp_path, bag):
         _open_and_read(copy)
 
 
-def _write_mcap_without_schemas(path, type_name, known_data):
-    from mcap.writer import Writer
-    with open(path, 'wb') as stream:
-        writer = Writer(stream)
-        writer.start(profile='ros2', library='test')
-        schema = writer.register_schema(name=type_name, encoding='', data=b'')
-        channel = writer.register_channel(topic='/mystery', message_encoding='cdr',
-                                          schema_id=schema)
-        writer.add_message(channel, log_time=T0_NS, publish_time=T0_NS, data=b'\x00\x01\x00\x00')
-        string_schema = writer.register_schema(name='std_msgs/msg/String', encoding='', data=b'')
-        string_channel = writer.register_channel(topic='/chatter', message_encoding='cdr',
-                                                 schema_id=string_schema)
-        writer.add_message(string_channel, log_time=T0_NS + 1, publish_time=T0_NS + 1,
-                           data=known_data)
-        writer.finish()
-
-
 def test_type_without_definition(tmp_path):
     from hmmapf_ros.bags.types import project_typestore
     store = project_typestore()
     hello = store.serialize_cdr(store.types['std_msgs/msg/String'](data='hello'),
                                 'std_msgs/msg/String')
     path = tmp_path / 'mystery.mcap'
-    _write_mcap_without_schemas(path, CUSTOM_TYPE, hello)
+    write_mcap_without_schemas(path, CUSTOM_TYPE, hello)
     with pytest.raises(BagError, match=rf'mystery.mcap: no definition of the message type of '
                                        rf'/mystery \({CUSTOM_TYPE}\)'):
         _open_and_read(path)
     # A known type without a definition in the bag falls back to the Jazzy definitions.
     known = tmp_path / 'known.mcap'
-    _write_mcap_without_schemas(known, 'std_msgs/msg/String', hello)
+    write_mcap_without_schemas(known, 'std_msgs/msg/String', hello)
     with BagReader(known) as reader:
         message = next(reader.messages(topics=['/chatter']))
         assert reader.topics['/chatter'].definition_format == ''

@@ -1,23 +1,402 @@
-"""The ``player`` node (``ros2 run hmmapf_ros player``).
+"""The ``player`` node (``ros2 run hmmapf_ros player``): replays a rosbag2 MCAP bag.
 
-Not yet implemented: this entry point exists so that the install layout is in place. It
-prints what it will do and exits with status 2 when asked to run.
+It republishes the bag's topics (all, or the selected ones, optionally remapped) with their
+recorded relative timing scaled by ``rate``, as the raw CDR bytes stored in the bag (no
+per-message deserialisation), with the QoS of docs/interfaces.md (``/<cam>/camera_pose`` and
+``/dataset/description`` transient local), and ``/clock`` from the bag's log time for nodes
+with ``use_sim_time``. Parameters are documented in config/player.yaml and mapped onto
+:class:`hmmapf_ros.bags.playback.PlayerSettings`.
+
+Types that cannot be published: a topic whose type has no Python message class here (a
+package not installed), or whose definition in the bag differs from the installed one, is
+skipped with a warning (an error if it was selected explicitly with ``topics``). A missing,
+truncated or corrupt bag, or a type defined nowhere, ends the node with an error message and
+exit status 1; bad parameters with status 2; SIGINT with status 0.
 """
 
+import importlib
 import sys
+import threading
+import time
 
-USAGE = """usage: ros2 run hmmapf_ros player --ros-args -p bag:=PATH
+USAGE = """usage: ros2 run hmmapf_ros player --ros-args -p bag:=PATH [-p rate:=1.0] ...
+       ros2 run hmmapf_ros player --ros-args --params-file config/player.yaml -p bag:=PATH
 
-Republishes a rosbag2 MCAP bag's topics with their recorded timing, and /clock.
-Status: not implemented yet.
+Republishes a rosbag2 MCAP bag (a bag directory or a .mcap file) with its recorded timing,
+and /clock from the bag's log time. Parameters (see config/player.yaml):
+  bag                     path of the bag (required)
+  rate                    playback speed factor, > 0 (default 1.0)
+  start_offset_s          start this many seconds into the bag (default 0)
+  duration_s              play this many seconds, 0 = to the end (default 0)
+  loop                    replay from the start when done, until Ctrl-C (default false)
+  topics                  bag topics to play, [] = all (default [])
+  remap                   topic renames, ["/from:=/to", ...] (default [])
+  stamp_mode              "recorded" keeps header stamps, "now" restamps them (default recorded)
+  publish_clock           publish /clock (default true)
+  wait_for_subscribers_s  wait up to this long for subscribers of every image topic (default 0)
+Exit status: 0 at the end of the bag or on Ctrl-C, 1 for a bad bag, 2 for bad parameters.
 """
+
+EXIT_OK = 0
+EXIT_BAD_BAG = 1
+EXIT_BAD_PARAMETERS = 2
+PROGRESS_PERIOD_S = 5.0
+ACK_TIMEOUT_S = 3.0
+
+
+def _parameter_table():
+    """Return (name, default, type, description, range) of every parameter."""
+    from rclpy.parameter import Parameter
+    return (
+        ('bag', '', Parameter.Type.STRING,
+         'Path of the rosbag2 bag directory or bare .mcap file to play (required).', None),
+        ('rate', 1.0, Parameter.Type.DOUBLE,
+         'Playback speed factor (> 0): 2.0 plays twice as fast as recorded.', (0.001, 1000.0)),
+        ('start_offset_s', 0.0, Parameter.Type.DOUBLE,
+         'Start this many seconds after the first message of the bag (>= 0).', (0.0, 1e9)),
+        ('duration_s', 0.0, Parameter.Type.DOUBLE,
+         'Play this many seconds of the bag (>= 0; 0 plays to the end).', (0.0, 1e9)),
+        ('loop', False, Parameter.Type.BOOL,
+         'Replay from the start offset after the end, until interrupted.', None),
+        ('topics', None, Parameter.Type.STRING_ARRAY,
+         'Bag topics to play (empty: all of them), before remapping.', None),
+        ('remap', None, Parameter.Type.STRING_ARRAY,
+         'Topic renames, each "/from:=/to" (bag topic to published topic).', None),
+        ('stamp_mode', 'recorded', Parameter.Type.STRING,
+         '"recorded" keeps header stamps; "now" restamps each std_msgs/Header to the current '
+         'time, the same new stamp for every message of one recorded stamp.', None),
+        ('publish_clock', True, Parameter.Type.BOOL,
+         'Publish /clock (rosgraph_msgs/Clock) with the bag\'s log time.', None),
+        ('wait_for_subscribers_s', 0.0, Parameter.Type.DOUBLE,
+         'Before playing, wait up to this long for at least one subscriber on every image '
+         'topic (0: do not wait).', (0.0, 3600.0)),
+    )
+
+
+def check_parameter(parameter):
+    """Validate one parameter by the rules of PlayerSettings.
+
+    Parameters
+    ----------
+    parameter : rclpy.parameter.Parameter
+
+    Returns
+    -------
+    str or None
+        The reason it is refused, or None if it is acceptable.
+    """
+    from hmmapf_ros.bags.playback import check_topic_name, parse_remaps, STAMP_MODES
+    from hmmapf_ros.errors import ConfigError
+    name, value = parameter.name, parameter.value
+    try:
+        if name == 'rate' and not value > 0.0:
+            return f'rate must be > 0, got {value}'
+        if name in ('start_offset_s', 'duration_s', 'wait_for_subscribers_s') and (
+                not value >= 0.0):
+            return f'{name} must be >= 0, got {value}'
+        if name == 'stamp_mode' and value not in STAMP_MODES:
+            return f'stamp_mode must be one of {", ".join(STAMP_MODES)}, got {value!r}'
+        if name == 'topics' and value:
+            for topic in value:
+                check_topic_name(topic, 'every entry of topics')
+        if name == 'remap' and value:
+            parse_remaps(value)
+    except ConfigError as error:
+        return str(error)
+    return None
+
+
+def _message_class(type_name):
+    """Return the Python message class of ``'pkg/msg/Name'``, or None if not importable."""
+    parts = type_name.split('/')
+    if len(parts) != 3:
+        return None
+    package, kind, name = parts
+    try:
+        return getattr(importlib.import_module(f'{package}.{kind}'), name)
+    except (ImportError, AttributeError):
+        return None
+
+
+def _definition_differs(reader, type_name):
+    """Return True if the bag defines ``type_name`` differently from the installed type."""
+    from hmmapf_ros.bags.types import project_typestore
+    local = project_typestore()
+    if type_name not in local.fielddefs:
+        return False
+    try:
+        return reader.typestore.hash_rihs01(type_name) != local.hash_rihs01(type_name)
+    except Exception:  # noqa: BLE001 - a hash that cannot be computed is no evidence
+        return False
+
+
+class Player:
+    """The player: a node, its publishers, and the playback loop (run in the main thread).
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The node with the parameters declared.
+    settings : hmmapf_ros.bags.playback.PlayerSettings
+    """
+
+    def __init__(self, node, settings):
+        self.node = node
+        self.settings = settings
+        self.log = node.get_logger()
+        self.publishers = {}
+        self.clock_publisher = None
+        self.counts = {}
+        self.skipped = {}
+
+    def _make_publishers(self, reader):
+        from hmmapf_ros.bags.playback import IMAGE_TYPES
+        from hmmapf_ros.errors import ConfigError
+        from hmmapf_ros.ros.qos import clock_qos, qos_for_topic
+        settings = self.settings
+        bag_topics = reader.topics
+        missing = [t for t in settings.topics if t not in bag_topics]
+        if missing:
+            raise ConfigError(f'topics: {", ".join(missing)} not in the bag (it has '
+                              f'{", ".join(bag_topics)})')
+        unused = [t for t in settings.remaps if t not in bag_topics]
+        if unused:
+            self.log.warning(f'remap: {", ".join(unused)} not in the bag; ignored')
+        selected = list(settings.topics) or list(bag_topics)
+        for topic in selected:
+            info = bag_topics[topic]
+            cls = _message_class(info.type_name)
+            reason = None
+            if cls is None:
+                reason = (f'its type {info.type_name} has no Python message class here '
+                          f'(package not installed)')
+            elif _definition_differs(reader, info.type_name):
+                reason = f'the bag defines {info.type_name} differently from the installed type'
+            if reason:
+                if settings.topics:
+                    raise ConfigError(f'topic {topic} cannot be played: {reason}')
+                self.skipped[topic] = reason
+                self.log.warning(f'skipping {topic}: {reason}')
+                continue
+            out = settings.output_topic(topic)
+            self.publishers[topic] = (self.node.create_publisher(
+                cls, out, qos_for_topic(out, info.transient_local)), out,
+                info.type_name in IMAGE_TYPES)
+        outputs = [p[1] for p in self.publishers.values()]
+        doubled = sorted({o for o in outputs if outputs.count(o) > 1})
+        if doubled:
+            raise ConfigError(f'remap: several topics would publish on {", ".join(doubled)}')
+        if settings.publish_clock:
+            from rosgraph_msgs.msg import Clock
+            if '/clock' in outputs:
+                raise ConfigError('the bag has a /clock topic: set publish_clock false or '
+                                  'remap it')
+            self.clock_publisher = self.node.create_publisher(Clock, '/clock', clock_qos())
+        self.latched = [t for t, (_, out, _) in self.publishers.items()
+                        if bag_topics[t].transient_local or out in ('/dataset/description',)
+                        or out.endswith('/camera_pose')]
+
+    def _wait_for_subscribers(self):
+        timeout_s = self.settings.wait_for_subscribers_s
+        images = [(pub, out) for pub, out, is_image in self.publishers.values() if is_image]
+        if timeout_s <= 0 or not images:
+            return
+        deadline = time.monotonic() + timeout_s
+        waiting = images
+        while waiting and time.monotonic() < deadline:
+            waiting = [(pub, out) for pub, out in waiting if pub.get_subscription_count() == 0]
+            if waiting:
+                time.sleep(0.02)
+        if waiting:
+            self.log.warning(f'no subscriber on {", ".join(out for _, out in waiting)} after '
+                             f'{timeout_s:g} s; playing anyway')
+        else:
+            self.log.info('every image topic has a subscriber')
+
+    def _clock(self, log_time_ns):
+        from rosgraph_msgs.msg import Clock
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(log_time_ns, 1_000_000_000)
+        self.clock_publisher.publish(msg)
+
+    def run(self, reader):
+        """Play the bag; return the exit status."""
+        from hmmapf_ros.bags.playback import playback_schedule, Restamper
+        settings = self.settings
+        self._make_publishers(reader)
+        if not self.publishers:
+            self.log.warning('nothing to play: no publishable topic selected')
+            return EXIT_OK
+        self.log.info(
+            f'playing {reader.path}: {len(self.publishers)} topics, bag span '
+            f'{reader.duration_s:.3f} s, rate {settings.rate:g}, stamp_mode '
+            f'{settings.stamp_mode}' + (', loop' if settings.loop else ''))
+        self._wait_for_subscribers()
+        restamper = None
+        if settings.stamp_mode == 'now':
+            restamper = Restamper(reader, lambda: self.node.get_clock().now().nanoseconds)
+        topics = list(self.publishers)
+        wall_start = time.monotonic()
+        n_passes = 0
+        total = 0
+        first_ns = last_ns = None
+        while True:
+            n_passes += 1
+            if restamper is not None:
+                restamper.reset()
+            pass_start = time.monotonic()
+            last_clock_ns = None
+            last_progress = pass_start
+            for due in playback_schedule(reader, settings, topics, self.latched):
+                message = due.message
+                delay = pass_start + due.wall_offset_s - time.monotonic()
+                while delay > 0:
+                    time.sleep(min(delay, 0.05))
+                    delay = pass_start + due.wall_offset_s - time.monotonic()
+                if not self.node.context.ok():
+                    raise KeyboardInterrupt  # SIGINT shut the context down
+                publisher = self.publishers[message.topic][0]
+                if self.clock_publisher is not None and message.log_time_ns != last_clock_ns \
+                        and not due.preamble:
+                    self._clock(message.log_time_ns)
+                    last_clock_ns = message.log_time_ns
+                data = message.data if restamper is None else restamper.restamp(message)
+                publisher.publish(data)
+                total += 1
+                self.counts[message.topic] = self.counts.get(message.topic, 0) + 1
+                first_ns = message.log_time_ns if first_ns is None else first_ns
+                last_ns = message.log_time_ns
+                now = time.monotonic()
+                if now - last_progress >= PROGRESS_PERIOD_S:
+                    last_progress = now
+                    self.log.info(f'pass {n_passes}: {total} messages, bag time '
+                                  f'{(message.log_time_ns - reader.start_time_ns) * 1e-9:.2f}'
+                                  f' / {reader.duration_s:.2f} s')
+            if not settings.loop:
+                break
+        wall_s = time.monotonic() - wall_start
+        for publisher, _, _ in self.publishers.values():
+            publisher.wait_for_all_acked(_duration(ACK_TIMEOUT_S))
+        span_s = 0.0 if first_ns is None else (last_ns - first_ns) * 1e-9
+        per_topic = ', '.join(f'{self.publishers[t][1]} {n}' for t, n in self.counts.items())
+        self.log.info(f'done: {total} messages in {wall_s:.2f} s of wall time for '
+                      f'{span_s:.2f} s of bag time (rate {settings.rate:g}); {per_topic}' +
+                      (f'; skipped {", ".join(self.skipped)}' if self.skipped else ''))
+        return EXIT_OK
+
+
+def _duration(seconds):
+    from rclpy.duration import Duration
+    return Duration(nanoseconds=int(seconds * 1e9))
+
+
+def _declare(node):
+    """Declare the parameters (validated) and return PlayerSettings."""
+    from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+    from rcl_interfaces.msg import SetParametersResult
+    from hmmapf_ros.bags.playback import PlayerSettings
+
+    def on_set(parameters):
+        for parameter in parameters:
+            reason = check_parameter(parameter)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    # Registered before declaring, so values from the command line or a params file are
+    # validated too.
+    node.add_on_set_parameters_callback(on_set)
+    values = {}
+    for name, default, kind, description, bounds in _parameter_table():
+        descriptor = ParameterDescriptor(description=description, read_only=True)
+        if bounds is not None:
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=bounds[0], to_value=bounds[1], step=0.0)]
+        parameter = node.declare_parameter(name, kind if default is None else default,
+                                           descriptor)
+        values[name] = parameter.value
+    values['topics'] = tuple(values['topics'] or ())
+    values['remap'] = tuple(values['remap'] or ())
+    return PlayerSettings(**values)
 
 
 def main(argv=None):
-    """Run the player node; ``-h``/``--help`` prints the usage."""
-    argv = sys.argv[1:] if argv is None else argv
-    if '-h' in argv or '--help' in argv:
+    """Run the player node; ``-h``/``--help`` prints the usage.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments after the program name (default ``sys.argv[1:]``), ROS arguments included.
+
+    Returns
+    -------
+    int
+        The exit status.
+    """
+    argv = sys.argv[1:] if argv is None else list(argv)
+    ros_start = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
+    if '-h' in argv[:ros_start] or '--help' in argv[:ros_start]:
         print(USAGE, end='')
-        return 0
-    print('player: not implemented yet', file=sys.stderr)
-    return 2
+        return EXIT_OK
+
+    import rclpy
+    from rclpy.exceptions import ParameterException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from hmmapf_ros.bags.reader import BagReader
+    from hmmapf_ros.errors import BagError, ConfigError, HmmapfError
+
+    rclpy.init(args=['player', *argv])
+    node = None
+    executor = None
+    spinner = None
+    status = EXIT_OK
+    try:
+        node = rclpy.create_node('player')
+        try:
+            settings = _declare(node)
+        except (ParameterException, ConfigError) as error:
+            node.get_logger().error(f'bad parameter: {error}')
+            return EXIT_BAD_PARAMETERS
+        # Parameter services answer from a background executor; playback is in this thread.
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        spinner = threading.Thread(target=_spin, args=(executor,), daemon=True)
+        spinner.start()
+        try:
+            with BagReader(settings.bag) as reader:
+                status = Player(node, settings).run(reader)
+        except BagError as error:
+            node.get_logger().error(str(error))
+            status = EXIT_BAD_BAG
+        except ConfigError as error:
+            node.get_logger().error(f'bad parameter: {error}')
+            status = EXIT_BAD_PARAMETERS
+        except HmmapfError as error:
+            node.get_logger().error(str(error))
+            status = EXIT_BAD_BAG
+    except (KeyboardInterrupt, ExternalShutdownException):
+        status = EXIT_OK
+    except Exception:  # noqa: BLE001
+        if rclpy.ok():
+            raise
+        # Publishing raced with the shutdown of the context by SIGINT.
+        status = EXIT_OK
+    finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        if spinner is not None:
+            spinner.join(timeout=1.0)
+    return status
+
+
+def _spin(executor):
+    from rclpy.executors import ExternalShutdownException
+    try:
+        executor.spin()
+    except (ExternalShutdownException, KeyboardInterrupt):
+        pass
+    except Exception:  # noqa: BLE001, S110 - the context was shut down under the executor
+        pass

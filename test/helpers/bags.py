@@ -182,3 +182,21 @@ def write_test_bag(path, *, n_cameras=2, n_frames=5, width=32, height=24, fps=30
         expected.path = mcap
         (path / 'metadata.yaml').unlink()
     return expected
+
+
+def write_mcap_without_schemas(path, type_name, known_data):
+    """Write a bare .mcap whose /mystery (of type_name) and /chatter (String) lack schemas."""
+    from mcap.writer import Writer
+    with open(path, 'wb') as stream:
+        writer = Writer(stream)
+        writer.start(profile='ros2', library='test')
+        schema = writer.register_schema(name=type_name, encoding='', data=b'')
+        channel = writer.register_channel(topic='/mystery', message_encoding='cdr',
+                                          schema_id=schema)
+        writer.add_message(channel, log_time=T0_NS, publish_time=T0_NS, data=b'\x00\x01\x00\x00')
+        string_schema = writer.register_schema(name='std_msgs/msg/String', encoding='', data=b'')
+        string_channel = writer.register_channel(topic='/chatter', message_encoding='cdr',
+                                                 schema_id=string_schema)
+        writer.add_message(string_channel, log_time=T0_NS + 1, publish_time=T0_NS + 1,
+                           data=known_data)
+        writer.finish()

@@ -1,0 +1,263 @@
+"""Bag playback without ROS: the player's settings, its schedule, and header restamping.
+
+The ``player`` node (:mod:`hmmapf_ros.nodes.player`) maps its parameters onto
+:class:`PlayerSettings`, asks :func:`playback_schedule` when each message is due, and
+:class:`Restamper` for the bytes to publish; it only sleeps and publishes. Nothing here imports
+rclpy, so the timing and restamping are unit-tested without DDS.
+
+Timing: a message logged at ``t`` in a pass that starts at the window start ``t0`` is due
+``(t - t0) / rate`` seconds of wall time after the pass starts.
+"""
+
+from dataclasses import dataclass
+import re
+from typing import NamedTuple
+
+from hmmapf_ros.bags.reader import header_stamp_ns, with_header_stamp
+from hmmapf_ros.errors import BagError, ConfigError
+
+STAMP_MODES = ('recorded', 'now')
+IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
+# A fully qualified ROS topic name: '/' separated tokens of letters, digits and underscores,
+# not starting with a digit.
+_TOPIC_RE = re.compile(r'^(/[A-Za-z_][A-Za-z0-9_]*)+$')
+
+
+def check_topic_name(name, what):
+    """Raise ConfigError unless ``name`` is an absolute ROS topic name."""
+    if not isinstance(name, str) or not _TOPIC_RE.match(name) or '__' in name:
+        raise ConfigError(f'{what} must be an absolute ROS topic name such as /cam0/image_raw, '
+                          f'got {name!r}')
+
+
+def parse_remaps(entries):
+    """Parse ``'from:=to'`` strings into a dict.
+
+    Parameters
+    ----------
+    entries : iterable of str
+        Each ``'/from/topic:=/to/topic'``.
+
+    Returns
+    -------
+    dict of str to str
+
+    Raises
+    ------
+    ConfigError
+        For a malformed entry, a name that is not an absolute topic name, a topic remapped
+        twice, or two topics remapped onto one.
+    """
+    remaps = {}
+    for entry in entries:
+        if not isinstance(entry, str) or entry.count(':=') != 1:
+            raise ConfigError(f'remap entries must look like /from:=/to, got {entry!r}')
+        source, target = (part.strip() for part in entry.split(':='))
+        check_topic_name(source, f'remap source in {entry!r}')
+        check_topic_name(target, f'remap target in {entry!r}')
+        if source in remaps:
+            raise ConfigError(f'remap: {source} is remapped twice')
+        remaps[source] = target
+    targets = list(remaps.values())
+    doubled = sorted({t for t in targets if targets.count(t) > 1})
+    if doubled:
+        raise ConfigError(f'remap: several topics remapped onto {", ".join(doubled)}')
+    return remaps
+
+
+@dataclass(frozen=True)
+class PlayerSettings:
+    """Settings of the player (the node's parameters; config/player.yaml documents them).
+
+    Attributes
+    ----------
+    bag : str
+        The bag directory or bare ``.mcap`` file.
+    rate : float
+        Playback speed factor (> 0): 2.0 plays twice as fast as recorded.
+    start_offset_s : float
+        Start this many seconds after the bag's first message (>= 0).
+    duration_s : float
+        Play this many seconds of the bag (>= 0; 0 = to the end).
+    loop : bool
+        Start again at the window's start after its end, until interrupted.
+    topics : tuple of str
+        The bag topics to play (empty = all).
+    remap : tuple of str
+        ``'from:=to'`` topic renames, applied to the bag's topic names.
+    stamp_mode : str
+        ``'recorded'`` keeps header stamps; ``'now'`` restamps every top-level std_msgs/Header
+        to the current time, one stamp per recorded stamp (so all topics of one instant agree).
+    publish_clock : bool
+        Publish ``/clock`` with the bag's log time.
+    wait_for_subscribers_s : float
+        Before playing, wait up to this long for a subscriber on every image topic (0 = no wait).
+    """
+
+    bag: str
+    rate: float = 1.0
+    start_offset_s: float = 0.0
+    duration_s: float = 0.0
+    loop: bool = False
+    topics: tuple = ()
+    remap: tuple = ()
+    stamp_mode: str = 'recorded'
+    publish_clock: bool = True
+    wait_for_subscribers_s: float = 0.0
+
+    def __post_init__(self):
+        if not isinstance(self.bag, str) or not self.bag.strip():
+            raise ConfigError('bag must be the path of a rosbag2 bag directory or .mcap file, '
+                              f'got {self.bag!r}')
+        if not (isinstance(self.rate, (int, float)) and 0.0 < self.rate < float('inf')):
+            raise ConfigError(f'rate must be a finite factor > 0, got {self.rate!r}')
+        for name in ('start_offset_s', 'duration_s', 'wait_for_subscribers_s'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0.0 <= value < float('inf')):
+                raise ConfigError(f'{name} must be a finite number >= 0, got {value!r}')
+        if self.stamp_mode not in STAMP_MODES:
+            raise ConfigError(f'stamp_mode must be one of {", ".join(STAMP_MODES)}, '
+                              f'got {self.stamp_mode!r}')
+        object.__setattr__(self, 'topics', tuple(self.topics))
+        object.__setattr__(self, 'remap', tuple(self.remap))
+        for topic in self.topics:
+            check_topic_name(topic, 'every entry of topics')
+        if len(set(self.topics)) != len(self.topics):
+            raise ConfigError(f'topics lists a topic twice: {list(self.topics)}')
+        parse_remaps(self.remap)
+
+    @property
+    def remaps(self):
+        """dict of str to str: the parsed :attr:`remap`."""
+        return parse_remaps(self.remap)
+
+    def output_topic(self, topic):
+        """Return the name a bag topic is published under."""
+        return self.remaps.get(topic, topic)
+
+
+class Due(NamedTuple):
+    """A message and when it is due.
+
+    Attributes
+    ----------
+    wall_offset_s : float
+        Seconds of wall time after the start of the pass.
+    message : hmmapf_ros.bags.reader.BagMessage
+    preamble : bool
+        True for a latched message from before the window, played at the window's start.
+    """
+
+    wall_offset_s: float
+    message: object
+    preamble: bool
+
+
+def playback_schedule(reader, settings, topics=None, latched_topics=()):
+    """Yield the messages of one pass of playback with the wall time they are due.
+
+    Parameters
+    ----------
+    reader : hmmapf_ros.bags.reader.BagReader
+        The open bag.
+    settings : PlayerSettings
+    topics : list of str, optional
+        The bag topics to play (default: ``settings.topics`` or all).
+    latched_topics : iterable of str
+        Bag topics published transient local: when the window starts after the bag's start,
+        the last message of each of them before the window is played first, at offset 0 (so a
+        tracker still receives the camera poses that dataset bags hold at their start).
+
+    Yields
+    ------
+    Due
+        In log-time order (the preamble first).
+    """
+    topics = list(topics if topics is not None else settings.topics) or None
+    start_ns, stop_ns = reader.time_window_ns(settings.start_offset_s, settings.duration_s)
+    selected = set(topics) if topics else set(reader.topics)
+    latched = [t for t in latched_topics if t in selected]
+    if latched and start_ns > reader.start_time_ns:
+        last = {}
+        for message in reader.messages(topics=latched, start_ns=reader.start_time_ns,
+                                       stop_ns=start_ns):
+            last[message.topic] = message
+        for message in sorted(last.values(), key=lambda m: m.log_time_ns):
+            yield Due(0.0, message, True)
+    for message in reader.messages(topics=topics, start_ns=start_ns, stop_ns=stop_ns):
+        yield Due((message.log_time_ns - start_ns) * 1e-9 / settings.rate, message, False)
+
+
+class Restamper:
+    """Replaces header stamps by the current time, one new stamp per recorded stamp.
+
+    Messages whose first field is a std_msgs/Header are patched in their CDR bytes (no
+    deserialisation); other messages with a top-level ``header`` go through the bag's
+    typestore; messages without a header pass unchanged.
+
+    Parameters
+    ----------
+    reader : hmmapf_ros.bags.reader.BagReader
+        The open bag (for its type definitions).
+    now_ns : callable
+        Returns the current time in nanoseconds.
+    memory : int
+        How many recorded stamps to remember.
+    """
+
+    def __init__(self, reader, now_ns, memory=4096):
+        self._reader = reader
+        self._now_ns = now_ns
+        self._memory = memory
+        self._stamps = {}
+        self._kind = {}
+
+    def _new_stamp(self, recorded_ns):
+        stamp = self._stamps.get(recorded_ns)
+        if stamp is None:
+            if len(self._stamps) >= self._memory:
+                self._stamps.pop(next(iter(self._stamps)))
+            stamp = self._stamps[recorded_ns] = int(self._now_ns())
+        return stamp
+
+    def reset(self):
+        """Forget the recorded stamps seen (a new pass of a loop restamps afresh)."""
+        self._stamps.clear()
+
+    def kind(self, type_name):
+        """Return ``'first'``, ``'nested'`` or ``'none'``: where the type's header is."""
+        if type_name not in self._kind:
+            if self._reader.header_is_first_field(type_name):
+                self._kind[type_name] = 'first'
+            elif self._reader.has_header(type_name):
+                self._kind[type_name] = 'nested'
+            else:
+                self._kind[type_name] = 'none'
+        return self._kind[type_name]
+
+    def restamp(self, message):
+        """Return the CDR bytes of ``message`` with its header stamp replaced.
+
+        Parameters
+        ----------
+        message : hmmapf_ros.bags.reader.BagMessage
+
+        Returns
+        -------
+        bytes
+        """
+        kind = self.kind(message.type_name)
+        if kind == 'none':
+            return message.data
+        if kind == 'first':
+            return with_header_stamp(message.data,
+                                     self._new_stamp(header_stamp_ns(message.data)))
+        msg = self._reader.deserialize(message)
+        stamp = msg.header.stamp
+        new = self._new_stamp(stamp.sec * 1_000_000_000 + stamp.nanosec)
+        stamp.sec, stamp.nanosec = divmod(new, 1_000_000_000)
+        try:
+            return bytes(self._reader.typestore.serialize_cdr(msg, message.type_name))
+        except Exception as error:  # noqa: BLE001
+            raise BagError(f'cannot restamp a message of {message.type_name} on '
+                           f'{message.topic}: {error}') from None

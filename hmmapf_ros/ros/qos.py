@@ -1,0 +1,77 @@
+"""The QoS profiles of docs/interfaces.md, and the profile a topic gets by its name.
+
+| topics | reliability | durability | history |
+|---|---|---|---|
+| images, compressed images, camera_info, ground truth | reliable | volatile | keep last 10 |
+| ``/<cam>/camera_pose``, ``/dataset/description`` | reliable | transient local | keep last 1 |
+| ``/clock`` | best effort | volatile | keep last 1 |
+| tracker outputs, ``/diagnostics`` | reliable | volatile | keep last 10 |
+"""
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+LATCHED_TOPICS = ('/dataset/description',)
+LATCHED_SUFFIXES = ('/camera_pose',)
+
+
+def sensor_qos():
+    """Return the QoS of images, compressed images, camera_info and ground truth.
+
+    Reliable, volatile, keep last 10: a reliable publisher serves both reliable and best-effort
+    subscribers.
+    """
+    return QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE,
+                      history=HistoryPolicy.KEEP_LAST, depth=10)
+
+
+def latched_qos():
+    """Return the QoS of ``/<cam>/camera_pose`` and ``/dataset/description``.
+
+    Reliable, transient local, keep last 1: a subscriber that joins late still gets the last
+    message.
+    """
+    return QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                      history=HistoryPolicy.KEEP_LAST, depth=1)
+
+
+def clock_qos():
+    """Return the QoS of ``/clock``: best effort, volatile, keep last 1."""
+    return QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE,
+                      history=HistoryPolicy.KEEP_LAST, depth=1)
+
+
+def output_qos():
+    """Return the QoS of the tracker's outputs and ``/diagnostics``: reliable, keep last 10."""
+    return QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE,
+                      history=HistoryPolicy.KEEP_LAST, depth=10)
+
+
+def is_latched_topic(topic):
+    """Return True for the topics that docs/interfaces.md publishes transient local."""
+    return topic in LATCHED_TOPICS or topic.endswith(LATCHED_SUFFIXES)
+
+
+def qos_for_topic(topic, transient_local=False):
+    """Return the QoS the player publishes ``topic`` with.
+
+    Parameters
+    ----------
+    topic : str
+        The (output) topic name.
+    transient_local : bool
+        True if the bag recorded the topic's publisher as transient local: then it is
+        republished latched too, whatever its name.
+
+    Returns
+    -------
+    rclpy.qos.QoSProfile
+    """
+    if topic == '/clock':
+        return clock_qos()
+    if transient_local or is_latched_topic(topic):
+        return latched_qos()
+    return sensor_qos()
