@@ -1,0 +1,219 @@
+"""hmmapf_ros.ros.conversions: round trips between messages and arrays."""
+
+import sys
+import types
+
+import numpy as np
+import pytest
+
+from helpers.bags import DOF_NAMES, MARKER_NAMES
+from helpers.ros import require_built_package
+from hmmapf_ros.errors import CalibrationError, ConfigError, EvidenceError
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture(scope='module')
+def conv():
+    require_built_package()
+    from hmmapf_ros.ros import conversions
+    return conversions
+
+
+@pytest.mark.parametrize('encoding', ['rgb8', 'bgr8', 'mono8'])
+def test_image_round_trip(conv, rng, encoding):
+    shape = (7, 11) if encoding == 'mono8' else (7, 11, 3)
+    image = rng.integers(0, 256, size=shape, dtype=np.uint8)
+    msg = conv.image_to_msg(image, encoding, stamp_ns=5 * 10**9 + 3, frame_id='cam0_optical')
+    assert (msg.height, msg.width, msg.encoding) == (7, 11, encoding)
+    assert msg.step == 11 * (1 if encoding == 'mono8' else 3)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (5, 3)
+    np.testing.assert_array_equal(conv.msg_to_image(msg), image)
+
+
+def test_image_with_padded_rows(conv, rng):
+    from sensor_msgs.msg import Image
+    image = rng.integers(0, 256, size=(5, 6, 3), dtype=np.uint8)
+    step = 6 * 3 + 14  # e.g. rows aligned to 32 bytes
+    rows = np.full((5, step), 77, dtype=np.uint8)
+    rows[:, :18] = image.reshape(5, 18)
+    msg = Image(height=5, width=6, encoding='rgb8', step=step)
+    msg.data = rows.reshape(-1)[:step * 4 + 18].tobytes()  # the last row unpadded
+    np.testing.assert_array_equal(conv.msg_to_image(msg), image)
+    msg.encoding = 'bgr8'
+    np.testing.assert_array_equal(conv.msg_to_image(msg, 'rgb8'), image[:, :, ::-1])
+
+
+def test_encoding_conversions(conv, rng):
+    image = rng.integers(0, 256, size=(4, 5, 3), dtype=np.uint8)
+    msg = conv.image_to_msg(image)  # rgb8 by shape
+    np.testing.assert_array_equal(conv.msg_to_image(msg, 'bgr8'), image[:, :, ::-1])
+    gray = conv.msg_to_image(msg, 'mono8')
+    want = np.round(image @ np.array([0.299, 0.587, 0.114]))
+    np.testing.assert_allclose(gray, want, atol=1)
+    assert conv.image_to_msg(gray).encoding == 'mono8'
+
+
+def test_bad_images(conv):
+    from sensor_msgs.msg import Image
+    with pytest.raises(EvidenceError, match='uint8'):
+        conv.image_to_msg(np.zeros((2, 2, 3), np.float32))
+    with pytest.raises(EvidenceError, match='shape'):
+        conv.image_to_msg(np.zeros((2, 2, 4), np.uint8))
+    msg = Image(height=4, width=4, encoding='rgb8', step=12)
+    msg.data = bytes(40)
+    with pytest.raises(EvidenceError, match='needs 48 bytes of data, got 40'):
+        conv.msg_to_image(msg)
+    msg.step = 10
+    with pytest.raises(EvidenceError, match='step 10 is less than'):
+        conv.msg_to_image(msg)
+    msg.encoding = '16UC1'
+    with pytest.raises(EvidenceError, match="got '16UC1'"):
+        conv.msg_to_image(msg)
+
+
+def test_image_cdr_agrees_with_rosbags(conv, rng):
+    """rclpy's serialisation of our Image reads back through rosbags as the same pixels."""
+    from rclpy.serialization import serialize_message
+    from hmmapf_ros.bags.types import project_typestore
+    image = rng.integers(0, 256, size=(3, 4, 3), dtype=np.uint8)
+    data = serialize_message(conv.image_to_msg(image, 'bgr8', 42, 'cam1_optical'))
+    msg = project_typestore().deserialize_cdr(data, 'sensor_msgs/msg/Image')
+    assert (msg.encoding, msg.step, msg.header.frame_id) == ('bgr8', 12, 'cam1_optical')
+    np.testing.assert_array_equal(msg.data.reshape(3, 4, 3), image)
+
+
+def test_compressed_png_is_lossless_and_jpeg_close(conv, rng):
+    image = rng.integers(0, 256, size=(16, 24, 3), dtype=np.uint8)
+    png = conv.image_to_compressed(image, 'png', stamp_ns=9, frame_id='cam0_optical')
+    assert png.format == 'png' and png.header.frame_id == 'cam0_optical'
+    np.testing.assert_array_equal(conv.compressed_to_image(png), image)
+    np.testing.assert_array_equal(conv.compressed_to_image(png, 'bgr8'), image[:, :, ::-1])
+    smooth = np.broadcast_to(np.linspace(0, 255, 24, dtype=np.uint8)[None, :, None],
+                             (16, 24, 3)).copy()
+    jpeg = conv.image_to_compressed(smooth, 'jpeg', jpeg_quality=95)
+    jpeg.format = 'rgb8; jpeg compressed bgr8'  # image_transport's style
+    np.testing.assert_allclose(conv.compressed_to_image(jpeg).astype(float), smooth, atol=8)
+    gray = conv.image_to_compressed(image[:, :, 0], 'png')
+    np.testing.assert_array_equal(conv.compressed_to_image(gray, 'mono8'), image[:, :, 0])
+
+
+def test_corrupt_compressed_image(conv, rng):
+    image = rng.integers(0, 256, size=(8, 8, 3), dtype=np.uint8)
+    msg = conv.image_to_compressed(image, 'png')
+    msg.data = msg.data[:20]
+    with pytest.raises(EvidenceError, match='does not decode'):
+        conv.compressed_to_image(msg)
+    msg.data = bytes(100)
+    with pytest.raises(EvidenceError, match='does not decode'):
+        conv.compressed_to_image(msg)
+    msg.format = 'tiff'
+    with pytest.raises(EvidenceError, match='png or jpeg'):
+        conv.compressed_to_image(msg)
+
+
+def test_camera_info_fields_round_trip(conv, rng):
+    fields = {'width': 640, 'height': 480, 'distortion_model': 'plumb_bob',
+              'd': rng.normal(size=5) * 0.01,
+              'k': np.array([500.0, 0, 320, 0, 510, 240, 0, 0, 1]),
+              'r': np.eye(3).reshape(-1),
+              'p': np.array([500.0, 0, 320, 0, 0, 510, 240, 0, 0, 0, 1, 0])}
+    msg = conv.fields_to_camera_info(fields, stamp_ns=7 * 10**9, frame_id='cam2_optical')
+    assert msg.header.frame_id == 'cam2_optical' and msg.header.stamp.sec == 7
+    back = conv.camera_info_to_fields(msg)
+    assert back.keys() == fields.keys()
+    for key, value in fields.items():
+        np.testing.assert_array_equal(back[key], value)
+    with pytest.raises(CalibrationError, match='k must have 9 values'):
+        conv.fields_to_camera_info(dict(fields, k=np.zeros(8)))
+    with pytest.raises(CalibrationError, match='lack p'):
+        conv.fields_to_camera_info({k: v for k, v in fields.items() if k != 'p'})
+
+
+def test_pose_round_trip(conv, rng):
+    position = rng.normal(size=3)
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    msg = conv.fields_to_pose_stamped(position, q, stamp_ns=10**9, frame_id='world')
+    assert msg.header.frame_id == 'world'
+    back_p, back_q = conv.pose_to_fields(msg)
+    np.testing.assert_array_equal(back_p, position)
+    np.testing.assert_array_equal(back_q, q)
+    np.testing.assert_array_equal(conv.pose_to_fields(msg.pose)[0], position)
+
+
+def test_camera_adapter_uses_the_camera_interface(conv, monkeypatch):
+    """camera_from_messages / camera_to_messages call Camera's documented methods."""
+    calls = []
+
+    class FakeCamera:
+        name = 'cam3'
+
+        @classmethod
+        def from_camera_info(cls, name, width, height, k, d, position, orientation_xyzw):
+            calls.append((name, width, height, k, d, position, orientation_xyzw))
+            return cls()
+
+        def camera_info_fields(self):
+            return {'width': 8, 'height': 6, 'distortion_model': 'plumb_bob', 'd': [0.1] * 5,
+                    'k': [1.0] * 9, 'r': [0.0] * 9, 'p': [2.0] * 12}
+
+        def pose_fields(self):
+            return np.array([1.0, 2.0, 3.0]), np.array([0.0, 0.0, 0.0, 1.0])
+
+    module = types.ModuleType('hmmapf_ros.camera')
+    module.Camera = FakeCamera
+    monkeypatch.setitem(sys.modules, 'hmmapf_ros.camera', module)
+    info, pose = conv.camera_to_messages(FakeCamera(), stamp_ns=3)
+    assert info.header.frame_id == 'cam3_optical' and pose.header.frame_id == 'world'
+    conv.camera_from_messages('cam3', info, pose)
+    name, width, height, k, d, position, orientation = calls[0]
+    assert (name, width, height) == ('cam3', 8, 6)
+    np.testing.assert_array_equal(k, [1.0] * 9)
+    np.testing.assert_array_equal(d, [0.1] * 5)
+    np.testing.assert_array_equal(position, [1, 2, 3])
+    np.testing.assert_array_equal(orientation, [0, 0, 0, 1])
+    info.distortion_model = 'equidistant'
+    with pytest.raises(CalibrationError, match='plumb_bob'):
+        conv.camera_from_messages('cam3', info, pose)
+
+
+def test_joint_state_round_trip_and_reordering(conv, rng):
+    assert len(DOF_NAMES) == 31
+    pose = rng.normal(size=31)
+    msg = conv.joint_state_to_msg(pose, stamp_ns=2 * 10**9 + 1, names=DOF_NAMES)
+    assert list(msg.name) == list(DOF_NAMES)
+    assert len(msg.velocity) == 0 and len(msg.effort) == 0
+    np.testing.assert_array_equal(conv.msg_to_joint_positions(msg, DOF_NAMES), pose)
+    # Any order, with an extra joint, comes back in DOF order.
+    order = rng.permutation(31)
+    msg.name = [DOF_NAMES[i] for i in order] + ['wheel']
+    msg.position = [float(pose[i]) for i in order] + [9.0]
+    np.testing.assert_array_equal(conv.msg_to_joint_positions(msg, DOF_NAMES), pose)
+    msg.name = msg.name[1:]
+    msg.position = msg.position[1:]
+    with pytest.raises(ConfigError, match=f'lacks {DOF_NAMES[order[0]]}'):
+        conv.msg_to_joint_positions(msg, DOF_NAMES)
+    with pytest.raises(ConfigError, match='31 values, got 30'):
+        conv.joint_state_to_msg(pose[:30], names=DOF_NAMES)
+
+
+def test_markers_round_trip(conv, rng):
+    positions = rng.normal(size=(15, 3))
+    msg = conv.markers_to_msg(MARKER_NAMES, positions, stamp_ns=11)
+    assert msg.header.frame_id == 'world'
+    names, back = conv.msg_to_markers(msg)
+    assert names == MARKER_NAMES
+    np.testing.assert_array_equal(back, positions)
+    with pytest.raises(ConfigError, match=r'shape \(15, 3\)'):
+        conv.markers_to_msg(MARKER_NAMES, positions[:14])
+
+
+def test_time_round_trip(conv):
+    for stamp_ns in (0, 1, 999_999_999, 1_000_000_000, 1_700_000_000_123_456_789):
+        assert conv.time_to_ns(conv.ns_to_time(stamp_ns)) == stamp_ns
+    assert conv.ns_to_time(np.int64(3 * 10**9 + 4)).sec == 3
+    with pytest.raises(ConfigError, match='in \\[0, 2\\^31\\) s'):
+        conv.ns_to_time(-1)
+    with pytest.raises(ConfigError, match='integer nanoseconds'):
+        conv.ns_to_time(1.5)
