@@ -1,0 +1,341 @@
+"""An approximate-time synchroniser of N cameras x several topics, in pure Python (no rclpy).
+
+The tracker needs, per instant, each camera's image and camera_info. Messages arrive one at a
+time, per *stream* (camera, topic), each with its header stamp. A *set* takes one message from
+every stream, all stamps within ``slop_s`` of each other (max - min <= slop). The policy:
+
+- a set is emitted as soon as it is complete (the message that completes it is the newest of
+  its stream, so no newer set can exist yet);
+- drop to newest: when a set is emitted, every queued message at or before the set's message
+  of its stream is discarded (counted as dropped), so the output never goes back in time and
+  stale partial sets never fire later;
+- a message older than what its stream already contributed is refused (counted as late);
+- queues are bounded (``queue_size`` per stream): a full queue drops its oldest message.
+
+:meth:`ApproximateTimeSynchronizer.diagnostics` says what is missing or late (streams never
+heard from, streams whose newest stamp lags the newest of all by more than ``stall_after_s``,
+the last stamps seen, the drop counts), so a node can warn with :class:`Throttle`, e.g.
+"no camera_info from cam1 yet".
+"""
+
+from collections import deque
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from hmmapf_ros.errors import ConfigError
+
+NS_PER_S = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class SyncSettings:
+    """Settings of :class:`ApproximateTimeSynchronizer`.
+
+    Attributes
+    ----------
+    slop_s : float
+        Largest spread (max - min) of the stamps of one set, seconds (>= 0; 0 = exact).
+    queue_size : int
+        Messages kept per stream (>= 1).
+    stall_after_s : float
+        A stream whose newest stamp is older than the newest stamp of any stream by more than
+        this (seconds, > 0) is reported as lagging.
+    """
+
+    slop_s: float = 0.01
+    queue_size: int = 10
+    stall_after_s: float = 1.0
+
+    def __post_init__(self):
+        if not (isinstance(self.slop_s, (int, float)) and 0.0 <= self.slop_s < float('inf')):
+            raise ConfigError(f'slop_s must be a finite number >= 0, got {self.slop_s!r}')
+        if isinstance(self.queue_size, bool) or not isinstance(self.queue_size, int) or \
+                self.queue_size < 1:
+            raise ConfigError(f'queue_size must be an integer >= 1, got {self.queue_size!r}')
+        if not (isinstance(self.stall_after_s, (int, float)) and
+                0.0 < self.stall_after_s < float('inf')):
+            raise ConfigError(f'stall_after_s must be a finite number > 0, '
+                              f'got {self.stall_after_s!r}')
+
+
+class SyncedSet(NamedTuple):
+    """One synchronised set.
+
+    Attributes
+    ----------
+    stamp_ns : int
+        The stamp of the set: that of the first camera's first topic.
+    spread_ns : int
+        Max - min of the set's stamps.
+    items : dict
+        camera -> topic -> the item given to :meth:`ApproximateTimeSynchronizer.add`.
+    stamps_ns : dict
+        camera -> topic -> its stamp.
+    """
+
+    stamp_ns: int
+    spread_ns: int
+    items: dict
+    stamps_ns: dict
+
+
+@dataclass(frozen=True)
+class StreamStatus:
+    """What one stream (camera, topic) has done.
+
+    Attributes
+    ----------
+    camera, topic : str
+    n_received : int
+        Messages given to ``add``.
+    n_used : int
+        Messages that went into a set.
+    n_late : int
+        Messages refused because their stream had already contributed a newer one.
+    n_dropped : int
+        Messages discarded unused (queue overflow, or overtaken by a newer set).
+    last_stamp_ns : int or None
+        The newest stamp received (None if nothing yet).
+    lag_s : float or None
+        How far ``last_stamp_ns`` is behind the newest stamp of all streams.
+    n_queued : int
+    """
+
+    camera: str
+    topic: str
+    n_received: int
+    n_used: int
+    n_late: int
+    n_dropped: int
+    last_stamp_ns: object
+    lag_s: object
+    n_queued: int
+
+
+@dataclass(frozen=True)
+class SyncDiagnostics:
+    """A snapshot of the synchroniser's state, for warnings and /diagnostics.
+
+    Attributes
+    ----------
+    n_sets : int
+    last_set_stamp_ns : int or None
+    newest_stamp_ns : int or None
+        The newest stamp received on any stream.
+    streams : tuple of StreamStatus
+    missing : tuple of (camera, topic)
+        Streams never heard from.
+    lagging : tuple of (camera, topic)
+        Streams lagging by more than ``stall_after_s`` (a camera that stopped, or a slow one).
+    """
+
+    n_sets: int
+    last_set_stamp_ns: object
+    newest_stamp_ns: object
+    streams: tuple
+    missing: tuple
+    lagging: tuple
+
+    @property
+    def ok(self):
+        """bool: nothing missing and nothing lagging."""
+        return not self.missing and not self.lagging
+
+    def summary(self):
+        """Return one line saying what is missing or late ('' if all is well)."""
+        parts = []
+        if self.missing:
+            parts.append('nothing received yet on ' +
+                         ', '.join(f'{c}/{t}' for c, t in self.missing))
+        by_key = {(s.camera, s.topic): s for s in self.streams}
+        for key in self.lagging:
+            status = by_key[key]
+            parts.append(f'{key[0]}/{key[1]} lags by {status.lag_s:.3f} s (last stamp '
+                         f'{status.last_stamp_ns * 1e-9:.3f} s)')
+        late = [s for s in self.streams if s.n_late]
+        if late:
+            parts.append('late messages refused: ' +
+                         ', '.join(f'{s.camera}/{s.topic} {s.n_late}' for s in late))
+        return '; '.join(parts)
+
+
+class ApproximateTimeSynchronizer:
+    """Groups messages of N cameras x topics into sets by header stamp.
+
+    Parameters
+    ----------
+    cameras : sequence of str
+        Camera names (``cam0``, ...), in the order sets report them.
+    topics : sequence of str
+        The topics every camera contributes (default ``('image', 'camera_info')``).
+    settings : SyncSettings, optional
+
+    Examples
+    --------
+    >>> sync = ApproximateTimeSynchronizer(['cam0', 'cam1'], ['image'])
+    >>> sync.add('cam0', 'image', 100, 'a') is None
+    True
+    >>> sync.add('cam1', 'image', 100, 'b').items
+    {'cam0': {'image': 'a'}, 'cam1': {'image': 'b'}}
+    """
+
+    def __init__(self, cameras, topics=('image', 'camera_info'), settings=None):
+        self.settings = SyncSettings() if settings is None else settings
+        self.cameras = tuple(cameras)
+        self.topics = tuple(topics)
+        if not self.cameras or len(set(self.cameras)) != len(self.cameras):
+            raise ConfigError(f'cameras must be distinct names, at least one, got '
+                              f'{list(self.cameras)}')
+        if not self.topics or len(set(self.topics)) != len(self.topics):
+            raise ConfigError(f'topics must be distinct names, at least one, got '
+                              f'{list(self.topics)}')
+        self._keys = [(c, t) for c in self.cameras for t in self.topics]
+        self._slop_ns = int(round(self.settings.slop_s * NS_PER_S))
+        self._queues = {k: deque() for k in self._keys}
+        self._floor = dict.fromkeys(self._keys)  # stamp each stream last contributed
+        self._received = dict.fromkeys(self._keys, 0)
+        self._used = dict.fromkeys(self._keys, 0)
+        self._late = dict.fromkeys(self._keys, 0)
+        self._dropped = dict.fromkeys(self._keys, 0)
+        self._last = dict.fromkeys(self._keys)
+        self._n_sets = 0
+        self._last_set_stamp = None
+
+    def add(self, camera, topic, stamp_ns, item):
+        """Add one message; return the set it completes, or None.
+
+        Parameters
+        ----------
+        camera, topic : str
+            The stream, one of the cameras and topics given at construction.
+        stamp_ns : int
+            The message's header stamp, nanoseconds.
+        item : object
+            What the set carries for this message (the message itself, usually).
+
+        Returns
+        -------
+        SyncedSet or None
+
+        Raises
+        ------
+        ConfigError
+            For a camera or topic that is not one of the synchroniser's.
+        """
+        key = (camera, topic)
+        queue = self._queues.get(key)
+        if queue is None:
+            raise ConfigError(f'unknown stream {camera}/{topic}: cameras are '
+                              f'{list(self.cameras)}, topics {list(self.topics)}')
+        stamp_ns = int(stamp_ns)
+        self._received[key] += 1
+        if self._last[key] is None or stamp_ns > self._last[key]:
+            self._last[key] = stamp_ns
+        floor = self._floor[key]
+        if floor is not None and stamp_ns <= floor:
+            self._late[key] += 1
+            return None
+        # Keep the queue sorted by stamp (out-of-order arrivals are inserted in place).
+        index = len(queue)
+        while index > 0 and queue[index - 1][0] > stamp_ns:
+            index -= 1
+        queue.insert(index, (stamp_ns, item))
+        if len(queue) > self.settings.queue_size:
+            queue.popleft()
+            self._dropped[key] += 1
+        return self._try_complete(key, stamp_ns)
+
+    def _try_complete(self, key, stamp_ns):
+        if any(not q for q in self._queues.values()):
+            return None
+        slop = self._slop_ns
+        # Any new set contains the new message: its window [a - slop, a] holds stamp_ns, so
+        # the window's top a lies in [stamp_ns, stamp_ns + slop]. Try the newest first.
+        anchors = sorted({s for q in self._queues.values() for s, _ in q
+                          if stamp_ns <= s <= stamp_ns + slop} | {stamp_ns}, reverse=True)
+        for top in anchors:
+            chosen = {}
+            for other, queue in self._queues.items():
+                if other == key:
+                    candidates = [(s, i) for s, i in queue if s == stamp_ns][:1]
+                else:
+                    candidates = [(s, i) for s, i in queue if top - slop <= s <= top]
+                if not candidates:
+                    break
+                # The message nearest the new one in time (ties: the newer).
+                chosen[other] = min(candidates, key=lambda c: (abs(c[0] - stamp_ns), -c[0]))
+            else:
+                return self._emit(chosen)
+        return None
+
+    def _emit(self, chosen):
+        for key, (stamp, _) in chosen.items():
+            queue = self._queues[key]
+            kept = deque((s, i) for s, i in queue if s > stamp)
+            self._dropped[key] += len(queue) - len(kept) - 1
+            self._queues[key] = kept
+            self._floor[key] = stamp
+            self._used[key] += 1
+        stamps = [s for s, _ in chosen.values()]
+        items = {c: {} for c in self.cameras}
+        stamps_ns = {c: {} for c in self.cameras}
+        for (camera, topic), (stamp, item) in chosen.items():
+            items[camera][topic] = item
+            stamps_ns[camera][topic] = stamp
+        reference = chosen[self._keys[0]][0]
+        self._n_sets += 1
+        self._last_set_stamp = reference
+        return SyncedSet(reference, max(stamps) - min(stamps), items, stamps_ns)
+
+    def diagnostics(self):
+        """Return a :class:`SyncDiagnostics` snapshot."""
+        seen = [s for s in self._last.values() if s is not None]
+        newest = max(seen) if seen else None
+        streams = []
+        missing = []
+        lagging = []
+        for key in self._keys:
+            last = self._last[key]
+            lag = None if last is None else (newest - last) / NS_PER_S
+            if last is None:
+                missing.append(key)
+            elif lag > self.settings.stall_after_s:
+                lagging.append(key)
+            streams.append(StreamStatus(
+                camera=key[0], topic=key[1], n_received=self._received[key],
+                n_used=self._used[key], n_late=self._late[key], n_dropped=self._dropped[key],
+                last_stamp_ns=last, lag_s=lag, n_queued=len(self._queues[key])))
+        return SyncDiagnostics(n_sets=self._n_sets, last_set_stamp_ns=self._last_set_stamp,
+                               newest_stamp_ns=newest, streams=tuple(streams),
+                               missing=tuple(missing), lagging=tuple(lagging))
+
+    def reset(self):
+        """Forget every queued message and stamp (e.g. after a jump back in time)."""
+        for key in self._keys:
+            self._queues[key].clear()
+            self._floor[key] = None
+            self._last[key] = None
+
+
+class Throttle:
+    """Lets something happen at most once per period (for warnings), by a clock you pass.
+
+    Parameters
+    ----------
+    period_s : float
+        Seconds (> 0).
+    """
+
+    def __init__(self, period_s):
+        if not period_s > 0:
+            raise ConfigError(f'period_s must be > 0, got {period_s!r}')
+        self.period_s = float(period_s)
+        self._last = {}
+
+    def ready(self, now_s, key=None):
+        """Return True (and start a new period) if ``key`` has not fired in the last period."""
+        last = self._last.get(key)
+        if last is None or now_s - last >= self.period_s:
+            self._last[key] = now_s
+            return True
+        return False

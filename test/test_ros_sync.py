@@ -1,0 +1,200 @@
+"""hmmapf_ros.ros.sync: the approximate-time synchroniser, with known inputs."""
+
+import pytest
+
+from hmmapf_ros.errors import ConfigError
+from hmmapf_ros.ros.sync import ApproximateTimeSynchronizer, SyncSettings, Throttle
+
+MS = 1_000_000
+PERIOD = 33 * MS  # ~30 fps
+CAMS = ('cam0', 'cam1')
+TOPICS = ('image', 'camera_info')
+
+
+def _sync(**settings):
+    return ApproximateTimeSynchronizer(CAMS, TOPICS, SyncSettings(**settings))
+
+
+def _feed(sync, arrivals):
+    """Add (camera, topic, stamp) arrivals; return the sets emitted."""
+    sets = []
+    for camera, topic, stamp in arrivals:
+        result = sync.add(camera, topic, stamp, (camera, topic, stamp))
+        if result is not None:
+            sets.append(result)
+    return sets
+
+
+def _frame(index, offsets=None):
+    offsets = offsets or {}
+    return [(c, t, index * PERIOD + offsets.get(c, 0)) for c in CAMS for t in TOPICS]
+
+
+def test_in_order_exact_stamps():
+    sync = _sync(slop_s=0.0)
+    sets = _feed(sync, [a for i in range(5) for a in _frame(i)])
+    assert [s.stamp_ns for s in sets] == [i * PERIOD for i in range(5)]
+    for index, synced in enumerate(sets):
+        assert synced.spread_ns == 0
+        assert synced.items['cam1']['camera_info'] == ('cam1', 'camera_info', index * PERIOD)
+        assert synced.stamps_ns == {c: {t: index * PERIOD for t in TOPICS} for c in CAMS}
+    diagnostics = sync.diagnostics()
+    assert diagnostics.ok and diagnostics.summary() == ''
+    assert diagnostics.n_sets == 5
+    assert all(s.n_used == 5 and s.n_dropped == 0 and s.n_queued == 0
+               for s in diagnostics.streams)
+
+
+def test_out_of_order_within_and_across_frames():
+    # Frame i+1 of cam0 arrives before the last message of frame i of cam1.
+    arrivals = []
+    for index in range(4):
+        arrivals += [('cam1', 'camera_info', index * PERIOD), ('cam0', 'camera_info',
+                                                               index * PERIOD),
+                     ('cam0', 'image', index * PERIOD)]
+    late_images = [('cam1', 'image', index * PERIOD) for index in range(4)]
+    order = arrivals[:3] + arrivals[3:6] + late_images[:1] + arrivals[6:9] + late_images[1:2] \
+        + arrivals[9:] + late_images[2:]
+    sets = _feed(_sync(slop_s=0.0), order)
+    assert [s.stamp_ns for s in sets] == [0, PERIOD, 2 * PERIOD, 3 * PERIOD]
+
+
+def test_missing_camera_never_fires_and_says_so():
+    sync = _sync()
+    sets = _feed(sync, [a for i in range(5) for a in _frame(i) if a[0] == 'cam0'])
+    assert sets == []
+    diagnostics = sync.diagnostics()
+    assert diagnostics.missing == (('cam1', 'image'), ('cam1', 'camera_info'))
+    assert not diagnostics.ok
+    assert 'nothing received yet on cam1/image, cam1/camera_info' in diagnostics.summary()
+    cam0 = [s for s in diagnostics.streams if s.camera == 'cam0']
+    assert all(s.last_stamp_ns == 4 * PERIOD and s.n_received == 5 for s in cam0)
+
+
+def test_jitter_within_slop_pairs_and_beyond_slop_does_not():
+    jitter = [3 * MS, -4 * MS, 0, 5 * MS, -2 * MS]
+    sync = _sync(slop_s=0.006)
+    sets = _feed(sync, [a for i, j in enumerate(jitter) for a in _frame(i, {'cam1': j})])
+    assert len(sets) == 5
+    assert [s.spread_ns for s in sets] == [abs(j) for j in jitter]
+    assert [s.stamps_ns['cam1']['image'] - s.stamp_ns for s in sets] == jitter
+    # Beyond the slop: frames 1 and 3 (7 ms and 12 ms apart) do not pair; the others do.
+    jitter = [3 * MS, 7 * MS, 0, -12 * MS, 6 * MS]
+    sync = _sync(slop_s=0.006)
+    sets = _feed(sync, [a for i, j in enumerate(jitter) for a in _frame(i, {'cam1': j})])
+    assert [s.stamp_ns // PERIOD for s in sets] == [0, 2, 4]
+    streams = {(s.camera, s.topic): s for s in sync.diagnostics().streams}
+    assert streams[('cam0', 'image')].n_used == 3
+    assert streams[('cam0', 'image')].n_dropped == 2  # frames 1 and 3, overtaken
+
+
+def test_slop_is_on_the_spread_of_the_whole_set():
+    # cam0 image at 0, cam1 at +5 ms, cam0 camera_info at -5 ms: each within 6 ms of the
+    # image, but the set spans 10 ms.
+    sync = _sync(slop_s=0.006)
+    sets = _feed(sync, [('cam0', 'image', 100 * MS), ('cam1', 'image', 105 * MS),
+                        ('cam1', 'camera_info', 105 * MS), ('cam0', 'camera_info', 95 * MS)])
+    assert sets == []
+    sets = _feed(sync, [('cam0', 'camera_info', 101 * MS)])
+    assert len(sets) == 1 and sets[0].spread_ns == 5 * MS
+
+
+def test_camera_that_stops_is_reported_lagging():
+    sync = _sync(stall_after_s=0.1)
+    arrivals = [a for i in range(10) for a in _frame(i) if a[0] == 'cam0' or i <= 3]
+    sets = _feed(sync, arrivals)
+    assert [s.stamp_ns // PERIOD for s in sets] == [0, 1, 2, 3]
+    diagnostics = sync.diagnostics()
+    assert diagnostics.lagging == (('cam1', 'image'), ('cam1', 'camera_info'))
+    status = {(s.camera, s.topic): s for s in diagnostics.streams}[('cam1', 'image')]
+    assert status.lag_s == pytest.approx(6 * PERIOD / 1e9, abs=1e-12)
+    assert status.last_stamp_ns == 3 * PERIOD
+    assert 'cam1/image lags by 0.198 s' in diagnostics.summary()
+    # The camera before it stopped lagged by less than stall_after_s: not reported.
+    sync = _sync(stall_after_s=0.25)
+    _feed(sync, arrivals)
+    assert sync.diagnostics().lagging == ()
+
+
+def test_bounded_queue_drops_oldest_then_pairs_with_newest():
+    sync = _sync(queue_size=3)
+    _feed(sync, [a for i in range(10) for a in _frame(i) if a[0] == 'cam0'])
+    status = {(s.camera, s.topic): s for s in sync.diagnostics().streams}
+    assert status[('cam0', 'image')].n_queued == 3
+    assert status[('cam0', 'image')].n_dropped == 7
+    # cam1's frame 5 is gone from cam0's queue: no set; its frame 8 pairs.
+    assert _feed(sync, [('cam1', 'image', 5 * PERIOD), ('cam1', 'camera_info', 5 * PERIOD)]) \
+        == []
+    sets = _feed(sync, [('cam1', 'image', 8 * PERIOD), ('cam1', 'camera_info', 8 * PERIOD)])
+    assert [s.stamp_ns for s in sets] == [8 * PERIOD]
+
+
+def test_drop_to_newest_never_goes_back_in_time():
+    sync = _sync()
+    _feed(sync, [a for i in range(5) for a in _frame(i) if a[0] == 'cam0'])
+    sets = _feed(sync, _frame(4)[2:])  # cam1's frame 4
+    assert [s.stamp_ns for s in sets] == [4 * PERIOD]
+    status = {(s.camera, s.topic): s for s in sync.diagnostics().streams}
+    assert status[('cam0', 'image')].n_dropped == 4  # frames 0-3, overtaken
+    assert status[('cam0', 'image')].n_queued == 0
+    # An older frame of cam1 now arrives: refused as late, nothing emitted.
+    assert _feed(sync, _frame(2)) == []
+    diagnostics = sync.diagnostics()
+    status = {(s.camera, s.topic): s for s in diagnostics.streams}
+    assert status[('cam1', 'image')].n_late == 1
+    assert 'late messages refused: cam0/image 1' in diagnostics.summary()
+
+
+def test_random_arrivals_keep_the_invariants(rng):
+    sync = _sync(slop_s=0.004, queue_size=5)
+    arrivals = [(c, t, i * PERIOD + int(rng.integers(-2, 3)) * MS)
+                for i in range(60) for c in CAMS for t in TOPICS]
+    # Local shuffling: each message arrives up to ~6 positions from its place.
+    keys = [i + rng.uniform(0, 6) for i in range(len(arrivals))]
+    order = [arrivals[i] for i in sorted(range(len(arrivals)), key=keys.__getitem__)]
+    sets = _feed(sync, order)
+    assert len(sets) > 30
+    stamps = [s.stamp_ns for s in sets]
+    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+    used = set()
+    for synced in sets:
+        assert synced.spread_ns <= 4 * MS
+        values = [synced.items[c][t] for c in CAMS for t in TOPICS]
+        assert all(v[2] == synced.stamps_ns[v[0]][v[1]] for v in values)
+        # All four messages of a set come from the same frame (jitter << period).
+        assert len({round(v[2] / PERIOD) for v in values}) == 1
+        assert not used & set(values)
+        used |= set(values)
+    received = sum(s.n_received for s in sync.diagnostics().streams)
+    assert received == len(arrivals)
+
+
+def test_settings_and_streams_are_validated():
+    with pytest.raises(ConfigError, match='slop_s must be a finite number >= 0, got -1'):
+        SyncSettings(slop_s=-1)
+    with pytest.raises(ConfigError, match='queue_size must be an integer >= 1, got 0'):
+        SyncSettings(queue_size=0)
+    with pytest.raises(ConfigError, match='stall_after_s must be a finite number > 0'):
+        SyncSettings(stall_after_s=0.0)
+    with pytest.raises(ConfigError, match='cameras must be distinct'):
+        ApproximateTimeSynchronizer(['cam0', 'cam0'])
+    sync = _sync()
+    with pytest.raises(ConfigError, match='unknown stream cam9/image'):
+        sync.add('cam9', 'image', 0, None)
+
+
+def test_reset_forgets_the_past():
+    sync = _sync()
+    _feed(sync, _frame(5))
+    assert _feed(sync, _frame(1)) == []  # late
+    sync.reset()
+    assert [s.stamp_ns for s in _feed(sync, _frame(1))] == [PERIOD]
+
+
+def test_throttle():
+    throttle = Throttle(2.0)
+    assert [throttle.ready(t) for t in (0.0, 1.0, 1.99, 2.0, 3.0, 4.5)] == \
+        [True, False, False, True, False, True]
+    assert throttle.ready(0.5, key='cam1') and not throttle.ready(1.0, key='cam1')
+    with pytest.raises(ConfigError):
+        Throttle(0)
