@@ -117,8 +117,15 @@ def test_missing_path(tmp_path):
 
 
 def test_directory_that_is_not_a_bag(tmp_path):
-    with pytest.raises(BagError, match=r'not a rosbag2 bag directory \(no metadata.yaml\)'):
+    with pytest.raises(BagError, match=r'not a rosbag2 bag directory \(no metadata.yaml, '
+                                       r'and 0 .mcap files instead of one\)'):
         _open_and_read(tmp_path)
+
+
+def test_directory_without_metadata_reads_its_mcap(tmp_path):
+    bag = write_test_bag(tmp_path / 'crashed', n_frames=2, bare_mcap=True)
+    assert not (tmp_path / 'crashed' / 'metadata.yaml').exists()
+    assert len(_open_and_read(tmp_path / 'crashed')) == len(bag.messages)
 
 
 def test_file_that_is_not_mcap(tmp_path):

@@ -203,6 +203,8 @@ def test_unknown_type_and_bad_parameters_fail_cleanly(tmp_path, bag):
     _assert_clean_failure(_run_player(f'bag:={bag.path}', "topics:=['/nope']"), 2,
                           'topics: /nope not in the bag')
     _assert_clean_failure(_run_player(), 2, 'bag must be the path')
+    _assert_clean_failure(_run_player(f'bag:={bag.path}', 'remap:=[/a:=b]'), 2,
+                          'player: bad ROS arguments')
 
 
 def test_sigint_exits_zero(bag):

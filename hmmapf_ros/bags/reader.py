@@ -167,7 +167,12 @@ class BagReader:
             raise BagError(f'bag {path}: no such file or directory')
         if path.is_dir():
             if not (path / 'metadata.yaml').is_file():
-                raise BagError(f'bag {path}: not a rosbag2 bag directory (no metadata.yaml)')
+                # A recording that ended without writing its metadata: read its one file.
+                files = sorted(path.glob('*.mcap'))
+                if len(files) != 1:
+                    raise BagError(f'bag {path}: not a rosbag2 bag directory (no metadata.yaml'
+                                   f', and {len(files)} .mcap files instead of one)')
+                path = files[0]
         elif path.suffix != '.mcap':
             raise BagError(f'bag {path}: not a bag (expected a bag directory or a .mcap file)')
         try:

@@ -345,7 +345,12 @@ def main(argv=None):
     from hmmapf_ros.bags.reader import BagReader
     from hmmapf_ros.errors import BagError, ConfigError, HmmapfError
 
-    rclpy.init(args=['player', *argv])
+    try:
+        rclpy.init(args=['player', *argv])
+    except Exception as error:  # noqa: BLE001 - rcl refuses malformed --ros-args
+        message = str(error).splitlines()[0] if str(error) else type(error).__name__
+        print(f'player: bad ROS arguments: {message}', file=sys.stderr)
+        return EXIT_BAD_PARAMETERS
     node = None
     executor = None
     spinner = None
