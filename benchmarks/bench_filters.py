@@ -63,10 +63,16 @@ def scene(n_frames):
     background = np.full((480, 640, 3), 90, np.uint8)
     frames = []
     for pose in poses:
-        frames.append([CameraEvidence(
+        evidence = [CameraEvidence(
             c, rasterise_silhouette(pose, shape, c).astype(np.float32),
             edge_map(cv2.cvtColor(render_cone_image(pose, shape, c, background),
-                                  cv2.COLOR_BGR2GRAY))) for c in cameras])
+                                  cv2.COLOR_BGR2GRAY))) for c in cameras]
+        for item in evidence:
+            # the per-frame cost maps are part of evidence preparation (the live tracker
+            # makes them in its evidence threads), not of the filter step
+            item.padded_cost('silhouette')
+            item.padded_cost('edges')
+        frames.append(evidence)
     return poses, shape, cameras, frames
 
 

@@ -156,6 +156,9 @@ class LiveTracker:
             # so its background model still holds): weigh against the latest calibration.
             camera = frame.camera.scaled(self.settings.evidence.scale)
             evidence = CameraEvidence(camera, evidence.silhouette, evidence.edges)
+        # Make the weighting function's per-frame cost maps here, in the worker thread.
+        evidence.padded_cost('silhouette')
+        evidence.padded_cost('edges')
         return evidence, time.perf_counter() - start
 
     def process(self, frames, initial_pose=None):

@@ -1,0 +1,66 @@
+# Parameters of the tracker node:
+#   ros2 run hmmapf_ros tracker --ros-args --params-file config/tracker.yaml
+# Every parameter the node declares is here with its default value. The node refuses an
+# out-of-range or malformed value with a reason; (read-only) ones cannot change while it
+# runs. test/test_tracker_params.py keeps this file and the node in step.
+/**:
+  ros__parameters:
+    # Camera names; topics /<cam>/image_raw, /<cam>/camera_info, /<cam>/camera_pose. (read-only)
+    cameras: [cam0, cam1]
+    # 'raw' (sensor_msgs/Image) or 'compressed' (sensor_msgs/CompressedImage on
+    # /<cam>/image_raw/compressed). One of: raw, compressed. (read-only)
+    image_transport: 'raw'
+    # Rig YAML (hmmapf_ros/camera_rig) with every camera's pose and intrinsics, for rigs without
+    # camera_pose topics; empty: use the topics. (read-only)
+    calibration_file: ''
+    # Activity model (.npz); empty: the shipped unknown-subject walking model. (read-only)
+    model_file: ''
+    # Body shape YAML; empty: the shipped default shape. (read-only)
+    body_shape_file: ''
+    # 'hmm_apf' (activity-guided) or 'apf' (standard APF). One of: hmm_apf, apf. (read-only)
+    filter: 'hmm_apf'
+    # Particles per annealing layer (B). Range [2, 20000]. (read-only)
+    n_particles: 40
+    # Annealing layers (R). Range [1, 20]. (read-only)
+    n_layers: 5
+    # Target particle survival rate per layer (Eq. 7). Range [0.05, 0.95]. (read-only)
+    survival_rate: 0.5
+    # HMM temperature rho_T (Eqs. 11-12). Range [0.0, 0.99]. (read-only)
+    temperature: 0.6
+    # Fraction of particle pairs that swap a parameter group. Range [0.0, 1.0]. (read-only)
+    crossover_rate: 0.5
+    # Multiplier of the learned diffusion noise P. Range [0.0, 10.0]. (read-only)
+    noise_scale: 1.0
+    # Add the edge term to the silhouette term (Eq. 8). (read-only)
+    use_edges: true
+    # Exponent of the foreground-ratio factor (Eq. 9); 0 = standard weighting. Range [0.0, 50.0].
+    # (read-only)
+    gamma: 0.0
+    # Joint limits in the weighting: 'auto' (known-subject models), 'on', 'off'. One of: auto, on,
+    # off. (read-only)
+    use_limits: 'auto'
+    # Image resize factor for the evidence maps (camera model scales with it). Range [0.05, 1.0].
+    # (read-only)
+    evidence_scale: 0.5
+    # Frames per camera that train its background model before tracking. Range [1, 100000].
+    # (read-only)
+    background_frames: 30
+    # Worker threads for per-camera evidence. Range [1, 32]. (read-only)
+    evidence_threads: 2
+    # 'auto' (from silhouettes), 'ground_truth' (from /ground_truth/joint_states), 'pose' (from
+    # initial_pose). One of: auto, ground_truth, pose. (read-only)
+    init_mode: 'auto'
+    # The 31-DOF start pose for init_mode pose (radians, metres). (read-only)
+    initial_pose: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    # Largest stamp spread within one synchronised set (s). Range [0.0, 1.0].
+    sync_slop_s: 0.005
+    # A camera silent for this long is left out until it returns (s). Range [0.05, 600.0].
+    camera_timeout_s: 1.0
+    # Publish /hmmapf/visualization (MarkerArray).
+    publish_visualization: true
+    # Publish /hmmapf/debug/<cam>/image with the model overlaid.
+    publish_debug_images: false
+    # Period of /diagnostics (s). Range [0.1, 60.0]. (read-only)
+    diagnostics_period_s: 1.0
+    # Seed of the filter's random generator. Range [0, 2147483647]. (read-only)
+    seed: 0
