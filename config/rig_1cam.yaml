@@ -1,0 +1,15 @@
+# One camera of the default rig (hmmapf_ros/render/rig.py documents the keys): the monocular
+# case, viewing the walk obliquely from a corner.
+format: hmmapf_ros/camera_rig
+version: 1
+fps: 60.0
+cameras:
+  - name: cam0
+    size: [640, 480]
+    fx: 500.0
+    fy: 500.0
+    cx: 319.5
+    cy: 239.5
+    D: [-0.08, 0.02, 0.0, 0.0, 0.0]
+    position: [3.2, -3.2, 2.3]
+    look_at: [0.0, 0.0, 1.0]
