@@ -12,8 +12,8 @@ defaults:
   D: [-0.08, 0.02, 0.0, 0.0, 0.0]
 cameras:
   - name: cam0
-    position: [3.2, -3.2, 2.3]
-    look_at: [0.0, 0.0, 1.0]
+    position: [3.5, -3.5, 2.3]
+    look_at: [0.0, 0.0, 0.9]
   - name: cam1
-    position: [3.2, 3.2, 2.2]
-    look_at: [0.0, 0.0, 1.0]
+    position: [3.5, 3.5, 2.2]
+    look_at: [0.0, 0.0, 0.9]

@@ -74,7 +74,7 @@ class DatasetBagSettings:
     """
 
     compression: str = 'jpeg'
-    jpeg_quality: int = 90
+    jpeg_quality: int = 85
     png_level: int = 3
 
     def __post_init__(self):

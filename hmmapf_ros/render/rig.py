@@ -15,8 +15,8 @@ A rig file maps onto :class:`CameraRig` (one :class:`hmmapf_ros.camera.Camera` p
       D: [-0.08, 0.02, 0.0, 0.0, 0.0]  # plumb_bob k1 k2 p1 p2 k3 (or [] for none)
     cameras:
       - name: cam0                     # a valid ROS name; the optical frame is cam0_optical
-        position: [3.2, -3.2, 2.3]     # optical centre in world, metres (z up)
-        look_at: [0.0, 0.0, 1.0]       # a point on the optical axis (image-up = world +z) ...
+        position: [3.5, -3.5, 2.3]     # optical centre in world, metres (z up)
+        look_at: [0.0, 0.0, 0.9]       # a point on the optical axis (image-up = world +z) ...
         # orientation_xyzw: [x, y, z, w]   # ... or the optical frame's orientation instead
         # any of size, fx, fy, cx, cy, D here override the defaults for this camera
 

@@ -167,8 +167,13 @@ def render_background(camera, settings, textures):
     -------
     CameraBackground
     """
-    rays = pixel_rays(camera)
     origin = np.asarray(camera.t_world_cam, dtype=np.float32)
+    if not (abs(origin[0]) < settings.room_half_x_m and abs(origin[1]) < settings.room_half_y_m
+            and 0.0 < origin[2] < settings.room_height_m):
+        raise ConfigError(f'camera {camera.name} at {camera.t_world_cam.tolist()} is outside '
+                          f'the room (|x| < {settings.room_half_x_m}, |y| < '
+                          f'{settings.room_half_y_m}, 0 < z < {settings.room_height_m} m)')
+    rays = pixel_rays(camera)
     h, w = rays.shape[:2]
     depth = np.full((h, w), _BIG, dtype=np.float32)
     surface = np.full((h, w), -1, dtype=np.int8)
@@ -182,9 +187,6 @@ def render_background(camera, settings, textures):
             better = (t > 1e-4) & (t < depth)
             depth[better] = t[better]
             surface[better] = k
-    if np.any(surface < 0):
-        raise ConfigError(f'camera {camera.name} at {camera.t_world_cam.tolist()} is outside '
-                          'the room')
     points = origin + rays * depth[..., None]
     image = np.empty((h, w, 3), dtype=np.float32)
     size = textures['floor'].shape[0]
@@ -543,12 +545,14 @@ class SceneRenderer:
             person = np.zeros(depth.shape, dtype=bool)
         colour *= np.float32(gain)
         if self.settings.noise_sigma > 0.0:
-            noise = np.empty(colour.shape, dtype=np.float32)
             # OpenCV's generator is ~4x faster than numpy's for a full frame; it is seeded
-            # from the caller's Generator, so a run stays reproducible from its seed.
+            # from the caller's Generator, so a run stays reproducible from its seed. The
+            # buffer is single-channel: a scalar sigma on a 3-channel Mat would only reach
+            # the first channel.
+            noise = np.empty((colour.shape[0], colour.shape[1] * 3), dtype=np.float32)
             cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
             cv2.randn(noise, 0.0, float(self.settings.noise_sigma))
-            colour += noise
+            colour += noise.reshape(colour.shape)
         image = np.clip(colour + 0.5, 0.0, 255.0).astype(np.uint8)
         return RenderedView(image=image, person_mask=person, depth=depth, solid_index=index)
 

@@ -1,0 +1,143 @@
+"""render_dataset: render a CMU walking trial for a camera rig into a dataset bag.
+
+Example (the demo bag: 1 s of empty room, then the held-out trial 07_01, 4 cameras)::
+
+    python -m hmmapf_ros.cli.render_dataset --trial 07_01 --rig config/rig_4cam.yaml \\
+        --out demo_07_01 --contact-sheet demo_07_01.png
+
+``--trial synthetic`` renders the built-in synthetic walker instead (no mocap data needed).
+"""
+
+import argparse
+import sys
+import time
+
+from hmmapf_ros.errors import HmmapfError
+
+
+def _parser():
+    parser = argparse.ArgumentParser(
+        prog='render_dataset',
+        description='Render a walking trial seen by a calibrated camera rig into a rosbag2 '
+                    'MCAP dataset bag (docs/interfaces.md).')
+    parser.add_argument('--trial', default='07_01',
+                        help="trial name of the shipped CMU dataset (e.g. 07_01), or "
+                             "'synthetic' for the built-in walker (default 07_01)")
+    parser.add_argument('--rig', default=None,
+                        help='rig YAML (default config/rig_4cam.yaml)')
+    parser.add_argument('--out', required=True, help='bag directory to create')
+    parser.add_argument('--frames', type=int, default=None,
+                        help='person frames to render (default: the whole trial)')
+    parser.add_argument('--first-frame', type=int, default=0,
+                        help='first trial frame (default 0)')
+    parser.add_argument('--background-frames', type=int, default=60,
+                        help='empty-room frames before the person appears (default 60 = 1 s)')
+    parser.add_argument('--compression', choices=('jpeg', 'png', 'none'), default='jpeg',
+                        help='image storage: compressed jpeg (default), png, or raw rgb8')
+    parser.add_argument('--jpeg-quality', type=int, default=85, help='JPEG quality (85)')
+    parser.add_argument('--scale', type=float, default=1.0,
+                        help='resize every camera of the rig by this factor (default 1)')
+    parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    parser.add_argument('--dataset', default=None,
+                        help='motion dataset .npz (default: the shipped cmu_walk.npz)')
+    parser.add_argument('--contact-sheet', default=None, metavar='PNG',
+                        help='also write a PNG with one frame from every camera')
+    parser.add_argument('--sheet-frame', type=int, default=None,
+                        help='sequence frame of the contact sheet (default: mid-walk)')
+    parser.add_argument('--quiet', action='store_true', help='no progress output')
+    return parser
+
+
+def _load_trial(name, dataset_path):
+    """Return (trial, body shape of its subject)."""
+    from hmmapf_ros.body import default_body_shape
+    if name == 'synthetic':
+        from hmmapf_ros.render.synthetic import synthetic_walk_trial
+        shape = default_body_shape()
+        return synthetic_walk_trial(300, 60.0, shape), shape
+    from hmmapf_ros.mocap.dataset import load_motion_dataset
+    dataset = load_motion_dataset(dataset_path)
+    if name not in dataset.trials:
+        raise HmmapfError(f'unknown trial {name!r}; the dataset has {sorted(dataset.trials)}')
+    trial = dataset.trials[name]
+    return trial, default_body_shape().with_lengths(dataset.limb_lengths_m(trial.subject))
+
+
+class _Progress:
+    def __init__(self, stream):
+        self.stream = stream
+        self.start = time.perf_counter()
+
+    def __call__(self, done, total):
+        if done == total or done % 10 == 0:
+            elapsed = time.perf_counter() - self.start
+            rate = done / max(elapsed, 1e-9)
+            self.stream.write(f'\rframe {done}/{total} ({100 * done // total}%), '
+                              f'{rate:.1f} frames/s, {elapsed:.1f} s')
+            if done == total:
+                self.stream.write('\n')
+            self.stream.flush()
+
+
+def main(argv=None):
+    """Run the command line tool.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 on success, 2 on bad input.
+    """
+    args = _parser().parse_args(argv)
+    try:
+        from hmmapf_ros.bags.dataset_writer import DatasetBagSettings
+        from hmmapf_ros.render.dataset import render_dataset_bag
+        from hmmapf_ros.render.rig import default_rig_path, load_rig
+        rig_path = default_rig_path() if args.rig is None else args.rig
+        rig = load_rig(rig_path)
+        if args.scale != 1.0:
+            rig = rig.scaled(args.scale)
+        trial, shape = _load_trial(args.trial, args.dataset)
+        settings = DatasetBagSettings(compression=args.compression,
+                                      jpeg_quality=args.jpeg_quality)
+        progress = None if args.quiet else _Progress(sys.stderr)
+        summary = render_dataset_bag(
+            trial, rig, args.out, seed=args.seed, n_frames=args.frames,
+            n_background_frames=args.background_frames, first_frame=args.first_frame,
+            bag_settings=settings, body_shape=shape, rig_file=str(rig_path),
+            progress=progress)
+        print(f'wrote {summary.path}: {summary.n_frames} frames ({summary.n_background_frames} '
+              f'background) x {summary.n_cameras} cameras, '
+              f'{summary.size_bytes / 2**20:.1f} MiB, {summary.total_s:.1f} s '
+              f'(rendering {summary.render_s:.1f} s, '
+              f'{1e3 * summary.render_s / (summary.n_frames * summary.n_cameras):.1f} ms/image)')
+        if args.contact_sheet:
+            _write_sheet(args, trial, rig, summary)
+    except HmmapfError as exc:
+        print(f'render_dataset: error: {exc}', file=sys.stderr)
+        return 2
+    return 0
+
+
+def _write_sheet(args, trial, rig, summary):
+    """Re-render one frame (same seed, same sequence) and write the contact sheet."""
+    import numpy as np
+    from hmmapf_ros.render.sequence import centre_trial, SequenceRenderer
+    from hmmapf_ros.render.sheet import contact_sheet, write_png
+    centred = centre_trial(trial, args.frames, args.first_frame)
+    sequence = SequenceRenderer(centred, rig.cameras, rng=np.random.default_rng(args.seed),
+                                n_background_frames=args.background_frames)
+    index = (args.sheet_frame if args.sheet_frame is not None
+             else args.background_frames + centred.n_frames // 2)
+    frame = sequence.render(index)
+    write_png(args.contact_sheet, contact_sheet(
+        [v.image for v in frame.views], [f'{cam.name}  frame {index}' for cam in rig.cameras]))
+    print(f'wrote {args.contact_sheet} (frame {index})')
+
+
+if __name__ == '__main__':
+    sys.exit(main())

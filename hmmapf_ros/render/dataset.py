@@ -1,0 +1,149 @@
+"""Render a trial into a dataset bag: the glue between the renderer and the bag writer."""
+
+from dataclasses import asdict, dataclass
+import time
+
+import numpy as np
+
+from hmmapf_ros.bags.dataset_writer import (
+    bag_size_bytes, DATASET_EPOCH_NS, DatasetBagSettings, DatasetBagWriter,
+)
+from hmmapf_ros.errors import ConfigError
+from hmmapf_ros.render.rig import rig_to_dict
+from hmmapf_ros.render.sequence import centre_trial, SequenceRenderer
+
+DESCRIPTION_FORMAT = 'hmmapf_ros/dataset_description'
+DESCRIPTION_VERSION = 1
+CMU_ACKNOWLEDGEMENT = ('The data used in this project was obtained from mocap.cs.cmu.edu. '
+                       'The database was created with funding from NSF EIA-0196217.')
+
+
+@dataclass(frozen=True)
+class DatasetSummary:
+    """What :func:`render_dataset_bag` wrote.
+
+    Attributes
+    ----------
+    path : str
+        The bag directory.
+    n_frames, n_background_frames : int
+        Frames in the sequence, and how many of them show the empty room.
+    n_cameras : int
+    size_bytes : int
+        Total size of the bag's files.
+    render_s, total_s : float
+        Time spent rendering images, and in all (rendering, encoding, writing).
+    """
+
+    path: str
+    n_frames: int
+    n_background_frames: int
+    n_cameras: int
+    size_bytes: int
+    render_s: float
+    total_s: float
+
+
+def dataset_description(sequence, rig, *, seed, compression, body_shape=None, rig_file=None,
+                        acknowledgement=CMU_ACKNOWLEDGEMENT):
+    """The YAML mapping written on ``/dataset/description``.
+
+    Parameters
+    ----------
+    sequence : hmmapf_ros.render.sequence.SequenceRenderer
+    rig : hmmapf_ros.render.rig.CameraRig
+    seed : int
+    compression : str
+    body_shape : hmmapf_ros.body.BodyShape, optional
+        The subject's body shape (limb lengths of the subject).
+    rig_file : str, optional
+    acknowledgement : str
+
+    Returns
+    -------
+    dict
+        Plain Python types.
+    """
+    trial = sequence.trial
+    settings = asdict(sequence.scene.settings)
+    settings['light_direction'] = [float(v) for v in settings['light_direction']]
+    description = {
+        'format': DESCRIPTION_FORMAT, 'version': DESCRIPTION_VERSION,
+        'generator': 'hmmapf_ros.cli.render_dataset',
+        'subject': trial.subject, 'trial': trial.name, 'first_trial_frame': trial.first_frame,
+        'fps': float(trial.fps), 'n_frames': sequence.n_frames,
+        'n_background_frames': sequence.n_background_frames,
+        'n_person_frames': trial.n_frames,
+        'epoch_ns': DATASET_EPOCH_NS,
+        'frame_stamps': 'epoch_ns + round((k + 1) * 1e9 / fps) for frame k from 0',
+        'world_offset_m': [float(v) for v in trial.offset_m],
+        'cameras': [cam.name for cam in rig.cameras],
+        'rig': rig_to_dict(rig), 'rig_file': None if rig_file is None else str(rig_file),
+        'seed': int(seed), 'compression': compression,
+        'appearance': {'size_scale': float(sequence.appearance.size_scale),
+                       'colours_rgb': sequence.appearance.colours.astype(int).tolist()},
+        'scene': settings,
+        'acknowledgement': acknowledgement,
+    }
+    if body_shape is not None:
+        description['body_shape'] = body_shape.to_dict()
+    return description
+
+
+def render_dataset_bag(trial, rig, path, *, seed, n_frames=None, n_background_frames=60,
+                       first_frame=0, bag_settings=None, scene_settings=None, body_shape=None,
+                       rig_file=None, progress=None):
+    """Render a trial for a rig and write it as a dataset bag.
+
+    Parameters
+    ----------
+    trial : hmmapf_ros.mocap.MotionTrial or hmmapf_ros.render.synthetic.SyntheticTrial
+    rig : hmmapf_ros.render.rig.CameraRig
+    path : str or os.PathLike
+        Bag directory to create.
+    seed : int
+        Seeds room textures, flicker and noise.
+    n_frames : int, optional
+        Person frames (default: the whole trial from ``first_frame``).
+    n_background_frames : int
+        Empty-room frames first (default 60: one second).
+    first_frame : int
+        First trial frame used.
+    bag_settings : hmmapf_ros.bags.dataset_writer.DatasetBagSettings, optional
+    scene_settings : hmmapf_ros.render.scene.SceneSettings, optional
+    body_shape : hmmapf_ros.body.BodyShape, optional
+        Recorded in the description.
+    rig_file : str, optional
+        Recorded in the description.
+    progress : callable, optional
+        Called as ``progress(done, total)`` after each frame.
+
+    Returns
+    -------
+    DatasetSummary
+    """
+    if trial.fps != rig.fps:
+        raise ConfigError(f'trial {trial.name} runs at {trial.fps} fps but the rig at {rig.fps}')
+    start = time.perf_counter()
+    bag_settings = DatasetBagSettings() if bag_settings is None else bag_settings
+    rng = np.random.default_rng(seed)
+    centred = centre_trial(trial, n_frames, first_frame)
+    sequence = SequenceRenderer(centred, rig.cameras, rng=rng,
+                                n_background_frames=n_background_frames,
+                                scene_settings=scene_settings)
+    description = dataset_description(sequence, rig, seed=seed,
+                                      compression=bag_settings.compression,
+                                      body_shape=body_shape, rig_file=rig_file)
+    render_s = 0.0
+    with DatasetBagWriter(path, rig.cameras, rig.fps, description, bag_settings) as writer:
+        for index in range(sequence.n_frames):
+            t0 = time.perf_counter()
+            frame = sequence.render(index)
+            render_s += time.perf_counter() - t0
+            writer.write_frame(index, [v.image for v in frame.views], frame.pose, frame.markers)
+            if progress is not None:
+                progress(index + 1, sequence.n_frames)
+    return DatasetSummary(path=str(path), n_frames=sequence.n_frames,
+                          n_background_frames=sequence.n_background_frames,
+                          n_cameras=len(rig.cameras), size_bytes=bag_size_bytes(path),
+                          render_s=render_s, total_s=time.perf_counter() - start)
