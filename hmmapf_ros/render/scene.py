@@ -410,31 +410,35 @@ class SceneRenderer:
     # ------------------------------------------------------------------ the person
 
     def _solid_boxes(self, camera, solids):
-        """Image bounding boxes (u0, v0, u1, v1) of every solid, None if invisible."""
-        centres = np.concatenate([0.5 * (solids.cone_a[0] + solids.cone_b[0]),
-                                  solids.ellipsoid_centre[0]], axis=0)
-        radii = np.concatenate([
-            0.5 * np.linalg.norm(solids.cone_b[0] - solids.cone_a[0], axis=-1)
-            + np.maximum(solids.cone_ra, solids.cone_rb),
-            np.max(solids.ellipsoid_semi, axis=1)])
-        z = camera.world_to_camera(centres)[:, 2]
-        uv, in_front = camera.project(centres)
+        """Image bounding boxes (u0, v0, u1, v1) of every solid, None if invisible.
+
+        A round cone's image is the convex hull of its two end spheres' images, so the box
+        of those two discs bounds it; an ellipsoid is bounded by its largest semi-axis' sphere.
+        """
+        ell_r = np.max(solids.ellipsoid_semi, axis=1)
+        centres = np.concatenate([
+            np.stack([solids.cone_a[0], solids.cone_b[0]], axis=1),
+            np.repeat(solids.ellipsoid_centre[0][:, None], 2, axis=1)], axis=0)
+        radii = np.concatenate([np.stack([solids.cone_ra, solids.cone_rb], axis=1),
+                                np.stack([ell_r, ell_r], axis=1)], axis=0)
+        z = camera.world_to_camera(centres)[..., 2]
+        uv, _ = camera.project(centres)
         focal = max(camera.fx, camera.fy)
+        # A sphere's image radius, enlarged for off-axis stretching and lens distortion.
+        with np.errstate(invalid='ignore', divide='ignore'):
+            r_px = focal * radii / np.sqrt(np.maximum(z * z - radii * radii, 1e-12)) * 1.4 + 3
         boxes = []
         for i in range(centres.shape[0]):
-            if z[i] <= radii[i] + 1e-3:
-                # The camera is inside or beside the solid's bounding sphere: test everything.
-                boxes.append((0, 0, camera.width, camera.height) if z[i] > -radii[i] else None)
+            if np.any(z[i] <= radii[i] + 1e-3):
+                # The camera is inside or beside an end sphere: test the whole image, unless
+                # the solid lies wholly behind the camera.
+                behind = np.all(z[i] < -radii[i])
+                boxes.append(None if behind else (0, 0, camera.width, camera.height))
                 continue
-            # The bounding sphere's image radius, enlarged for perspective and lens distortion.
-            r_px = focal * radii[i] / np.sqrt(max(z[i] ** 2 - radii[i] ** 2, 1e-12)) * 1.25 + 3
-            if not in_front[i]:
-                boxes.append(None)
-                continue
-            u0 = int(max(np.floor(uv[i, 0] - r_px), 0))
-            v0 = int(max(np.floor(uv[i, 1] - r_px), 0))
-            u1 = int(min(np.ceil(uv[i, 0] + r_px) + 1, camera.width))
-            v1 = int(min(np.ceil(uv[i, 1] + r_px) + 1, camera.height))
+            u0 = int(max(np.floor(np.min(uv[i, :, 0] - r_px[i])), 0))
+            v0 = int(max(np.floor(np.min(uv[i, :, 1] - r_px[i])), 0))
+            u1 = int(min(np.ceil(np.max(uv[i, :, 0] + r_px[i])) + 1, camera.width))
+            v1 = int(min(np.ceil(np.max(uv[i, :, 1] + r_px[i])) + 1, camera.height))
             boxes.append((u0, v0, u1, v1) if u1 > u0 and v1 > v0 else None)
         return boxes
 
@@ -444,18 +448,23 @@ class SceneRenderer:
         floor_points[..., 2] = 0.0
         uv, in_front = camera.project(floor_points)
         mask = np.zeros((camera.height, camera.width), dtype=np.uint8)
+        drawn = np.zeros(samples.shape[0], dtype=bool)
         for k in range(samples.shape[0]):
             if not np.all(in_front[k]):
                 continue
             hull = cv2.convexHull(np.round(uv[k] * 16).astype(np.int32))
             cv2.fillConvexPoly(mask, hull, 255, lineType=cv2.LINE_8, shift=4)
-        ys, xs = np.nonzero(mask)
-        if ys.size == 0:
+            drawn[k] = True
+        if not np.any(drawn):
             return
         blur = int(self.settings.shadow_blur_px * camera.width / 640) | 1
-        pad = blur
-        v0, v1 = max(ys.min() - pad, 0), min(ys.max() + pad + 1, camera.height)
-        u0, u1 = max(xs.min() - pad, 0), min(xs.max() + pad + 1, camera.width)
+        pts = uv[drawn].reshape(-1, 2)
+        v0 = int(np.clip(np.floor(pts[:, 1].min()) - blur, 0, camera.height))
+        v1 = int(np.clip(np.ceil(pts[:, 1].max()) + blur + 1, 0, camera.height))
+        u0 = int(np.clip(np.floor(pts[:, 0].min()) - blur, 0, camera.width))
+        u1 = int(np.clip(np.ceil(pts[:, 0].max()) + blur + 1, 0, camera.width))
+        if v1 <= v0 or u1 <= u0:
+            return
         region = cv2.GaussianBlur(mask[v0:v1, u0:u1], (blur, blur), 0).astype(np.float32)
         shade = 1.0 - self.settings.shadow_strength / 255.0 * region
         shade = np.where(background.floor[v0:v1, u0:u1], shade, 1.0)
@@ -463,9 +472,16 @@ class SceneRenderer:
 
     def _draw_person(self, colour, depth, index, camera, background, solids):
         origin = np.asarray(camera.t_world_cam, dtype=np.float64)
-        normals = np.zeros(colour.shape, dtype=np.float32)
         n_cones = solids.cone_ra.shape[0]
-        for i, box in enumerate(self._solid_boxes(camera, solids)):
+        boxes = self._solid_boxes(camera, solids)
+        used = [b for b in boxes if b is not None]
+        if not used:
+            return np.zeros(depth.shape, dtype=bool)
+        # Everything below works inside the union of the solids' boxes.
+        bu0, bv0 = min(b[0] for b in used), min(b[1] for b in used)
+        bu1, bv1 = max(b[2] for b in used), max(b[3] for b in used)
+        normals = np.zeros((bv1 - bv0, bu1 - bu0, 3), dtype=np.float32)
+        for i, box in enumerate(boxes):
             if box is None:
                 continue
             u0, v0, u1, v1 = box
@@ -483,15 +499,17 @@ class SceneRenderer:
             nearer = t < zone
             zone[nearer] = t[nearer]
             index[v0:v1, u0:u1][nearer] = i
-            normals[v0:v1, u0:u1][nearer] = normal[nearer]
+            normals[v0 - bv0:v1 - bv0, u0 - bu0:u1 - bu0][nearer] = normal[nearer]
         person = index >= 0
-        if not np.any(person):
+        ys, xs = np.nonzero(person[bv0:bv1, bu0:bu1])
+        if ys.size == 0:
             return person
-        ys, xs = np.nonzero(person)
+        n = normals[ys, xs]
+        ys += bv0
+        xs += bu0
         ids = index[ys, xs]
         materials = np.concatenate([solids.cone_material, solids.ellipsoid_material])[ids]
         rgb = solids.appearance.colours[materials]
-        n = normals[ys, xs]
         points = origin.astype(np.float32) + background.rays[ys, xs] * depth[ys, xs, None]
         # Hair: the head's upper and back part (in the head ellipsoid's own frame).
         head = n_cones + 3
