@@ -7,9 +7,10 @@
   ros__parameters:
     # Camera names; topics /<cam>/image_raw, /<cam>/camera_info, /<cam>/camera_pose. (read-only)
     cameras: [cam0, cam1]
-    # 'raw' (sensor_msgs/Image) or 'compressed' (sensor_msgs/CompressedImage on
-    # /<cam>/image_raw/compressed). One of: raw, compressed. (read-only)
-    image_transport: 'raw'
+    # 'raw' (sensor_msgs/Image on /<cam>/image_raw), 'compressed' (sensor_msgs/CompressedImage on
+    # /<cam>/image_raw/compressed) or 'auto' (both: whichever a camera publishes). One of: auto,
+    # raw, compressed. (read-only)
+    image_transport: 'auto'
     # Rig YAML (hmmapf_ros/camera_rig) with every camera's pose and intrinsics, for rigs without
     # camera_pose topics; empty: use the topics. (read-only)
     calibration_file: ''

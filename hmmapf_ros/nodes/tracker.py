@@ -16,6 +16,7 @@ Every output is stamped with its input set's stamp.
 
 from collections import deque
 from pathlib import Path
+import signal
 import sys
 import threading
 import time
@@ -33,7 +34,7 @@ DATA = Path(__file__).resolve().parents[1] / 'data'
 STATUS_CODES = {'waiting_for_background': 0, 'no_person': 1, 'initialising': 2,
                 'tracking': 3, 'lost': 4}
 INIT_MODES = ('auto', 'ground_truth', 'pose')
-TRANSPORTS = ('raw', 'compressed')
+TRANSPORTS = ('auto', 'raw', 'compressed')
 # marker index pairs of the stick figure (hmmapf_ros.body.MARKER_NAMES order)
 STICK_EDGES = ((0, 1), (0, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (1, 8), (8, 9),
                (9, 10), (1, 11), (11, 12), (12, 13), (0, 14))
@@ -42,9 +43,9 @@ STICK_EDGES = ((0, 1), (0, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (1, 8), (
 PARAMETERS = {
     'cameras': (['cam0', 'cam1'], 'Camera names; topics /<cam>/image_raw, /<cam>/camera_info, '
                 '/<cam>/camera_pose', None, True),
-    'image_transport': ('raw', "'raw' (sensor_msgs/Image) or 'compressed' "
-                        '(sensor_msgs/CompressedImage on /<cam>/image_raw/compressed)',
-                        TRANSPORTS, True),
+    'image_transport': ('auto', "'raw' (sensor_msgs/Image on /<cam>/image_raw), 'compressed' "
+                        "(sensor_msgs/CompressedImage on /<cam>/image_raw/compressed) or 'auto' "
+                        '(both: whichever a camera publishes)', TRANSPORTS, True),
     'calibration_file': ('', 'Rig YAML (hmmapf_ros/camera_rig) with every camera\'s pose and '
                          'intrinsics, for rigs without camera_pose topics; empty: use the '
                          'topics', None, True),
@@ -146,6 +147,8 @@ def main(argv=None):
         print(f'tracker: {error}', file=sys.stderr)
         code = 2
     finally:
+        # A second Ctrl-C must not interrupt the clean-up with a traceback.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None:
             node.stop()
             node.destroy_node()
@@ -280,10 +283,10 @@ def _make_node_class():
 
             sub_qos = sensor_qos()
             for cam in self.cameras:
-                if p['image_transport'] == 'raw':
+                if p['image_transport'] in ('raw', 'auto'):
                     self.create_subscription(Image, f'/{cam}/image_raw',
                                              self._image_callback(cam), sub_qos)
-                else:
+                if p['image_transport'] in ('compressed', 'auto'):
                     self.create_subscription(CompressedImage, f'/{cam}/image_raw/compressed',
                                              self._image_callback(cam), sub_qos)
                 self.create_subscription(CameraInfo, f'/{cam}/camera_info',
@@ -494,7 +497,7 @@ def _make_node_class():
             mode = self.p['init_mode']
             if mode == 'pose':
                 return self.initial_pose
-            if mode == 'ground_truth':
+            if mode == 'ground_truth' and self.last_status != 'waiting_for_background':
                 for stamp, pose in reversed(self.ground_truth):
                     if abs(stamp - stamp_ns) <= max(int(self.p['sync_slop_s'] * 1e9), 1):
                         return pose
