@@ -58,6 +58,7 @@ install(DIRECTORY ${PROJECT_NAME}/
 )
 
 # One launcher per line of resource/executables.txt, in lib/<package>/ where `ros2 run` looks.
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS resource/executables.txt)
 file(STRINGS resource/executables.txt _exe_lines REGEX "^[a-z_]+ [a-z_.]+:[a-z_]+$")
 foreach(_line IN LISTS _exe_lines)
   string(REPLACE " " ";" _parts "${_line}")
