@@ -223,3 +223,31 @@ def test_sigint_exits_zero(bag):
             player.wait()
     assert player.returncode == 0, err
     assert 'Traceback' not in err
+    assert 'interrupted: ' in err and ' passes in ' in err  # it looped, then summed up
+
+
+def test_a_type_defined_differently_in_the_bag_is_skipped(tmp_path):
+    """A bag's MarkerSet of another layout would be garbage to subscribers: not replayed."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+    require_built_package()
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg('std_msgs/Header header\nfloat32[] xyz\n',
+                                      'hmmapf_ros/msg/MarkerSet'))
+    path = tmp_path / 'old_layout'
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        markers = writer.add_connection('/ground_truth/markers', 'hmmapf_ros/msg/MarkerSet',
+                                        typestore=store)
+        chatter = writer.add_connection('/chatter', 'std_msgs/msg/String', typestore=store)
+        header = store.types['std_msgs/msg/Header'](
+            stamp=store.types['builtin_interfaces/msg/Time'](sec=1, nanosec=0), frame_id='')
+        writer.write(markers, 10**9, store.serialize_cdr(
+            store.types['hmmapf_ros/msg/MarkerSet'](header=header, xyz=np.zeros(3, np.float32)),
+            'hmmapf_ros/msg/MarkerSet'))
+        writer.write(chatter, 10**9, store.serialize_cdr(
+            store.types['std_msgs/msg/String'](data='hi'), 'std_msgs/msg/String'))
+    result = _run_player(f'bag:={path}')
+    assert result.returncode == 0, result.stderr
+    assert ('skipping /ground_truth/markers: the bag defines hmmapf_ros/msg/MarkerSet '
+            'differently from the installed type') in result.stderr
+    assert '/chatter 1' in result.stderr

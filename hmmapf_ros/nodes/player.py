@@ -15,6 +15,7 @@ exit status 1; bad parameters with status 2; SIGINT with status 0.
 """
 
 import importlib
+import signal
 import sys
 import threading
 import time
@@ -143,6 +144,8 @@ class Player:
     def __init__(self, node, settings):
         self.node = node
         self.settings = settings
+        self.latched = []
+        self._bag_time_s_pass = 0.0
         self.log = node.get_logger()
         self.publishers = {}
         self.clock_publisher = None
@@ -221,7 +224,7 @@ class Player:
 
     def run(self, reader):
         """Play the bag; return the exit status."""
-        from hmmapf_ros.bags.playback import playback_schedule, Restamper
+        from hmmapf_ros.bags.playback import Restamper
         settings = self.settings
         self._make_publishers(reader)
         if not self.publishers:
@@ -231,58 +234,85 @@ class Player:
             f'playing {reader.path}: {len(self.publishers)} topics, bag span '
             f'{reader.duration_s:.3f} s, rate {settings.rate:g}, stamp_mode '
             f'{settings.stamp_mode}' + (', loop' if settings.loop else ''))
+        if settings.start_offset_s > reader.duration_s:
+            self.log.warning(f'start_offset_s {settings.start_offset_s:g} s is beyond the end '
+                             f'of the bag ({reader.duration_s:.3f} s after its start)')
         self._wait_for_subscribers()
         restamper = None
         if settings.stamp_mode == 'now':
             restamper = Restamper(reader, lambda: self.node.get_clock().now().nanoseconds)
         topics = list(self.publishers)
-        wall_start = time.monotonic()
-        n_passes = 0
-        total = 0
-        first_ns = last_ns = None
-        while True:
-            n_passes += 1
-            if restamper is not None:
-                restamper.reset()
-            pass_start = time.monotonic()
-            last_clock_ns = None
-            last_progress = pass_start
-            for due in playback_schedule(reader, settings, topics, self.latched):
-                message = due.message
-                delay = pass_start + due.wall_offset_s - time.monotonic()
-                while delay > 0:
-                    time.sleep(min(delay, 0.05))
-                    delay = pass_start + due.wall_offset_s - time.monotonic()
-                if not self.node.context.ok():
-                    raise KeyboardInterrupt  # SIGINT shut the context down
-                publisher = self.publishers[message.topic][0]
-                if self.clock_publisher is not None and message.log_time_ns != last_clock_ns \
-                        and not due.preamble:
-                    self._clock(message.log_time_ns)
-                    last_clock_ns = message.log_time_ns
-                data = message.data if restamper is None else restamper.restamp(message)
-                publisher.publish(data)
-                total += 1
-                self.counts[message.topic] = self.counts.get(message.topic, 0) + 1
-                first_ns = message.log_time_ns if first_ns is None else first_ns
-                last_ns = message.log_time_ns
-                now = time.monotonic()
-                if now - last_progress >= PROGRESS_PERIOD_S:
-                    last_progress = now
-                    self.log.info(f'pass {n_passes}: {total} messages, bag time '
-                                  f'{(message.log_time_ns - reader.start_time_ns) * 1e-9:.2f}'
-                                  f' / {reader.duration_s:.2f} s')
-            if not settings.loop:
-                break
-        wall_s = time.monotonic() - wall_start
+        self._wall_start = time.monotonic()
+        self._n_passes = 0
+        self._total = 0
+        self._bag_time_s = 0.0
+        try:
+            while True:
+                self._n_passes += 1
+                if restamper is not None:
+                    restamper.reset()
+                n_published = self._play_pass(reader, topics, restamper)
+                if n_published == 0:
+                    self.log.warning('the time window holds no message of the selected topics')
+                    break
+                if not settings.loop:
+                    break
+        except KeyboardInterrupt:
+            self._bag_time_s += self._bag_time_s_pass
+            self._summary('interrupted')
+            raise
         for publisher, _, _ in self.publishers.values():
             publisher.wait_for_all_acked(_duration(ACK_TIMEOUT_S))
-        span_s = 0.0 if first_ns is None else (last_ns - first_ns) * 1e-9
-        per_topic = ', '.join(f'{self.publishers[t][1]} {n}' for t, n in self.counts.items())
-        self.log.info(f'done: {total} messages in {wall_s:.2f} s of wall time for '
-                      f'{span_s:.2f} s of bag time (rate {settings.rate:g}); {per_topic}' +
-                      (f'; skipped {", ".join(self.skipped)}' if self.skipped else ''))
+        self._summary('done')
         return EXIT_OK
+
+    def _play_pass(self, reader, topics, restamper):
+        """Play the window once; return the number of messages published."""
+        from hmmapf_ros.bags.playback import playback_schedule
+        pass_start = time.monotonic()
+        last_clock_ns = None
+        last_progress = pass_start
+        first_ns = None
+        n_published = 0
+        self._bag_time_s_pass = 0.0
+        for due in playback_schedule(reader, self.settings, topics, self.latched):
+            message = due.message
+            delay = pass_start + due.wall_offset_s - time.monotonic()
+            while delay > 0:
+                time.sleep(min(delay, 0.05))
+                delay = pass_start + due.wall_offset_s - time.monotonic()
+            if not self.node.context.ok():
+                raise KeyboardInterrupt  # SIGINT shut the context down
+            if self.clock_publisher is not None and message.log_time_ns != last_clock_ns \
+                    and not due.preamble:
+                self._clock(message.log_time_ns)
+                last_clock_ns = message.log_time_ns
+            data = message.data if restamper is None else restamper.restamp(message)
+            self.publishers[message.topic][0].publish(data)
+            n_published += 1
+            self._total += 1
+            self.counts[message.topic] = self.counts.get(message.topic, 0) + 1
+            if not due.preamble:
+                first_ns = message.log_time_ns if first_ns is None else first_ns
+                self._bag_time_s_pass = (message.log_time_ns - first_ns) * 1e-9
+            now = time.monotonic()
+            if now - last_progress >= PROGRESS_PERIOD_S:
+                last_progress = now
+                self.log.info(f'pass {self._n_passes}: {self._total} messages, bag time '
+                              f'{(message.log_time_ns - reader.start_time_ns) * 1e-9:.2f} / '
+                              f'{reader.duration_s:.2f} s')
+        self._bag_time_s += self._bag_time_s_pass
+        self._bag_time_s_pass = 0.0
+        return n_published
+
+    def _summary(self, what):
+        wall_s = time.monotonic() - self._wall_start
+        per_topic = ', '.join(f'{self.publishers[t][1]} {n}' for t, n in self.counts.items())
+        passes = f' in {self._n_passes} passes' if self._n_passes > 1 else ''
+        self.log.info(f'{what}: {self._total} messages{passes} in {wall_s:.2f} s of wall time '
+                      f'for {self._bag_time_s:.2f} s of bag time (rate '
+                      f'{self.settings.rate:g}); {per_topic or "nothing published"}' +
+                      (f'; skipped {", ".join(self.skipped)}' if self.skipped else ''))
 
 
 def _duration(seconds):
@@ -341,12 +371,18 @@ def main(argv=None):
 
     import rclpy
     from rclpy.exceptions import ParameterException
+    from rclpy.signals import SignalHandlerOptions
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from hmmapf_ros.bags.reader import BagReader
     from hmmapf_ros.errors import BagError, ConfigError, HmmapfError
 
     try:
-        rclpy.init(args=['player', *argv])
+        # SIGINT and SIGTERM raise KeyboardInterrupt in this thread while the context stays
+        # valid, so the summary is still logged (to /rosout too) and the node is destroyed
+        # cleanly. Restore SIGINT's handler: a shell's `cmd &` starts it ignored.
+        rclpy.init(args=['player', *argv], signal_handler_options=SignalHandlerOptions.NO)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
     except Exception as error:  # noqa: BLE001 - rcl refuses malformed --ros-args
         message = str(error).splitlines()[0] if str(error) else type(error).__name__
         print(f'player: bad ROS arguments: {message}', file=sys.stderr)
@@ -395,6 +431,10 @@ def main(argv=None):
         if spinner is not None:
             spinner.join(timeout=1.0)
     return status
+
+
+def _raise_keyboard_interrupt(signum, frame):
+    raise KeyboardInterrupt
 
 
 def _spin(executor):
