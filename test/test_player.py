@@ -151,7 +151,8 @@ def test_remap_and_window(bag):
     spec = {'topics': {'/left/image_raw': ['sensor_msgs/msg/Image', 10]}, 'timeout_s': 40.0}
     player, records = _play(
         bag.path, {'rate': 4.0, 'start_offset_s': 5 / FPS, 'duration_s': 9.5 / FPS,
-                   'topics': "['/cam0/image_raw']", 'remap': "['/cam0/image_raw:=/left/image_raw']",
+                   'topics': "['/cam0/image_raw']",
+                   'remap': "['/cam0/image_raw:=/left/image_raw']",
                    'publish_clock': 'false'}, spec)
     assert player.returncode == 0, player.stderr
     assert [r['stamp'] for r in records['/left/image_raw']] == list(bag.frame_stamps_ns[5:15])

@@ -155,7 +155,7 @@ class Player:
     def _make_publishers(self, reader):
         from hmmapf_ros.bags.playback import IMAGE_TYPES
         from hmmapf_ros.errors import ConfigError
-        from hmmapf_ros.ros.qos import clock_qos, qos_for_topic
+        from hmmapf_ros.ros.qos import clock_qos, is_latched_topic, qos_for_topic
         settings = self.settings
         bag_topics = reader.topics
         missing = [t for t in settings.topics if t not in bag_topics]
@@ -196,8 +196,7 @@ class Player:
                                   'remap it')
             self.clock_publisher = self.node.create_publisher(Clock, '/clock', clock_qos())
         self.latched = [t for t, (_, out, _) in self.publishers.items()
-                        if bag_topics[t].transient_local or out in ('/dataset/description',)
-                        or out.endswith('/camera_pose')]
+                        if bag_topics[t].transient_local or is_latched_topic(out)]
 
     def _wait_for_subscribers(self):
         timeout_s = self.settings.wait_for_subscribers_s
