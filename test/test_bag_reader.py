@@ -211,3 +211,34 @@ def test_closed_reader_refuses(bag):
     reader = BagReader(bag.path)
     with pytest.raises(BagError, match='not open'):
         reader.topics
+
+
+def test_type_defined_by_a_ros2idl_schema(tmp_path):
+    from mcap.writer import Writer
+    from rosbags.typesys import get_types_from_idl, get_typestore, Stores
+    idl = ('module acme_msgs {\n  module msg {\n    struct Reading {\n      double value;\n'
+           '      string label;\n      sequence<int32> counts;\n    };\n  };\n};\n')
+    store = get_typestore(Stores.EMPTY)
+    store.register(get_types_from_idl(idl))
+    Reading = store.types['acme_msgs/msg/Reading']
+    path = tmp_path / 'idl.mcap'
+    with open(path, 'wb') as stream:
+        writer = Writer(stream)
+        writer.start(profile='ros2', library='test')
+        schema = writer.register_schema(name='acme_msgs/msg/Reading', encoding='ros2idl',
+                                        data=idl.encode())
+        channel = writer.register_channel(topic='/reading', message_encoding='cdr',
+                                          schema_id=schema)
+        for index in range(3):
+            data = store.serialize_cdr(Reading(value=index * 1.5, label=f'r{index}',
+                                               counts=np.arange(index, dtype=np.int32)),
+                                       'acme_msgs/msg/Reading')
+            writer.add_message(channel, log_time=T0_NS + index, publish_time=T0_NS + index,
+                               data=bytes(data))
+        writer.finish()
+    with BagReader(path) as reader:
+        assert reader.topics['/reading'].definition_format == 'ros2idl'
+        decoded = [reader.deserialize(m) for m in reader.messages()]
+    assert [d.value for d in decoded] == [0.0, 1.5, 3.0]
+    assert decoded[2].label == 'r2'
+    np.testing.assert_array_equal(decoded[2].counts, [0, 1])
