@@ -294,34 +294,82 @@ class Camera:
             True where z > ``MIN_DEPTH_M``.
         """
         p = np.asarray(points_cam, dtype=np.float64)
-        z = p[..., 2]
+        if p.ndim == 0 or p.shape[-1] != 3:
+            raise ConfigError(f'points must have shape (..., 3), got {p.shape}')
+        u, v, in_front = self.project_xyz(p[..., 0], p[..., 1], p[..., 2])
+        uv = np.empty(p.shape[:-1] + (2,))
+        uv[..., 0] = u
+        uv[..., 1] = v
+        return uv, in_front
+
+    def project_xyz(self, x_cam, y_cam, z_cam):
+        """Project optical-frame points given as separate coordinate arrays.
+
+        The same model as :meth:`project_camera_points`, for callers that keep coordinates in
+        separate contiguous arrays (faster for many points).
+
+        Parameters
+        ----------
+        x_cam, y_cam, z_cam : numpy.ndarray, float64, same shape (...)
+            Optical-frame coordinates, metres.
+
+        Returns
+        -------
+        u, v : numpy.ndarray, (...) float64
+            Pixel coordinates; NaN where ``in_front`` is False.
+        in_front : numpy.ndarray, (...) bool
+            True where z > ``MIN_DEPTH_M``.
+        """
         with np.errstate(invalid='ignore'):
-            in_front = z > MIN_DEPTH_M
+            in_front = z_cam > MIN_DEPTH_M
         all_in_front = bool(in_front.all())
-        inv_z = 1.0 / (z if all_in_front else np.where(in_front, z, 1.0))
-        x = p[..., 0] * inv_z
-        y = p[..., 1] * inv_z
+        inv_z = 1.0 / (z_cam if all_in_front else np.where(in_front, z_cam, 1.0))
+        x = x_cam * inv_z
+        y = y_cam * inv_z
         d = self.D
         xx = x * x
         yy = y * y
         r2 = xx + yy
-        radial = 1.0 + r2 * (d[0] + r2 * (d[1] + r2 * d[4]))
+        # radial = 1 + k1 r2 + k2 r2^2 + k3 r2^3, evaluated in place (Horner).
+        radial = r2 * d[4]
+        radial += d[1]
+        radial *= r2
+        radial += d[0]
+        radial *= r2
+        radial += 1.0
         if d.size == 8:
-            radial /= 1.0 + r2 * (d[5] + r2 * (d[6] + r2 * d[7]))
-        xy2 = 2.0 * x * y
+            denominator = r2 * d[7]
+            denominator += d[6]
+            denominator *= r2
+            denominator += d[5]
+            denominator *= r2
+            denominator += 1.0
+            radial /= denominator
+        xy2 = x * y
+        xy2 *= 2.0
         xd = x * radial
-        xd += d[2] * xy2 + d[3] * (r2 + 2.0 * xx)
+        xd += d[2] * xy2
+        xx *= 2.0
+        xx += r2
+        xx *= d[3]
+        xd += xx                       # + p2 (r2 + 2 x^2)
         yd = y * radial
-        yd += d[2] * (r2 + 2.0 * yy) + d[3] * xy2
+        yd += d[3] * xy2
+        yy *= 2.0
+        yy += r2
+        yy *= d[2]
+        yd += yy                       # + p1 (r2 + 2 y^2)
         k = self.K
-        uv = np.empty(p.shape[:-1] + (2,))
-        uv[..., 0] = k[0, 0] * xd + k[0, 2]
+        u = xd * k[0, 0]
+        u += k[0, 2]
         if k[0, 1] != 0.0:
-            uv[..., 0] += k[0, 1] * yd
-        uv[..., 1] = k[1, 1] * yd + k[1, 2]
+            u += k[0, 1] * yd
+        v = yd * k[1, 1]
+        v += k[1, 2]
         if not all_in_front:
-            uv[~in_front] = np.nan
-        return uv, in_front
+            u = np.where(in_front, u, np.nan)
+            v = np.where(in_front, v, np.nan)
+        return u, v, in_front
 
     def project(self, points_world):
         """Project world points into the image (any leading shape, e.g. poses x cones x points).

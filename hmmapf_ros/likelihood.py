@@ -212,28 +212,66 @@ def cone_quads(geometry, shape, camera):
     visible : numpy.ndarray, (n, 10) bool
         True where all four corners are in front of the camera.
     """
-    R = geometry.R_world_part
-    t = geometry.t_world_part
-    lengths = shape.cone_axis_lengths_m                       # (10,)
-    sx, sy = shape.scales[:, 0], shape.scales[:, 1]
-    axis = R[..., :, 2]                                      # (n, 10, 3)
-    mid = t + axis * (0.5 * lengths)[:, None]
-    sight = np.einsum('ncji,ncj->nci', R, mid - camera.t_world_cam)   # R^T (mid - eye)
-    dx = sight[..., 0] / sx
-    dy = sight[..., 1] / sy
+    uv, visible = _project_quads(_ConeFrames(geometry, shape), camera)
+    return np.ascontiguousarray(np.moveaxis(uv, 0, -1)), visible
+
+
+def _components(a):
+    """(..., 3) -> contiguous (3, ...): coordinate-major, so element-wise maths runs long."""
+    return np.ascontiguousarray(np.moveaxis(a, -1, 0))
+
+
+class _ConeFrames:
+    """Camera-independent parts of the cone projection (coordinate-major, (3, n, 10))."""
+
+    def __init__(self, geometry, shape):
+        R = geometry.R_world_part
+        lengths = shape.cone_axis_lengths_m
+        self.sx = shape.scales[:, 0]
+        self.sy = shape.scales[:, 1]
+        self.t = _components(geometry.t_world_part)
+        self.x_axis = _components(R[..., :, 0])
+        self.y_axis = _components(R[..., :, 1])
+        self.x_scaled = self.x_axis * self.sx
+        self.y_scaled = self.y_axis * self.sy
+        self.far = self.t + _components(R[..., :, 2]) * lengths
+        self.r_prox = shape.radii_m[:, 0]
+        self.r_dist = shape.radii_m[:, 1]
+
+
+def _project_quads(f, camera):
+    """Quads of all cones in one camera: uv (2, n, 10, 4) pixels, visible (n, 10) bool."""
+    eye = camera.t_world_cam
+    d = f.t - eye[:, None, None]
+    # The line of sight to the axis mid-point, in the cone frame: its x and y components are
+    # those of (origin - eye), since the mid-point differs from the origin along z only.
+    dx = (f.x_axis[0] * d[0] + f.x_axis[1] * d[1] + f.x_axis[2] * d[2]) / f.sx
+    dy = (f.y_axis[0] * d[0] + f.y_axis[1] * d[1] + f.y_axis[2] * d[2]) / f.sy
     norm = np.hypot(dx, dy)
     end_on = ~(norm > _END_ON_TOL)
-    safe = np.where(end_on, 1.0, norm)
-    ux = np.where(end_on, 1.0, -dy / safe)
-    uy = np.where(end_on, 0.0, dx / safe)
-    side = R[..., :, 0] * (sx * ux)[..., None] + R[..., :, 1] * (sy * uy)[..., None]
-    r_prox = shape.radii_m[:, 0][:, None]
-    r_dist = shape.radii_m[:, 1][:, None]
-    far = t + axis * lengths[:, None]
-    corners = np.stack([t - r_prox * side, far - r_dist * side, far + r_dist * side,
-                        t + r_prox * side], axis=2)            # (n, 10, 4, 3)
-    quads, in_front = camera.project(corners)
-    return quads, np.all(in_front, axis=-1)
+    if end_on.any():
+        safe = np.where(end_on, 1.0, norm)
+        ux = np.where(end_on, 1.0, -dy / safe)
+        uy = np.where(end_on, 0.0, dx / safe)
+    else:
+        ux = -dy / norm
+        uy = dx / norm
+    side = f.x_scaled * ux + f.y_scaled * uy                         # (3, n, 10)
+    prox = side * f.r_prox
+    dist = side * f.r_dist
+    n = d.shape[1]
+    corners = np.empty((3, n, N_CONES, 4))
+    np.subtract(f.t, prox, out=corners[..., 0])
+    np.subtract(f.far, dist, out=corners[..., 1])
+    np.add(f.far, dist, out=corners[..., 2])
+    np.add(f.t, prox, out=corners[..., 3])
+    # p_cam = R^T (p - eye) for all corners at once.
+    r_t = camera.R_world_cam.T
+    p_cam = r_t @ corners.reshape(3, -1)
+    p_cam -= (r_t @ eye)[:, None]
+    u, v, in_front = camera.project_xyz(p_cam[0], p_cam[1], p_cam[2])
+    uv = np.stack([u, v]).reshape(2, n, N_CONES, 4)
+    return uv, in_front.reshape(n, N_CONES, 4).all(axis=-1)
 
 
 def _quad_areas(quads):
@@ -243,7 +281,7 @@ def _quad_areas(quads):
     return 0.5 * np.abs(d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0])
 
 
-def _nearest(cost, uv, width, height):
+def _nearest(cost, uv, width, height, want_inside=True):
     """Nearest-pixel lookup of a padded cost map at shifted sample coordinates.
 
     Parameters
@@ -254,12 +292,14 @@ def _nearest(cost, uv, width, height):
         Sample coordinates plus 1.5 (so that the padded pixel is their floor); clobbered.
     width, height : int
         Image size.
+    want_inside : bool
+        Compute ``inside`` (else it is None).
 
     Returns
     -------
     values : numpy.ndarray, (N, S)
         Cost at each sample.
-    inside : numpy.ndarray, (N, S) bool
+    inside : numpy.ndarray, (N, S) bool or None
         Whether the sample's pixel lies in the image.
     """
     u, v = uv[0], uv[1]
@@ -268,7 +308,9 @@ def _nearest(cost, uv, width, height):
     np.clip(v, 0.0, height + 1.0, out=v)
     col = u.astype(np.intp)
     row = v.astype(np.intp)
-    inside = (col >= 1) & (col <= width) & (row >= 1) & (row <= height)
+    inside = None
+    if want_inside:
+        inside = (col >= 1) & (col <= width) & (row >= 1) & (row <= height)
     row *= width + 2
     row += col
     return np.take(cost.ravel(), row), inside
@@ -412,22 +454,24 @@ def weighting_terms(poses, shape, evidence, settings=None, limits=None):
     w_edge_t = np.ascontiguousarray(w_edge.T)                     # (4, S_edge)
     nearest = s.interpolation == 'nearest'
     union = s.gamma > 0.0 and s.g_x_method == 'union'
+    frames = _ConeFrames(geometry, shape)
     for c, ev in enumerate(evidence):
         cam = ev.camera
-        quads, visible = cone_quads(geometry, shape, cam)
-        quads = np.where(visible[..., None, None], quads, _FAR_PX)
+        uvq, visible = _project_quads(frames, cam)                    # (2, n, 10, 4)
+        uvq = np.where(visible[None, :, :, None], uvq, _FAR_PX)
+        quads = np.moveaxis(uvq, 0, -1)                               # (n, 10, 4, 2) view
         # Corners as (2, n * 10, 4): u and v blocks, so samples come out contiguous per axis.
         # For nearest lookup the padded pixel is floor(u + 1/2) + 1; as the sample weights sum
         # to 1, the shift is added to the corners.
-        corners = np.ascontiguousarray(np.moveaxis(quads + 1.5 if nearest else quads, -1, 0))
-        corners = corners.reshape(2, n * N_CONES, 4)
+        corners = (uvq + 1.5 if nearest else uvq).reshape(2, n * N_CONES, 4)
         uv_sil = corners @ w_sil_t                                   # (2, n * 10, S_sil)
         if union:
             shift = 1.5 if nearest else 0.0
             u_sil = uv_sil[0].reshape(n, N_CONES, -1) - shift
             v_sil = uv_sil[1].reshape(n, N_CONES, -1) - shift
         if nearest:
-            cost, inside = _nearest(ev.padded_cost('silhouette'), uv_sil, cam.width, cam.height)
+            cost, inside = _nearest(ev.padded_cost('silhouette'), uv_sil, cam.width, cam.height,
+                                    s.gamma > 0.0)
         else:
             cost, inside = _bilinear_cost(ev.padded('silhouette'), uv_sil, cam.width,
                                           cam.height)
@@ -435,7 +479,7 @@ def weighting_terms(poses, shape, evidence, settings=None, limits=None):
         if s.use_edges:
             uv_edge = corners @ w_edge_t
             if nearest:
-                cost, _ = _nearest(ev.padded_cost('edges'), uv_edge, cam.width, cam.height)
+                cost, _ = _nearest(ev.padded_cost('edges'), uv_edge, cam.width, cam.height, False)
             else:
                 cost, _ = _bilinear_cost(ev.padded('edges'), uv_edge, cam.width, cam.height)
             e_edge[:, c] = cost.reshape(n, -1).mean(axis=1)

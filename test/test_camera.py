@@ -175,3 +175,17 @@ def test_errors_share_the_base_class():
         cam.width = 3
     with pytest.raises(ValueError):
         cam.K[0, 0] = 1.0
+
+
+def test_project_xyz_matches_project(rng):
+    cam = _random_camera(rng, 8)
+    p_cam = rng.normal(size=(50, 3)) + [0.0, 0.0, 2.0]
+    p_cam[:5, 2] = -1.0
+    uv, in_front = cam.project_camera_points(p_cam)
+    u, v, front2 = cam.project_xyz(*np.ascontiguousarray(p_cam.T))
+    np.testing.assert_array_equal(in_front, front2)
+    np.testing.assert_array_equal(uv[:, 0], u)
+    np.testing.assert_array_equal(uv[:, 1], v)
+    uv1, f1 = cam.project_camera_points(p_cam[7])
+    assert uv1.shape == (2,) and f1.shape == ()
+    np.testing.assert_array_equal(uv1, uv[7])
