@@ -38,7 +38,8 @@ def _as_matrix(value, shape, what):
     try:
         array = np.array(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise CalibrationError(f'{what} must be numeric with shape {shape}, got {value!r}') from exc
+        raise CalibrationError(
+            f'{what} must be numeric with shape {shape}, got {value!r}') from exc
     if array.size != int(np.prod(shape)):
         raise CalibrationError(
             f'{what} must have {int(np.prod(shape))} values (shape {shape}), got shape '
@@ -120,7 +121,8 @@ def quaternion_to_matrix(orientation_xyzw):
     norm = float(np.linalg.norm(q))
     if abs(norm - 1.0) > _QUATERNION_NORM_TOL:
         raise CalibrationError(
-            f'orientation must be a unit quaternion (x, y, z, w), got norm {norm:.6g}: {q.tolist()}')
+            f'orientation must be a unit quaternion (x, y, z, w), got norm {norm:.6g}: '
+            f'{q.tolist()}')
     x, y, z, w = q / norm
     return np.array([
         [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],

@@ -1,5 +1,6 @@
 """Tests of the weighting function (Eqs. 8, 9): render-and-recover, loop agreement, rejections."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -11,8 +12,6 @@ from hmmapf_ros.evidence import CameraEvidence, edge_map, EvidenceExtractor, Evi
 from hmmapf_ros.likelihood import cone_quads, foreground_ratio_factor, log_weights, \
     log_weights_loop, weighting_terms, WeightingSettings
 from hmmapf_ros.render.cone_raster import rasterise_silhouette, render_cone_image
-
-import cv2
 
 SHAPE = default_body_shape()
 # A mid-stride pose: legs apart, knees and elbows bent, arms away from the torso, turned 0.3 rad.
@@ -104,7 +103,8 @@ def test_weight_degrades_monotonically(scene, dof, step, n_steps, direction):
 def test_silhouette_only_and_bilinear_also_peak_at_truth(scene, rng):
     perturbed = POSE + rng.normal(scale=0.1, size=(30, 31))
     poses = np.vstack([POSE, perturbed])
-    for settings in (WeightingSettings(use_edges=False), WeightingSettings(interpolation='bilinear'),
+    for settings in (WeightingSettings(use_edges=False),
+                     WeightingSettings(interpolation='bilinear'),
                      WeightingSettings(n_axial=4, n_across=2, n_edge=5)):
         lw = log_weights(poses, SHAPE, scene, settings)
         assert lw[0] >= np.max(lw[1:][np.isfinite(lw[1:])])
