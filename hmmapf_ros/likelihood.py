@@ -51,9 +51,9 @@ overestimate where limbs cross the torso); ``g_x_method='union'`` removes overla
 each silhouette sample of cone k only if it lies in no quad of cones 0..k-1 (cost ~n_cones^2
 point-in-quad tests per sample; meant for monocular use).
 
-**Zero weights.** Non-finite poses, poses outside ``limits`` (when given and
-``use_limits``), and self-intersecting poses (``reject_self_intersection``) get log w = -inf;
-no NaN is ever returned.
+**Zero weights.** Non-finite poses (or a pelvis farther than ``MAX_TRANSLATION_M``), poses
+outside ``limits`` (when given and ``use_limits``), and self-intersecting poses
+(``reject_self_intersection``) get log w = -inf; no NaN is ever returned.
 
 :func:`log_weights` is vectorised over particles (one Python loop over cameras only);
 :func:`log_weights_loop` is a plain per-particle, per-camera, per-sample version for tests.
@@ -73,6 +73,9 @@ from hmmapf_ros.evidence import CameraEvidence
 
 # Where samples of cones that cannot be projected are put: far outside any image.
 _FAR_PX = -1.0e7
+#: Poses whose pelvis is farther than this from the world origin (metres) are rejected like
+#: non-finite ones: no camera sees them, and their arithmetic could overflow.
+MAX_TRANSLATION_M = 1.0e4
 # Below this |line of sight| within the cross-section (cone seen end-on) u is fixed to x.
 _END_ON_TOL = 1e-12
 INTERPOLATIONS = ('nearest', 'bilinear')
@@ -269,7 +272,10 @@ def _project_quads(f, camera):
     r_t = camera.R_world_cam.T
     p_cam = r_t @ corners.reshape(3, -1)
     p_cam -= (r_t @ eye)[:, None]
-    u, v, in_front = camera.project_xyz(p_cam[0], p_cam[1], p_cam[2])
+    with np.errstate(over='ignore', invalid='ignore'):
+        u, v, in_front = camera.project_xyz(p_cam[0], p_cam[1], p_cam[2])
+    # A corner must also land at a finite pixel (a point nearly in the image plane need not).
+    in_front &= np.isfinite(u) & np.isfinite(v)
     uv = np.stack([u, v]).reshape(2, n, N_CONES, 4)
     return uv, in_front.reshape(n, N_CONES, 4).all(axis=-1)
 
@@ -436,6 +442,7 @@ def weighting_terms(poses, shape, evidence, settings=None, limits=None):
     q, evidence, s = _check_inputs(poses, evidence, settings, limits)
     n = q.shape[0]
     valid = np.all(np.isfinite(q), axis=1)
+    valid &= np.all(np.abs(np.where(valid[:, None], q[:, 3:6], 0.0)) <= MAX_TRANSLATION_M, axis=1)
     q = np.where(valid[:, None], q, 0.0)
     geometry = forward_kinematics(q, shape)
     if limits is not None and s.use_limits:
@@ -450,6 +457,7 @@ def weighting_terms(poses, shape, evidence, settings=None, limits=None):
     e_edge = np.empty((n, n_cam))
     g_x = np.empty((n, n_cam))
     g_z = np.empty(n_cam)
+    n_sil = w_sil.shape[0]
     w_sil_t = np.ascontiguousarray(w_sil.T)                       # (4, S_sil)
     w_edge_t = np.ascontiguousarray(w_edge.T)                     # (4, S_edge)
     nearest = s.interpolation == 'nearest'
@@ -467,33 +475,35 @@ def weighting_terms(poses, shape, evidence, settings=None, limits=None):
         uv_sil = corners @ w_sil_t                                   # (2, n * 10, S_sil)
         if union:
             shift = 1.5 if nearest else 0.0
-            u_sil = uv_sil[0].reshape(n, N_CONES, -1) - shift
-            v_sil = uv_sil[1].reshape(n, N_CONES, -1) - shift
+            u_sil = uv_sil[0].reshape(n, N_CONES, n_sil) - shift
+            v_sil = uv_sil[1].reshape(n, N_CONES, n_sil) - shift
         if nearest:
             cost, inside = _nearest(ev.padded_cost('silhouette'), uv_sil, cam.width, cam.height,
                                     s.gamma > 0.0)
         else:
             cost, inside = _bilinear_cost(ev.padded('silhouette'), uv_sil, cam.width,
                                           cam.height)
-        e_sil[:, c] = cost.reshape(n, -1).mean(axis=1)
+        e_sil[:, c] = cost.reshape(n, N_CONES * cost.shape[-1]).mean(axis=1)
         if s.use_edges:
             uv_edge = corners @ w_edge_t
             if nearest:
                 cost, _ = _nearest(ev.padded_cost('edges'), uv_edge, cam.width, cam.height, False)
             else:
                 cost, _ = _bilinear_cost(ev.padded('edges'), uv_edge, cam.width, cam.height)
-            e_edge[:, c] = cost.reshape(n, -1).mean(axis=1)
+            e_edge[:, c] = cost.reshape(n, N_CONES * cost.shape[-1]).mean(axis=1)
         else:
             e_edge[:, c] = 0.0
         g_z[c] = ev.foreground_fraction
         if s.gamma > 0.0:
-            inside = inside.reshape(n, N_CONES, -1)
+            inside = inside.reshape(n, N_CONES, n_sil)
             if union:
                 # Drop samples already covered by an earlier cone: count the union once.
                 for k in range(1, N_CONES):
                     cover = _inside_quads(u_sil[:, k], v_sil[:, k], quads[:, :k])
                     inside[:, k] &= ~np.any(cover & visible[:, None, :k], axis=-1)
-            area = _quad_areas(quads) * np.mean(inside, axis=2)
+            fraction = np.mean(inside, axis=2)
+            with np.errstate(over='ignore', invalid='ignore'):
+                area = np.where(fraction > 0.0, _quad_areas(quads) * fraction, 0.0)
             g_x[:, c] = np.minimum(np.sum(area, axis=1) / (cam.width * cam.height), 1.0)
         else:
             g_x[:, c] = np.nan
@@ -544,8 +554,9 @@ def _loop_quad(R, t, length, r_prox, r_dist, sx, sy, camera):
     corners = [t - r_prox * side, far - r_dist * side, far + r_dist * side, t + r_prox * side]
     quad = []
     for p in corners:
-        uv, in_front = camera.project(p)
-        if not in_front:
+        with np.errstate(over='ignore', invalid='ignore'):
+            uv, in_front = camera.project(p)
+        if not in_front or not (math.isfinite(uv[0]) and math.isfinite(uv[1])):
             return None
         quad.append((float(uv[0]), float(uv[1])))
     return quad
@@ -606,7 +617,8 @@ def log_weights_loop(poses, shape, evidence, settings=None, limits=None):
     lengths = shape.cone_axis_lengths_m
     out = np.empty(q.shape[0])
     for i, pose in enumerate(q):
-        if not all(math.isfinite(x) for x in pose):
+        if not all(math.isfinite(x) for x in pose) or \
+                any(abs(x) > MAX_TRANSLATION_M for x in pose[3:6]):
             out[i] = -math.inf
             continue
         if limits is not None and s.use_limits and not limits.contains(pose)[0]:

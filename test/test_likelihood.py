@@ -305,3 +305,16 @@ def test_rasteriser_covers_the_markers():
     assert edges[outline].mean() > 0.8
     ev = CameraEvidence(cam, mask.astype(np.float32), edges)
     assert log_weights(POSE, SHAPE, [ev])[0] > -0.2
+
+
+def test_empty_and_absurd_poses(scene):
+    for settings in (WeightingSettings(), WeightingSettings(gamma=2.0, g_x_method='union'),
+                     WeightingSettings(interpolation='bilinear', gamma=1.0)):
+        assert log_weights(np.zeros((0, 31)), SHAPE, scene, settings).shape == (0,)
+        far = np.repeat(POSE[None], 3, axis=0)
+        far[1, 3] = 1e300
+        far[2, 28] = 1e300          # a huge but finite angle is still a pose
+        lw = log_weights(far, SHAPE, scene, settings)
+        assert np.isfinite(lw[0]) and lw[1] == -np.inf and not np.isnan(lw[2])
+        np.testing.assert_allclose(lw, log_weights_loop(far, SHAPE, scene, settings), rtol=0,
+                                   atol=1e-9)
