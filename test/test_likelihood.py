@@ -11,7 +11,8 @@ from hmmapf_ros.errors import ConfigError, EvidenceError
 from hmmapf_ros.evidence import CameraEvidence, edge_map, EvidenceExtractor, EvidenceSettings
 from hmmapf_ros.likelihood import cone_quads, foreground_ratio_factor, log_weights, \
     log_weights_loop, weighting_terms, WeightingSettings
-from hmmapf_ros.render.cone_raster import rasterise_silhouette, render_cone_image
+from hmmapf_ros.render.cone_raster import draw_cone_outlines, rasterise_silhouette, \
+    render_cone_image
 
 SHAPE = default_body_shape()
 # A mid-stride pose: legs apart, knees and elbows bent, arms away from the torso, turned 0.3 rad.
@@ -305,6 +306,14 @@ def test_rasteriser_covers_the_markers():
     assert edges[outline].mean() > 0.8
     ev = CameraEvidence(cam, mask.astype(np.float32), edges)
     assert log_weights(POSE, SHAPE, [ev])[0] > -0.2
+    # Outlines are drawn on the silhouette's border.
+    overlay = draw_cone_outlines(np.zeros_like(image), POSE, SHAPE, cam)
+    drawn = overlay[:, :, 1] > 0
+    assert drawn.sum() > 200 and drawn[outline].mean() > 0.5
+    with pytest.raises(ConfigError):
+        render_cone_image(POSE, SHAPE, cam, colours=[(0, 0, 0)] * 3)
+    with pytest.raises(ConfigError):
+        rasterise_silhouette(np.full(31, np.nan), SHAPE, cam)
 
 
 def test_empty_and_absurd_poses(scene):
