@@ -112,8 +112,11 @@ def bench_weighting(repeats, rng):
 
 
 def bench_evidence(repeats, rng):
-    print('evidence per camera (MOG2 silhouette + clean-up + edge map), 640x480 input frames')
-    print(f'  {"encoding":>8} {"maps":>9} {"median ms":>10} {"min ms":>8}')
+    print('evidence per camera (MOG2 silhouette + clean-up + edge map), 640x480 input frames;')
+    print('  "+cost" adds the two padded (1 - V)^2 maps the weighting function builds once per '
+          'frame')
+    print(f'  {"encoding":>8} {"maps":>9} {"median ms":>10} {"min ms":>8} {"+cost med":>10} '
+          f'{"+cost min":>10}')
     cam = cameras(1)[0]
     background = cv2.resize(rng.uniform(40, 215, (30, 40, 3)), (640, 480),
                             interpolation=cv2.INTER_CUBIC)
@@ -127,8 +130,15 @@ def bench_evidence(repeats, rng):
                 noisy = np.clip(bg + rng.normal(scale=3.0, size=bg.shape), 0, 255)
                 extractor.add_background_frame(cam.name, noisy.astype(np.uint8), encoding)
             med, best = timed(lambda: extractor.extract(cam.name, img, encoding), repeats)
+
+            def with_cost():
+                ev = extractor.extract(cam.name, img, encoding)
+                ev.padded_cost('silhouette')
+                ev.padded_cost('edges')
+
+            med_c, best_c = timed(with_cost, repeats)
             size = f'{int(640 * scale)}x{int(480 * scale)}'
-            print(f'  {encoding:>8} {size:>9} {med:10.2f} {best:8.2f}')
+            print(f'  {encoding:>8} {size:>9} {med:10.2f} {best:8.2f} {med_c:10.2f} {best_c:10.2f}')
 
 
 def main(argv=None):

@@ -106,8 +106,13 @@ class CameraEvidence:
         """
         cache = self.__dict__.setdefault('_padded_cost', {})
         if name not in cache:
-            cost = np.pad((1.0 - getattr(self, name).astype(np.float64)) ** 2, 1,
-                          constant_values=1.0)
+            value = getattr(self, name)
+            cost = np.empty((value.shape[0] + 2, value.shape[1] + 2))
+            cost[0] = cost[-1] = 1.0
+            cost[:, 0] = cost[:, -1] = 1.0
+            inner = cost[1:-1, 1:-1]
+            np.subtract(1.0, value, out=inner, dtype=np.float64)
+            np.square(inner, out=inner)
             cost.setflags(write=False)
             cache[name] = cost
         return cache[name]
