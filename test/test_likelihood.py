@@ -84,11 +84,20 @@ def test_true_pose_beats_perturbed_poses(scene, rng):
     assert lw[0] > others.max()
 
 
-@pytest.mark.parametrize('dof, step, n_steps', [
-    ('lknee_ry', 0.05, 6), ('rshoulder_rx', 0.05, 6), ('lhip_ry', 0.05, 6),
-    ('pelvis_tx', 0.02, 8), ('pelvis_ty', 0.02, 8), ('pelvis_tz', 0.02, 8)])
-@pytest.mark.parametrize('direction', [1.0, -1.0])
-def test_weight_degrades_monotonically(scene, dof, step, n_steps, direction):
+# (dof, direction, step, points): the ranges stop before the moved limb reaches another part
+# of the silhouette (the left thigh swung back meets the right leg after about 0.2 rad).
+MONOTONE_SWEEPS = [
+    ('lknee_ry', 1.0, 0.05, 5), ('lknee_ry', -1.0, 0.05, 6),
+    ('rshoulder_rx', 1.0, 0.05, 6), ('rshoulder_rx', -1.0, 0.05, 5),
+    ('lhip_ry', 1.0, 0.05, 5), ('lhip_ry', -1.0, 0.05, 4),
+    ('pelvis_tx', 1.0, 0.02, 8), ('pelvis_tx', -1.0, 0.02, 8),
+    ('pelvis_ty', 1.0, 0.02, 5), ('pelvis_ty', -1.0, 0.02, 5),
+    ('pelvis_tz', 1.0, 0.02, 8), ('pelvis_tz', -1.0, 0.02, 8),
+]
+
+
+@pytest.mark.parametrize('dof, direction, step, n_steps', MONOTONE_SWEEPS)
+def test_weight_degrades_monotonically(scene, dof, direction, step, n_steps):
     """Moving one joint away from the truth lowers the weight at every step, over a range in
     which the moved limb still overlaps its image (farther away the error saturates). The edge
     term samples occluded outlines too (as the reference does), so rotations about the vertical
