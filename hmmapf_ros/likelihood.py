@@ -45,11 +45,11 @@ has no effect on a pose whose error is exactly 0 (the model wholly inside the si
 Annealing raises w to a power beta (Eq. 6), so the overall scale is immaterial.
 
 **g_x.** The projected area of the pose is estimated as the sum over cones of the quad's area
-(shoelace formula) times the fraction of its silhouette samples that fall inside the image,
+(half the cross product of its diagonals) times the fraction of its silhouette samples that fall inside the image,
 divided by the image area and clipped to 1. Overlapping cones are counted twice (an
 overestimate where limbs cross the torso); ``g_x_method='union'`` removes overlap by counting
-each silhouette sample of cone k only if it lies in no quad of cones 0..k-1 (cost ~n_cones^2
-point-in-quad tests per sample; meant for monocular use).
+each silhouette sample of cone k only if it lies in no quad of cones 0..k-1 (45 quad tests per
+sample set, about ten times the cost of a camera's weighting; meant for monocular use).
 
 **Zero weights.** Non-finite poses (or a pelvis farther than ``MAX_TRANSLATION_M``), poses
 outside ``limits`` (when given and ``use_limits``), and self-intersecting poses
@@ -172,7 +172,8 @@ class WeightingTerms:
     edge_error : numpy.ndarray, (n, C) float64
         e_edge per particle and camera, in [0, 1] (computed even if unused).
     g_x : numpy.ndarray, (n, C) float64
-        Estimated foreground fraction of each pose's projection.
+        Estimated foreground fraction of each pose's projection (NaN when gamma = 0, where it
+        is not needed and not computed).
     g_z : numpy.ndarray, (C,) float64
         Foreground fraction of each camera's silhouette map.
     W : numpy.ndarray, (n, C) float64
