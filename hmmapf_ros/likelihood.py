@@ -30,7 +30,8 @@ the edge term uses ``n_edge`` points ``a = i / (n_edge - 1)`` on each of the two
 (b = 0 and b = 1). Every cone gets the same number of samples (so each cone weighs equally,
 unlike the reference's fixed pixel step, which lets the torso dominate). Maps are read by
 nearest pixel (the reference's rounding) or bilinearly; a sample outside the image reads
-FG = 0 / E = 0, i.e. costs 1. A cone with any corner behind the camera is wholly outside.
+FG = 0 / E = 0, i.e. costs 1 (the reference skips such samples, which rewards leaving the
+image). A cone with any corner behind the camera is wholly outside.
 
 **Normalisation.** Per camera c, with all 10 cones' samples pooled,
 
