@@ -289,7 +289,7 @@ def _quad_areas(quads):
     return 0.5 * np.abs(d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0])
 
 
-def _nearest(cost, uv, width, height, want_inside=True):
+def _nearest(cost, uv, width, height, want_inside=True, in_image=False):
     """Nearest-pixel lookup of a padded cost map at shifted sample coordinates.
 
     Parameters
@@ -302,6 +302,8 @@ def _nearest(cost, uv, width, height, want_inside=True):
         Image size.
     want_inside : bool
         Compute ``inside`` (else it is None).
+    in_image : bool
+        The caller knows every sample is inside the image (no clipping needed).
 
     Returns
     -------
@@ -311,9 +313,10 @@ def _nearest(cost, uv, width, height, want_inside=True):
         Whether the sample's pixel lies in the image.
     """
     u, v = uv[0], uv[1]
-    # Clipping keeps far samples on the border and makes the truncating cast a floor.
-    np.clip(u, 0.0, width + 1.0, out=u)
-    np.clip(v, 0.0, height + 1.0, out=v)
+    if not in_image:
+        # Clipping keeps far samples on the border and makes the truncating cast a floor.
+        np.clip(u, 0.0, width + 1.0, out=u)
+        np.clip(v, 0.0, height + 1.0, out=v)
     col = u.astype(np.intp)
     row = v.astype(np.intp)
     inside = None
@@ -468,12 +471,18 @@ def weighting_terms(poses, shape, evidence, settings=None, limits=None):
     for c, ev in enumerate(evidence):
         cam = ev.camera
         uvq, visible = _project_quads(frames, cam)                    # (2, n, 10, 4)
-        uvq = np.where(visible[None, :, :, None], uvq, _FAR_PX)
+        if not visible.all():
+            uvq = np.where(visible[None, :, :, None], uvq, _FAR_PX)
         quads = np.moveaxis(uvq, 0, -1)                               # (n, 10, 4, 2) view
         # Corners as (2, n * 10, 4): u and v blocks, so samples come out contiguous per axis.
         # For nearest lookup the padded pixel is floor(u + 1/2) + 1; as the sample weights sum
         # to 1, the shift is added to the corners.
         corners = (uvq + 1.5 if nearest else uvq).reshape(2, n * N_CONES, 4)
+        # Samples are convex blends of the corners: if every corner lies well inside the image,
+        # so does every sample, and the lookup needs no clipping (the common case).
+        in_image = nearest and corners.size > 0 and \
+            1.0 <= corners[0].min() and corners[0].max() < cam.width + 0.5 and \
+            1.0 <= corners[1].min() and corners[1].max() < cam.height + 0.5
         uv_sil = corners @ w_sil_t                                   # (2, n * 10, S_sil)
         if union:
             shift = 1.5 if nearest else 0.0
@@ -481,7 +490,7 @@ def weighting_terms(poses, shape, evidence, settings=None, limits=None):
             v_sil = uv_sil[1].reshape(n, N_CONES, n_sil) - shift
         if nearest:
             cost, inside = _nearest(ev.padded_cost('silhouette'), uv_sil, cam.width, cam.height,
-                                    s.gamma > 0.0)
+                                    s.gamma > 0.0, in_image)
         else:
             cost, inside = _bilinear_cost(ev.padded('silhouette'), uv_sil, cam.width,
                                           cam.height)
@@ -489,7 +498,8 @@ def weighting_terms(poses, shape, evidence, settings=None, limits=None):
         if s.use_edges:
             uv_edge = corners @ w_edge_t
             if nearest:
-                cost, _ = _nearest(ev.padded_cost('edges'), uv_edge, cam.width, cam.height, False)
+                cost, _ = _nearest(ev.padded_cost('edges'), uv_edge, cam.width, cam.height,
+                                   False, in_image)
             else:
                 cost, _ = _bilinear_cost(ev.padded('edges'), uv_edge, cam.width, cam.height)
             e_edge[:, c] = cost.reshape(n, N_CONES * cost.shape[-1]).mean(axis=1)

@@ -336,3 +336,14 @@ def test_empty_and_absurd_poses(scene):
         assert np.isfinite(lw[0]) and lw[1] == -np.inf and not np.isnan(lw[2])
         np.testing.assert_allclose(lw, log_weights_loop(far, SHAPE, scene, settings), rtol=0,
                                    atol=1e-9)
+
+
+def test_vectorised_equals_loop_all_in_image(scene, rng):
+    """The same agreement when every sample is in the image (the lookup skips clipping)."""
+    poses = POSE + rng.normal(scale=0.03, size=(8, 31))
+    for settings in (WeightingSettings(reject_self_intersection=False),
+                     WeightingSettings(gamma=2.0, reject_self_intersection=False)):
+        fast = log_weights(poses, SHAPE, scene, settings)
+        slow = log_weights_loop(poses, SHAPE, scene, settings)
+        assert np.all(np.isfinite(fast))
+        np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-9)
