@@ -30,7 +30,8 @@ the edge term uses ``n_edge`` points ``a = i / (n_edge - 1)`` on each of the two
 (b = 0 and b = 1). Every cone gets the same number of samples (so each cone weighs equally,
 unlike the reference's fixed pixel step, which lets the torso dominate). Maps are read by
 nearest pixel (the reference's rounding) or bilinearly; a sample outside the image reads
-FG = 0 / E = 0, i.e. costs 1. A cone with any corner behind the camera is wholly outside.
+FG = 0 / E = 0, i.e. costs 1 (the reference skips such samples, which rewards leaving the
+image). A cone with any corner behind the camera is wholly outside.
 
 **Normalisation.** Per camera c, with all 10 cones' samples pooled,
 
@@ -45,15 +46,15 @@ has no effect on a pose whose error is exactly 0 (the model wholly inside the si
 Annealing raises w to a power beta (Eq. 6), so the overall scale is immaterial.
 
 **g_x.** The projected area of the pose is estimated as the sum over cones of the quad's area
-(shoelace formula) times the fraction of its silhouette samples that fall inside the image,
+(half the cross product of its diagonals) times the fraction of its silhouette samples that fall inside the image,
 divided by the image area and clipped to 1. Overlapping cones are counted twice (an
 overestimate where limbs cross the torso); ``g_x_method='union'`` removes overlap by counting
-each silhouette sample of cone k only if it lies in no quad of cones 0..k-1 (cost ~n_cones^2
-point-in-quad tests per sample; meant for monocular use).
+each silhouette sample of cone k only if it lies in no quad of cones 0..k-1 (45 quad tests per
+sample set, about ten times the cost of a camera's weighting; meant for monocular use).
 
-**Zero weights.** Non-finite poses, poses outside ``limits`` (when given and
-``use_limits``), and self-intersecting poses (``reject_self_intersection``) get log w = -inf;
-no NaN is ever returned.
+**Zero weights.** Non-finite poses (or a pelvis farther than ``MAX_TRANSLATION_M``), poses
+outside ``limits`` (when given and ``use_limits``), and self-intersecting poses
+(``reject_self_intersection``) get log w = -inf; no NaN is ever returned.
 
 :func:`log_weights` is vectorised over particles (one Python loop over cameras only);
 :func:`log_weights_loop` is a plain per-particle, per-camera, per-sample version for tests.
@@ -73,6 +74,9 @@ from hmmapf_ros.evidence import CameraEvidence
 
 # Where samples of cones that cannot be projected are put: far outside any image.
 _FAR_PX = -1.0e7
+#: Poses whose pelvis is farther than this from the world origin (metres) are rejected like
+#: non-finite ones: no camera sees them, and their arithmetic could overflow.
+MAX_TRANSLATION_M = 1.0e4
 # Below this |line of sight| within the cross-section (cone seen end-on) u is fixed to x.
 _END_ON_TOL = 1e-12
 INTERPOLATIONS = ('nearest', 'bilinear')
@@ -169,7 +173,8 @@ class WeightingTerms:
     edge_error : numpy.ndarray, (n, C) float64
         e_edge per particle and camera, in [0, 1] (computed even if unused).
     g_x : numpy.ndarray, (n, C) float64
-        Estimated foreground fraction of each pose's projection.
+        Estimated foreground fraction of each pose's projection (NaN when gamma = 0, where it
+        is not needed and not computed).
     g_z : numpy.ndarray, (C,) float64
         Foreground fraction of each camera's silhouette map.
     W : numpy.ndarray, (n, C) float64
@@ -212,28 +217,69 @@ def cone_quads(geometry, shape, camera):
     visible : numpy.ndarray, (n, 10) bool
         True where all four corners are in front of the camera.
     """
-    R = geometry.R_world_part
-    t = geometry.t_world_part
-    lengths = shape.cone_axis_lengths_m                       # (10,)
-    sx, sy = shape.scales[:, 0], shape.scales[:, 1]
-    axis = R[..., :, 2]                                      # (n, 10, 3)
-    mid = t + axis * (0.5 * lengths)[:, None]
-    sight = np.einsum('ncji,ncj->nci', R, mid - camera.t_world_cam)   # R^T (mid - eye)
-    dx = sight[..., 0] / sx
-    dy = sight[..., 1] / sy
+    uv, visible = _project_quads(_ConeFrames(geometry, shape), camera)
+    return np.ascontiguousarray(np.moveaxis(uv, 0, -1)), visible
+
+
+def _components(a):
+    """(..., 3) -> contiguous (3, ...): coordinate-major, so element-wise maths runs long."""
+    return np.ascontiguousarray(np.moveaxis(a, -1, 0))
+
+
+class _ConeFrames:
+    """Camera-independent parts of the cone projection (coordinate-major, (3, n, 10))."""
+
+    def __init__(self, geometry, shape):
+        R = geometry.R_world_part
+        lengths = shape.cone_axis_lengths_m
+        self.sx = shape.scales[:, 0]
+        self.sy = shape.scales[:, 1]
+        self.t = _components(geometry.t_world_part)
+        self.x_axis = _components(R[..., :, 0])
+        self.y_axis = _components(R[..., :, 1])
+        self.x_scaled = self.x_axis * self.sx
+        self.y_scaled = self.y_axis * self.sy
+        self.far = self.t + _components(R[..., :, 2]) * lengths
+        self.r_prox = shape.radii_m[:, 0]
+        self.r_dist = shape.radii_m[:, 1]
+
+
+def _project_quads(f, camera):
+    """Quads of all cones in one camera: uv (2, n, 10, 4) pixels, visible (n, 10) bool."""
+    eye = camera.t_world_cam
+    d = f.t - eye[:, None, None]
+    # The line of sight to the axis mid-point, in the cone frame: its x and y components are
+    # those of (origin - eye), since the mid-point differs from the origin along z only.
+    dx = (f.x_axis[0] * d[0] + f.x_axis[1] * d[1] + f.x_axis[2] * d[2]) / f.sx
+    dy = (f.y_axis[0] * d[0] + f.y_axis[1] * d[1] + f.y_axis[2] * d[2]) / f.sy
     norm = np.hypot(dx, dy)
     end_on = ~(norm > _END_ON_TOL)
-    safe = np.where(end_on, 1.0, norm)
-    ux = np.where(end_on, 1.0, -dy / safe)
-    uy = np.where(end_on, 0.0, dx / safe)
-    side = R[..., :, 0] * (sx * ux)[..., None] + R[..., :, 1] * (sy * uy)[..., None]
-    r_prox = shape.radii_m[:, 0][:, None]
-    r_dist = shape.radii_m[:, 1][:, None]
-    far = t + axis * lengths[:, None]
-    corners = np.stack([t - r_prox * side, far - r_dist * side, far + r_dist * side,
-                        t + r_prox * side], axis=2)            # (n, 10, 4, 3)
-    quads, in_front = camera.project(corners)
-    return quads, np.all(in_front, axis=-1)
+    if end_on.any():
+        safe = np.where(end_on, 1.0, norm)
+        ux = np.where(end_on, 1.0, -dy / safe)
+        uy = np.where(end_on, 0.0, dx / safe)
+    else:
+        ux = -dy / norm
+        uy = dx / norm
+    side = f.x_scaled * ux + f.y_scaled * uy                         # (3, n, 10)
+    prox = side * f.r_prox
+    dist = side * f.r_dist
+    n = d.shape[1]
+    corners = np.empty((3, n, N_CONES, 4))
+    np.subtract(f.t, prox, out=corners[..., 0])
+    np.subtract(f.far, dist, out=corners[..., 1])
+    np.add(f.far, dist, out=corners[..., 2])
+    np.add(f.t, prox, out=corners[..., 3])
+    # p_cam = R^T (p - eye) for all corners at once.
+    r_t = camera.R_world_cam.T
+    p_cam = r_t @ corners.reshape(3, -1)
+    p_cam -= (r_t @ eye)[:, None]
+    with np.errstate(over='ignore', invalid='ignore'):
+        u, v, in_front = camera.project_xyz(p_cam[0], p_cam[1], p_cam[2])
+    # A corner must also land at a finite pixel (a point nearly in the image plane need not).
+    in_front &= np.isfinite(u) & np.isfinite(v)
+    uv = np.stack([u, v]).reshape(2, n, N_CONES, 4)
+    return uv, in_front.reshape(n, N_CONES, 4).all(axis=-1)
 
 
 def _quad_areas(quads):
@@ -243,7 +289,7 @@ def _quad_areas(quads):
     return 0.5 * np.abs(d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0])
 
 
-def _nearest(cost, uv, width, height):
+def _nearest(cost, uv, width, height, want_inside=True, in_image=False):
     """Nearest-pixel lookup of a padded cost map at shifted sample coordinates.
 
     Parameters
@@ -254,21 +300,28 @@ def _nearest(cost, uv, width, height):
         Sample coordinates plus 1.5 (so that the padded pixel is their floor); clobbered.
     width, height : int
         Image size.
+    want_inside : bool
+        Compute ``inside`` (else it is None).
+    in_image : bool
+        The caller knows every sample is inside the image (no clipping needed).
 
     Returns
     -------
     values : numpy.ndarray, (N, S)
         Cost at each sample.
-    inside : numpy.ndarray, (N, S) bool
+    inside : numpy.ndarray, (N, S) bool or None
         Whether the sample's pixel lies in the image.
     """
     u, v = uv[0], uv[1]
-    # Clipping keeps far samples on the border and makes the truncating cast a floor.
-    np.clip(u, 0.0, width + 1.0, out=u)
-    np.clip(v, 0.0, height + 1.0, out=v)
+    if not in_image:
+        # Clipping keeps far samples on the border and makes the truncating cast a floor.
+        np.clip(u, 0.0, width + 1.0, out=u)
+        np.clip(v, 0.0, height + 1.0, out=v)
     col = u.astype(np.intp)
     row = v.astype(np.intp)
-    inside = (col >= 1) & (col <= width) & (row >= 1) & (row <= height)
+    inside = None
+    if want_inside:
+        inside = (col >= 1) & (col <= width) & (row >= 1) & (row <= height)
     row *= width + 2
     row += col
     return np.take(cost.ravel(), row), inside
@@ -394,6 +447,7 @@ def weighting_terms(poses, shape, evidence, settings=None, limits=None):
     q, evidence, s = _check_inputs(poses, evidence, settings, limits)
     n = q.shape[0]
     valid = np.all(np.isfinite(q), axis=1)
+    valid &= np.all(np.abs(np.where(valid[:, None], q[:, 3:6], 0.0)) <= MAX_TRANSLATION_M, axis=1)
     q = np.where(valid[:, None], q, 0.0)
     geometry = forward_kinematics(q, shape)
     if limits is not None and s.use_limits:
@@ -408,48 +462,60 @@ def weighting_terms(poses, shape, evidence, settings=None, limits=None):
     e_edge = np.empty((n, n_cam))
     g_x = np.empty((n, n_cam))
     g_z = np.empty(n_cam)
+    n_sil = w_sil.shape[0]
     w_sil_t = np.ascontiguousarray(w_sil.T)                       # (4, S_sil)
     w_edge_t = np.ascontiguousarray(w_edge.T)                     # (4, S_edge)
     nearest = s.interpolation == 'nearest'
     union = s.gamma > 0.0 and s.g_x_method == 'union'
+    frames = _ConeFrames(geometry, shape)
     for c, ev in enumerate(evidence):
         cam = ev.camera
-        quads, visible = cone_quads(geometry, shape, cam)
-        quads = np.where(visible[..., None, None], quads, _FAR_PX)
+        uvq, visible = _project_quads(frames, cam)                    # (2, n, 10, 4)
+        if not visible.all():
+            uvq = np.where(visible[None, :, :, None], uvq, _FAR_PX)
+        quads = np.moveaxis(uvq, 0, -1)                               # (n, 10, 4, 2) view
         # Corners as (2, n * 10, 4): u and v blocks, so samples come out contiguous per axis.
         # For nearest lookup the padded pixel is floor(u + 1/2) + 1; as the sample weights sum
         # to 1, the shift is added to the corners.
-        corners = np.ascontiguousarray(np.moveaxis(quads + 1.5 if nearest else quads, -1, 0))
-        corners = corners.reshape(2, n * N_CONES, 4)
+        corners = (uvq + 1.5 if nearest else uvq).reshape(2, n * N_CONES, 4)
+        # Samples are convex blends of the corners: if every corner lies well inside the image,
+        # so does every sample, and the lookup needs no clipping (the common case).
+        in_image = nearest and corners.size > 0 and \
+            1.0 <= corners[0].min() and corners[0].max() < cam.width + 0.5 and \
+            1.0 <= corners[1].min() and corners[1].max() < cam.height + 0.5
         uv_sil = corners @ w_sil_t                                   # (2, n * 10, S_sil)
         if union:
             shift = 1.5 if nearest else 0.0
-            u_sil = uv_sil[0].reshape(n, N_CONES, -1) - shift
-            v_sil = uv_sil[1].reshape(n, N_CONES, -1) - shift
+            u_sil = uv_sil[0].reshape(n, N_CONES, n_sil) - shift
+            v_sil = uv_sil[1].reshape(n, N_CONES, n_sil) - shift
         if nearest:
-            cost, inside = _nearest(ev.padded_cost('silhouette'), uv_sil, cam.width, cam.height)
+            cost, inside = _nearest(ev.padded_cost('silhouette'), uv_sil, cam.width, cam.height,
+                                    s.gamma > 0.0, in_image)
         else:
             cost, inside = _bilinear_cost(ev.padded('silhouette'), uv_sil, cam.width,
                                           cam.height)
-        e_sil[:, c] = cost.reshape(n, -1).mean(axis=1)
+        e_sil[:, c] = cost.reshape(n, N_CONES * cost.shape[-1]).mean(axis=1)
         if s.use_edges:
             uv_edge = corners @ w_edge_t
             if nearest:
-                cost, _ = _nearest(ev.padded_cost('edges'), uv_edge, cam.width, cam.height)
+                cost, _ = _nearest(ev.padded_cost('edges'), uv_edge, cam.width, cam.height,
+                                   False, in_image)
             else:
                 cost, _ = _bilinear_cost(ev.padded('edges'), uv_edge, cam.width, cam.height)
-            e_edge[:, c] = cost.reshape(n, -1).mean(axis=1)
+            e_edge[:, c] = cost.reshape(n, N_CONES * cost.shape[-1]).mean(axis=1)
         else:
             e_edge[:, c] = 0.0
         g_z[c] = ev.foreground_fraction
         if s.gamma > 0.0:
-            inside = inside.reshape(n, N_CONES, -1)
+            inside = inside.reshape(n, N_CONES, n_sil)
             if union:
                 # Drop samples already covered by an earlier cone: count the union once.
                 for k in range(1, N_CONES):
                     cover = _inside_quads(u_sil[:, k], v_sil[:, k], quads[:, :k])
                     inside[:, k] &= ~np.any(cover & visible[:, None, :k], axis=-1)
-            area = _quad_areas(quads) * np.mean(inside, axis=2)
+            fraction = np.mean(inside, axis=2)
+            with np.errstate(over='ignore', invalid='ignore'):
+                area = np.where(fraction > 0.0, _quad_areas(quads) * fraction, 0.0)
             g_x[:, c] = np.minimum(np.sum(area, axis=1) / (cam.width * cam.height), 1.0)
         else:
             g_x[:, c] = np.nan
@@ -500,8 +566,9 @@ def _loop_quad(R, t, length, r_prox, r_dist, sx, sy, camera):
     corners = [t - r_prox * side, far - r_dist * side, far + r_dist * side, t + r_prox * side]
     quad = []
     for p in corners:
-        uv, in_front = camera.project(p)
-        if not in_front:
+        with np.errstate(over='ignore', invalid='ignore'):
+            uv, in_front = camera.project(p)
+        if not in_front or not (math.isfinite(uv[0]) and math.isfinite(uv[1])):
             return None
         quad.append((float(uv[0]), float(uv[1])))
     return quad
@@ -562,7 +629,8 @@ def log_weights_loop(poses, shape, evidence, settings=None, limits=None):
     lengths = shape.cone_axis_lengths_m
     out = np.empty(q.shape[0])
     for i, pose in enumerate(q):
-        if not all(math.isfinite(x) for x in pose):
+        if not all(math.isfinite(x) for x in pose) or \
+                any(abs(x) > MAX_TRANSLATION_M for x in pose[3:6]):
             out[i] = -math.inf
             continue
         if limits is not None and s.use_limits and not limits.contains(pose)[0]:

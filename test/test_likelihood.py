@@ -1,5 +1,6 @@
 """Tests of the weighting function (Eqs. 8, 9): render-and-recover, loop agreement, rejections."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -10,9 +11,8 @@ from hmmapf_ros.errors import ConfigError, EvidenceError
 from hmmapf_ros.evidence import CameraEvidence, edge_map, EvidenceExtractor, EvidenceSettings
 from hmmapf_ros.likelihood import cone_quads, foreground_ratio_factor, log_weights, \
     log_weights_loop, weighting_terms, WeightingSettings
-from hmmapf_ros.render.cone_raster import rasterise_silhouette, render_cone_image
-
-import cv2
+from hmmapf_ros.render.cone_raster import draw_cone_outlines, rasterise_silhouette, \
+    render_cone_image
 
 SHAPE = default_body_shape()
 # A mid-stride pose: legs apart, knees and elbows bent, arms away from the torso, turned 0.3 rad.
@@ -84,11 +84,20 @@ def test_true_pose_beats_perturbed_poses(scene, rng):
     assert lw[0] > others.max()
 
 
-@pytest.mark.parametrize('dof, step, n_steps', [
-    ('lknee_ry', 0.05, 6), ('rshoulder_rx', 0.05, 6), ('lhip_ry', 0.05, 6),
-    ('pelvis_tx', 0.02, 8), ('pelvis_ty', 0.02, 8), ('pelvis_tz', 0.02, 8)])
-@pytest.mark.parametrize('direction', [1.0, -1.0])
-def test_weight_degrades_monotonically(scene, dof, step, n_steps, direction):
+# (dof, direction, step, points): the ranges stop before the moved limb reaches another part
+# of the silhouette (the left thigh swung back meets the right leg after about 0.2 rad).
+MONOTONE_SWEEPS = [
+    ('lknee_ry', 1.0, 0.05, 5), ('lknee_ry', -1.0, 0.05, 6),
+    ('rshoulder_rx', 1.0, 0.05, 6), ('rshoulder_rx', -1.0, 0.05, 5),
+    ('lhip_ry', 1.0, 0.05, 5), ('lhip_ry', -1.0, 0.05, 4),
+    ('pelvis_tx', 1.0, 0.02, 8), ('pelvis_tx', -1.0, 0.02, 8),
+    ('pelvis_ty', 1.0, 0.02, 5), ('pelvis_ty', -1.0, 0.02, 5),
+    ('pelvis_tz', 1.0, 0.02, 8), ('pelvis_tz', -1.0, 0.02, 8),
+]
+
+
+@pytest.mark.parametrize('dof, direction, step, n_steps', MONOTONE_SWEEPS)
+def test_weight_degrades_monotonically(scene, dof, direction, step, n_steps):
     """Moving one joint away from the truth lowers the weight at every step, over a range in
     which the moved limb still overlaps its image (farther away the error saturates). The edge
     term samples occluded outlines too (as the reference does), so rotations about the vertical
@@ -104,7 +113,8 @@ def test_weight_degrades_monotonically(scene, dof, step, n_steps, direction):
 def test_silhouette_only_and_bilinear_also_peak_at_truth(scene, rng):
     perturbed = POSE + rng.normal(scale=0.1, size=(30, 31))
     poses = np.vstack([POSE, perturbed])
-    for settings in (WeightingSettings(use_edges=False), WeightingSettings(interpolation='bilinear'),
+    for settings in (WeightingSettings(use_edges=False),
+                     WeightingSettings(interpolation='bilinear'),
                      WeightingSettings(n_axial=4, n_across=2, n_edge=5)):
         lw = log_weights(poses, SHAPE, scene, settings)
         assert lw[0] >= np.max(lw[1:][np.isfinite(lw[1:])])
@@ -305,3 +315,35 @@ def test_rasteriser_covers_the_markers():
     assert edges[outline].mean() > 0.8
     ev = CameraEvidence(cam, mask.astype(np.float32), edges)
     assert log_weights(POSE, SHAPE, [ev])[0] > -0.2
+    # Outlines are drawn on the silhouette's border.
+    overlay = draw_cone_outlines(np.zeros_like(image), POSE, SHAPE, cam)
+    drawn = overlay[:, :, 1] > 0
+    assert drawn.sum() > 200 and drawn[outline].mean() > 0.5
+    with pytest.raises(ConfigError):
+        render_cone_image(POSE, SHAPE, cam, colours=[(0, 0, 0)] * 3)
+    with pytest.raises(ConfigError):
+        rasterise_silhouette(np.full(31, np.nan), SHAPE, cam)
+
+
+def test_empty_and_absurd_poses(scene):
+    for settings in (WeightingSettings(), WeightingSettings(gamma=2.0, g_x_method='union'),
+                     WeightingSettings(interpolation='bilinear', gamma=1.0)):
+        assert log_weights(np.zeros((0, 31)), SHAPE, scene, settings).shape == (0,)
+        far = np.repeat(POSE[None], 3, axis=0)
+        far[1, 3] = 1e300
+        far[2, 28] = 1e300          # a huge but finite angle is still a pose
+        lw = log_weights(far, SHAPE, scene, settings)
+        assert np.isfinite(lw[0]) and lw[1] == -np.inf and not np.isnan(lw[2])
+        np.testing.assert_allclose(lw, log_weights_loop(far, SHAPE, scene, settings), rtol=0,
+                                   atol=1e-9)
+
+
+def test_vectorised_equals_loop_all_in_image(scene, rng):
+    """The same agreement when every sample is in the image (the lookup skips clipping)."""
+    poses = POSE + rng.normal(scale=0.03, size=(8, 31))
+    for settings in (WeightingSettings(reject_self_intersection=False),
+                     WeightingSettings(gamma=2.0, reject_self_intersection=False)):
+        fast = log_weights(poses, SHAPE, scene, settings)
+        slow = log_weights_loop(poses, SHAPE, scene, settings)
+        assert np.all(np.isfinite(fast))
+        np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-9)
