@@ -44,6 +44,8 @@ def _parser():
                         help='also write a PNG with one frame from every camera')
     parser.add_argument('--sheet-frame', type=int, default=None,
                         help='sequence frame of the contact sheet (default: mid-walk)')
+    parser.add_argument('--sheet-scale', type=float, default=1.0,
+                        help='resize factor of each contact-sheet tile (default 1)')
     parser.add_argument('--quiet', action='store_true', help='no progress output')
     return parser
 
@@ -135,7 +137,8 @@ def _write_sheet(args, trial, rig, summary):
              else args.background_frames + centred.n_frames // 2)
     frame = sequence.render(index)
     write_png(args.contact_sheet, contact_sheet(
-        [v.image for v in frame.views], [f'{cam.name}  frame {index}' for cam in rig.cameras]))
+        [v.image for v in frame.views], [f'{cam.name}  frame {index}' for cam in rig.cameras],
+        scale=args.sheet_scale))
     print(f'wrote {args.contact_sheet} (frame {index})')
 
 

@@ -25,6 +25,7 @@ The world frame is ``world`` (z up, floor at z = 0); the capture area is centred
 
 from dataclasses import dataclass
 from pathlib import Path
+import sys
 
 import numpy as np
 import yaml
@@ -52,11 +53,14 @@ def config_dir():
         candidates.append(Path(get_package_share_directory('hmmapf_ros')) / 'config')
     except Exception:  # noqa: BLE001 - not installed through colcon: use the source tree
         pass
-    candidates.append(Path(__file__).resolve().parents[2] / 'config')
+    source_tree = Path(__file__).resolve().parents[2] / 'config'
+    candidates.append(source_tree)
+    # A pip install puts the config files under <prefix>/share/hmmapf_ros/config.
+    candidates.append(Path(sys.prefix) / 'share' / 'hmmapf_ros' / 'config')
     for path in candidates:
         if (path / 'rig_4cam.yaml').is_file():
             return path
-    return candidates[-1]
+    return source_tree
 
 
 def default_rig_path():

@@ -56,5 +56,6 @@ def contact_sheet(images, labels=None, columns=None, scale=1.0):
 
 def write_png(path, image_rgb):
     """Write an RGB uint8 image as PNG (OpenCV wants BGR)."""
-    if not cv2.imwrite(str(path), np.ascontiguousarray(image_rgb[..., ::-1])):
+    if not cv2.imwrite(str(path), np.ascontiguousarray(image_rgb[..., ::-1]),
+                       [cv2.IMWRITE_PNG_COMPRESSION, 9]):
         raise ConfigError(f'could not write {path}')
