@@ -30,7 +30,7 @@ def test_every_message_deserialises_with_rclpy(tmp_path):
                        bag_settings=DatasetBagSettings(compression='none'))
     seen = set()
     with open(next(bag.glob('*.mcap')), 'rb') as stream:
-        for schema, channel, message in make_reader(stream).iter_messages():
+        for schema, _, message in make_reader(stream).iter_messages():
             msg = deserialize_message(message.data, types[schema.name])
             seen.add(schema.name)
             if schema.name == 'sensor_msgs/msg/Image':

@@ -65,7 +65,7 @@ def test_ground_truth_markers_project_inside_the_person(rendered, name):
 def test_the_person_is_not_the_cone_model(rendered, name):
     """The cone model at the ground-truth pose overlaps the person but does not reproduce it."""
     cone_raster = pytest.importorskip('hmmapf_ros.render.cone_raster')
-    rig, centred, shape, frames = rendered[name]
+    rig, _, shape, frames = rendered[name]
     ious = []
     for frame in frames:
         for cam, view in zip(rig.cameras, frame.views):

@@ -75,7 +75,7 @@ def test_ellipsoid_intersection_known_answers(rng):
     # Rays aimed at the ends of each axis' outward point hit at |target - origin| exactly.
     targets = centre + (rotation * semi).T
     rays = _unit(np.vstack([centre, targets]) - origin).astype(np.float32)
-    t, normal = intersect_ellipsoid(origin, rays, centre, rotation, semi)
+    t, _ = intersect_ellipsoid(origin, rays, centre, rotation, semi)
     inside = _first_inside_brute_force(
         origin, rays.astype(np.float64),
         lambda p: np.sum((((p - centre) @ rotation) / semi) ** 2, axis=1) <= 1.0, 3.0, 5.0)
