@@ -91,6 +91,32 @@ class CameraEvidence:
             cache[name] = np.pad(getattr(self, name), 1)
         return cache[name]
 
+    def padded_cost(self, name):
+        """The squared residual ``(1 - V)^2`` of a map, padded with 1 (outside = V of 0), cached.
+
+        Parameters
+        ----------
+        name : {'silhouette', 'edges'}
+            Which map V.
+
+        Returns
+        -------
+        numpy.ndarray, (H + 2, W + 2) float64
+            ``(1 - V)^2`` at ``[1:-1, 1:-1]`` (computed in float64), ones around it.
+        """
+        cache = self.__dict__.setdefault('_padded_cost', {})
+        if name not in cache:
+            value = getattr(self, name)
+            cost = np.empty((value.shape[0] + 2, value.shape[1] + 2))
+            cost[0] = cost[-1] = 1.0
+            cost[:, 0] = cost[:, -1] = 1.0
+            inner = cost[1:-1, 1:-1]
+            np.subtract(1.0, value, out=inner, dtype=np.float64)
+            np.square(inner, out=inner)
+            cost.setflags(write=False)
+            cache[name] = cost
+        return cache[name]
+
 
 def _check_int(name, value, lo):
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < lo:
@@ -258,8 +284,7 @@ class EvidenceExtractor:
 
     def _prepare(self, state, image, encoding):
         image = check_image(image, encoding, state.camera.width, state.camera.height)
-        if state.encoding and encoding != state.encoding and \
-                'mono8' in (encoding, state.encoding):
+        if state.encoding and encoding != state.encoding:
             raise EvidenceError(
                 f'camera {state.camera.name!r} learned its background from {state.encoding} '
                 f'frames, got a {encoding} frame')
@@ -267,14 +292,10 @@ class EvidenceExtractor:
             image = cv2.resize(image, (state.scaled.width, state.scaled.height),
                                interpolation=cv2.INTER_AREA)
         gray = to_gray(image, encoding)
-        if not self.settings.use_colour or encoding == 'mono8':
-            model_input = gray
-        elif encoding == 'rgb8':
-            # The background model sees every frame in BGR order, whatever the encoding.
-            model_input = image[:, :, ::-1]
-        else:
-            model_input = image
-        return np.ascontiguousarray(model_input), gray
+        # MOG2 treats the channels alike, so colour frames go in as they come (the encoding of
+        # a camera's frames is fixed when it learns its first background frame).
+        model_input = gray if not self.settings.use_colour else image
+        return model_input, gray
 
     def add_background_frame(self, name, image, encoding):
         """Learn one background-only frame.
