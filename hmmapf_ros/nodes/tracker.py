@@ -331,6 +331,9 @@ def _make_node_class():
 
         # ------------------------------------------------------------------ inputs
         def _warn(self, key, message):
+            # One throttle per kind of problem: a different problem on the same camera is
+            # logged at once, the same one at most every few seconds.
+            key = (key, ''.join(c for c in message if not c.isdigit()))
             if self.throttle.ready(time.monotonic(), key):
                 self.get_logger().warning(message)
             self.last_problem = message

@@ -1,0 +1,123 @@
+"""Feeds the tracker node a scripted sequence of good and bad camera input, and records its
+estimates (one JSON line per /hmmapf/estimate, printed at the end).
+
+    python tracker_feeder.py SCRIPT_NAME
+
+Scripts are defined in SCRIPTS below: a list of (what, frames) steps.
+"""
+
+import json
+import sys
+import time
+
+import numpy as np
+import rclpy
+
+sys.path.insert(0, __file__.rsplit('/', 2)[0])
+from helpers.cone_scenes import ConeScene, noisy, textured_background  # noqa: E402
+from hmmapf_ros.render.cone_raster import render_cone_image  # noqa: E402
+from hmmapf_ros.ros import conversions  # noqa: E402
+from hmmapf_ros.ros.qos import latched_qos, output_qos, sensor_qos  # noqa: E402
+
+PERIOD_S = 0.06
+
+
+def main(script):
+    from geometry_msgs.msg import PoseStamped
+    from hmmapf_ros.msg import PoseEstimate
+    from sensor_msgs.msg import CameraInfo, CompressedImage, Image
+
+    scene = ConeScene('07_01', n_frames=30, n_cameras=2)
+    rng = np.random.default_rng(5)
+    names = ['cam0', 'cam1', 'cam2']
+    cameras = {'cam0': scene.cameras[0], 'cam1': scene.cameras[1],
+               'cam2': scene.cameras[0].__class__.look_at(
+                   'cam2', scene.cameras[0].K, scene.cameras[0].D, scene.cameras[0].width,
+                   scene.cameras[0].height, eye=scene.cameras[0].t_world_cam + [0, 0, 0.5],
+                   target=scene.poses[0, 3:6])}
+    backgrounds = {n: textured_background(rng) for n in names}
+
+    rclpy.init()
+    node = rclpy.create_node('tracker_feeder')
+    images = {n: node.create_publisher(Image, f'/{n}/image_raw', sensor_qos()) for n in names}
+    compressed = {n: node.create_publisher(CompressedImage, f'/{n}/image_raw/compressed',
+                                           sensor_qos()) for n in names}
+    infos = {n: node.create_publisher(CameraInfo, f'/{n}/camera_info', sensor_qos())
+             for n in names}
+    poses = {n: node.create_publisher(PoseStamped, f'/{n}/camera_pose', latched_qos())
+             for n in names}
+    received = []
+    node.create_subscription(PoseEstimate, '/hmmapf/estimate', lambda m: received.append({
+        'stamp': conversions.time_to_ns(m.header.stamp), 'status': int(m.status),
+        'n_cameras': int(m.n_cameras), 'has_pose': len(m.joint_positions) == 31}), output_qos())
+
+    for n in ('cam0', 'cam1'):        # cam2 never gets a camera_pose
+        _, pose = conversions.camera_to_messages(cameras[n])
+        poses[n].publish(pose)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and any(
+            p.get_subscription_count() == 0 for p in images.values()):
+        rclpy.spin_once(node, timeout_sec=0.1)
+    time.sleep(1.0)
+
+    stamp = 1_000_000_000_000
+    frame = 0
+    for what, n_frames in SCRIPTS[script]:
+        for _ in range(n_frames):
+            stamp += 50_000_000
+            person = what not in ('background', 'empty')
+            pose = scene.poses[min(frame, len(scene.poses) - 1)]
+            frame += person
+            for n in names:
+                if what == 'cam1_stopped' and n == 'cam1':
+                    continue
+                camera = cameras[n]
+                picture = backgrounds[n] if not person else render_cone_image(
+                    pose, scene.shape, camera, backgrounds[n])
+                picture = noisy(rng, picture)
+                info, _ = conversions.camera_to_messages(camera, stamp)
+                img = conversions.image_to_msg(picture, 'bgr8', stamp, f'{n}_optical')
+                if n == 'cam1':
+                    if what == 'wrong_encoding':
+                        img.encoding = 'yuv422'
+                    elif what == 'size_mismatch':
+                        img = conversions.image_to_msg(picture[:60, :80].copy(), 'bgr8',
+                                                       stamp, f'{n}_optical')
+                    elif what == 'zero_k':
+                        info.k = [0.0] * 9
+                    elif what == 'nan_k':
+                        info.k = [float('nan')] + list(info.k)[1:]
+                    elif what == 'corrupt_compressed':
+                        bad = CompressedImage(format='jpeg', data=bytes(range(256)) * 20)
+                        bad.header = img.header
+                        compressed[n].publish(bad)
+                        infos[n].publish(info)
+                        continue
+                images[n].publish(img)
+                infos[n].publish(info)
+            end = time.monotonic() + PERIOD_S
+            while time.monotonic() < end:
+                rclpy.spin_once(node, timeout_sec=0.005)
+    end = time.monotonic() + 3.0
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    for item in received:
+        print(json.dumps(item))
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+SCRIPTS = {
+    'bad_input': [
+        ('background', 6), ('person', 4),
+        ('wrong_encoding', 2), ('person', 2), ('size_mismatch', 2), ('person', 2),
+        ('zero_k', 2), ('person', 2), ('nan_k', 2), ('person', 2),
+        ('corrupt_compressed', 2), ('person', 3),
+        ('empty', 3), ('person', 4),
+        ('cam1_stopped', 25), ('person', 6),
+    ],
+}
+
+if __name__ == '__main__':
+    sys.exit(main(sys.argv[1]))

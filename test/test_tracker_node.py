@@ -1,0 +1,116 @@
+"""The tracker node over real DDS: bad input never stops it, and its parameters are checked."""
+
+import json
+from pathlib import Path
+import signal
+import subprocess
+
+import pytest
+
+from helpers.ros import isolated_ros_env, PYTHON, require_built_package
+
+pytestmark = pytest.mark.ros
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+
+
+def _tracker_exe():
+    from ament_index_python.packages import get_package_prefix
+    return str(Path(get_package_prefix('hmmapf_ros')) / 'lib' / 'hmmapf_ros' / 'tracker')
+
+
+def _stop(process, timeout=20):
+    process.send_signal(signal.SIGINT)
+    try:
+        return process.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+        return None
+
+
+def test_bad_input_is_logged_and_the_node_carries_on(tmp_path):
+    require_built_package()
+    env = isolated_ros_env()
+    log = tmp_path / 'tracker.log'
+    args = [_tracker_exe(), '--ros-args', '-p', 'cameras:=[cam0, cam1, cam2]',
+            '-p', 'background_frames:=5', '-p', 'n_particles:=20', '-p', 'evidence_scale:=1.0',
+            '-p', 'camera_timeout_s:=0.5', '-p', 'init_mode:=auto']
+    with open(log, 'w') as stream:
+        tracker = subprocess.Popen(args, env=env, stdout=stream, stderr=subprocess.STDOUT)
+        try:
+            feeder = subprocess.run([PYTHON, str(HERE / 'helpers' / 'tracker_feeder.py'),
+                                     'bad_input'], env=env, capture_output=True, text=True,
+                                    timeout=180)
+            alive = tracker.poll() is None
+        finally:
+            code = _stop(tracker)
+    text = log.read_text()
+    print(text)
+    assert feeder.returncode == 0, feeder.stderr
+    assert alive, 'the tracker died during the bad input'
+    assert code == 0, f'SIGINT exit code {code}'
+    assert 'Traceback' not in text
+    estimates = [json.loads(line) for line in feeder.stdout.splitlines()]
+    statuses = [e['status'] for e in estimates]
+    # each bad case is named once in the log
+    for expected in ("got 'yuv422'", 'the camera expects 320x240', 'K is singular',
+                     'must be finite', 'does not decode', 'no /cam2/camera_pose',
+                     "['cam1'] stopped publishing", "['cam1'] publishing again"):
+        assert expected in text, f'no warning mentioning {expected!r}'
+    # it tracked, lost the person when they left, and re-acquired them
+    assert 3 in statuses
+    first_empty = statuses.index(1, statuses.index(3))
+    assert 3 in statuses[first_empty:]
+    # sets with a bad cam1 frame went on with cam0 alone; at the end both cameras are used
+    assert any(e['n_cameras'] == 1 and e['has_pose'] for e in estimates)
+    assert estimates[-1]['n_cameras'] == 2 and estimates[-1]['status'] == 3
+    stamps = [e['stamp'] for e in estimates]
+    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+
+
+@pytest.mark.parametrize('override, reason', [
+    ('n_particles:=1', 'n_particles'),
+    ('filter:=sir', 'filter must be one of'),
+    ('cameras:=[cam0, cam0]', 'distinct'),
+    ('initial_pose:=[0.0, 1.0]', 'initial_pose must be 31'),
+    ('model_file:=/no/such/model.npz', 'no such file'),
+    ('temperature:=1.5', 'temperature'),
+])
+def test_bad_parameters_are_refused_with_a_reason(override, reason):
+    require_built_package()
+    result = subprocess.run([_tracker_exe(), '--ros-args', '-p', override],
+                            env=isolated_ros_env(), capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert reason in result.stderr
+    assert 'Traceback' not in result.stderr
+
+
+def test_parameters_change_at_run_time_only_when_allowed(tmp_path):
+    require_built_package()
+    env = isolated_ros_env()
+    tracker = subprocess.Popen([_tracker_exe()], env=env, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL)
+    try:
+        result = subprocess.run([PYTHON, str(HERE / 'helpers' / 'set_parameters.py'),
+                                 '/hmmapf_tracker'], env=env, capture_output=True, text=True,
+                                timeout=60)
+    finally:
+        assert _stop(tracker) == 0
+    assert result.returncode == 0, result.stderr
+    outcome = json.loads(result.stdout)
+    assert outcome['sync_slop_s=0.02']['successful']
+    assert not outcome['sync_slop_s=5.0']['successful']          # out of range
+    assert not outcome['n_particles=100']['successful']          # read-only
+    assert 'read-only' in outcome['n_particles=100']['reason'].lower() or \
+        'read only' in outcome['n_particles=100']['reason'].lower()
+
+
+def test_config_file_matches_the_declared_parameters():
+    import yaml
+    from hmmapf_ros.nodes.tracker import PARAMETERS
+    config = yaml.safe_load((REPO / 'config' / 'tracker.yaml').read_text())
+    values = config['/**']['ros__parameters']
+    assert list(values) == list(PARAMETERS)
+    for name, (default, *_rest) in PARAMETERS.items():
+        assert values[name] == default, name
