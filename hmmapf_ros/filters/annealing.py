@@ -7,8 +7,8 @@ that the particle survival rate
     alpha(beta) = (sum_i w_i) ** 2 / (N * sum_i w_i ** 2),    w_i = exp(beta * log w_i),
 
 equals the target tau (0.5 in the paper, Eq. 7). alpha is 1 for equal weights and 1/N when one
-particle holds all the weight; it falls monotonically as beta grows, so a bisection finds beta,
-as the PARSEC bodytrack reference does on [0, 1000].
+particle holds all the weight; it falls monotonically as beta grows, so the root is bracketed on
+[0, 1000] (the interval of the PARSEC bodytrack reference's bisection) and narrowed.
 
 Resampling draws N indices with replacement with probability proportional to the weights
 (multinomial). The cumulative sum's last entry is set to exactly 1 so that rounding can never
@@ -50,9 +50,20 @@ def survival_rate(log_likelihoods, beta):
     return float(w.sum() ** 2 / (log_w.size * np.dot(w, w)))
 
 
+def _survival_rates(shifted_log_w, n, betas):
+    """alpha(beta) for many betas at once; shifted_log_w are the finite log w minus their max."""
+    w = np.exp(betas[:, None] * shifted_log_w[None, :])
+    return w.sum(axis=1) ** 2 / (n * np.einsum('km,km->k', w, w))
+
+
 def find_beta(log_likelihoods, target_survival=0.5, beta_max=1000.0, tolerance=1e-4,
-              max_iterations=100):
-    """Choose the annealing exponent beta for a target survival rate by bisection (Eq. 6-7).
+              max_rounds=12, grid_points=33):
+    """Choose the annealing exponent beta for a target survival rate (Eqs. 6-7).
+
+    alpha(beta) falls monotonically, so the root is bracketed and the bracket narrowed: each
+    round evaluates alpha on ``grid_points`` evenly spaced betas at once (one vectorised call
+    instead of one per bisection step) and keeps the sub-interval where alpha crosses the
+    target, shrinking the bracket 32-fold per round.
 
     Parameters
     ----------
@@ -64,8 +75,10 @@ def find_beta(log_likelihoods, target_survival=0.5, beta_max=1000.0, tolerance=1
         Upper end of the search interval.
     tolerance : float
         Stop when the survival rate is within this of the target.
-    max_iterations : int
-        Bisection steps at most.
+    max_rounds : int
+        Narrowing rounds at most.
+    grid_points : int
+        Betas evaluated per round (>= 3).
 
     Returns
     -------
@@ -76,20 +89,24 @@ def find_beta(log_likelihoods, target_survival=0.5, beta_max=1000.0, tolerance=1
     """
     if not 0.0 < target_survival <= 1.0:
         raise ConfigError(f'target_survival must be in (0, 1], got {target_survival}')
-    if survival_rate(log_likelihoods, 0.0) <= target_survival:
-        return 0.0
-    if survival_rate(log_likelihoods, beta_max) >= target_survival:
+    log_w = np.asarray(log_likelihoods, dtype=np.float64)
+    finite = log_w[np.isfinite(log_w)]
+    n = log_w.size
+    if finite.size == 0 or finite.size / n <= target_survival:
+        return 0.0                       # alpha(0) = (alive / n) is already at or below tau
+    shifted = finite - finite.max()
+    if _survival_rates(shifted, n, np.array([beta_max]))[0] >= target_survival:
         return float(beta_max)
     low, high = 0.0, float(beta_max)
-    for _ in range(max_iterations):
-        middle = 0.5 * (low + high)
-        rate = survival_rate(log_likelihoods, middle)
-        if abs(rate - target_survival) <= tolerance:
-            return middle
-        if rate > target_survival:
-            low = middle
-        else:
-            high = middle
+    for _ in range(max_rounds):
+        grid = np.linspace(low, high, grid_points)
+        rates = _survival_rates(shifted, n, grid)
+        k = int(np.argmax(rates <= target_survival))   # first grid beta at or past the target
+        if abs(rates[k] - target_survival) <= tolerance:
+            return float(grid[k])
+        if abs(rates[k - 1] - target_survival) <= tolerance:
+            return float(grid[k - 1])
+        low, high = grid[k - 1], grid[k]
     return 0.5 * (low + high)
 
 
@@ -165,20 +182,18 @@ def crossover(particles, groups, rate, rng):
         A new array with the swaps applied.
     """
     out = np.array(particles, dtype=np.float64, copy=True)
-    n = out.shape[0]
+    n, d = out.shape
     if rate <= 0.0 or n < 2 or not groups:
         return out
     order = rng.permutation(n)
     first, second = order[0:n - 1:2], order[1:n:2]
     swap = rng.random(first.size) < rate
     chosen_group = rng.integers(0, len(groups), size=first.size)
+    group_masks = np.zeros((len(groups), d), dtype=bool)
     for g, columns in enumerate(groups):
-        pick = swap & (chosen_group == g)
-        if not pick.any():
-            continue
-        a, b = first[pick], second[pick]
-        cols = np.asarray(columns)
-        block_a = out[np.ix_(a, cols)]
-        out[np.ix_(a, cols)] = out[np.ix_(b, cols)]
-        out[np.ix_(b, cols)] = block_a
+        group_masks[g, list(columns)] = True
+    mask = group_masks[chosen_group] & swap[:, None]          # (pairs, d): columns to swap
+    a, b = out[first], out[second]
+    out[first] = np.where(mask, b, a)
+    out[second] = np.where(mask, a, b)
     return out
