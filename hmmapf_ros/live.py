@@ -11,10 +11,16 @@ Per synchronised set of frames, :class:`LiveTracker`
 A frame that cannot be used (wrong encoding, size not matching the calibration, corrupt) is
 skipped for that set and reported in :attr:`LiveResult.problems`; the other cameras go on.
 A camera whose image size changes starts a new background model.
+
+:meth:`LiveTracker.prepare` starts a set's evidence in the worker threads and returns at once;
+:meth:`LiveTracker.finish` waits for it and runs the filter. A caller can thus prepare set n + 1
+while set n is being filtered (the node does): the evidence threads (OpenCV, no GIL) and the
+filter overlap on two cores. A lock per camera keeps each background model single-threaded.
 """
 
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+import threading
 import time
 
 import numpy as np
@@ -34,18 +40,22 @@ class CameraFrame:
     ----------
     camera : hmmapf_ros.camera.Camera
         Its calibration at full resolution (from camera_info and camera_pose, or a file).
-    image : numpy.ndarray
-        (H, W, 3) or (H, W) uint8.
-    encoding : str
-        'rgb8', 'bgr8' or 'mono8'.
+    image : numpy.ndarray or None
+        (H, W, 3) or (H, W) uint8; None if ``decode`` gives it.
+    encoding : str or None
+        'rgb8', 'bgr8' or 'mono8'; None if ``decode`` gives it.
     stamp_ns : int
         The frame's header stamp.
+    decode : callable, optional
+        ``decode() -> (image, encoding)``, run in the evidence thread (e.g. JPEG decoding);
+        it may raise an HmmapfError for a corrupt frame.
     """
 
     camera: object
     image: object
-    encoding: str
+    encoding: object
     stamp_ns: int
+    decode: object = None
 
 
 @dataclass(frozen=True)
@@ -124,6 +134,7 @@ class LiveTracker:
         self.settings = settings
         self.tracker = Tracker(model, shape, settings.tracker, rng)
         self._extractors = {}        # camera name -> (EvidenceExtractor, the camera it was made for)
+        self._locks = {}             # camera name -> lock around its extractor
         self._pool = ThreadPoolExecutor(max_workers=settings.evidence_threads,
                                         thread_name_prefix='evidence')
 
@@ -144,7 +155,14 @@ class LiveTracker:
         return entry
 
     def _evidence(self, frame):
+        with self._locks.setdefault(frame.camera.name, threading.Lock()):
+            return self._evidence_locked(frame)
+
+    def _evidence_locked(self, frame):
         start = time.perf_counter()
+        if frame.decode is not None:
+            image, encoding = frame.decode()
+            frame = CameraFrame(frame.camera, image, encoding, frame.stamp_ns)
         extractor, made_for = self._extractor(frame.camera)
         name = frame.camera.name
         if extractor.n_background_frames(name) < self.settings.background_frames:
@@ -162,7 +180,7 @@ class LiveTracker:
         return evidence, time.perf_counter() - start
 
     def process(self, frames, initial_pose=None):
-        """Process one synchronised set.
+        """Process one synchronised set: :meth:`finish` of :meth:`prepare`.
 
         Parameters
         ----------
@@ -175,10 +193,24 @@ class LiveTracker:
         -------
         LiveResult
         """
+        return self.finish(self.prepare(frames), initial_pose)
+
+    def prepare(self, frames):
+        """Start the evidence of a set in the worker threads; return a handle for finish()."""
         if not frames:
-            raise ConfigError('process() needs at least one camera frame')
+            raise ConfigError('a set needs at least one camera frame')
         start = time.perf_counter()
-        futures = [(f, self._pool.submit(self._evidence, f)) for f in frames]
+        return start, frames[0].stamp_ns, [(f, self._pool.submit(self._evidence, f))
+                                           for f in frames]
+
+    def finish(self, prepared, initial_pose=None):
+        """Wait for a prepared set's evidence and run the filter step on it.
+
+        Returns
+        -------
+        LiveResult
+        """
+        start, stamp, futures = prepared
         evidence, problems, timing = [], [], {}
         learning = False
         for frame, future in futures:
@@ -194,7 +226,6 @@ class LiveTracker:
             else:
                 evidence.append((name, item))
         timing['evidence'] = time.perf_counter() - start
-        stamp = frames[0].stamp_ns
         if not evidence:
             status = 'waiting_for_background' if learning else 'no_person'
             return LiveResult(status, None, stamp, (), tuple(problems), timing)

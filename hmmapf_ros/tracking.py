@@ -55,6 +55,9 @@ class TrackerSettings:
     monitor : MonitorSettings
     min_foreground_fraction : float
         A camera sees a person when its silhouette map's mean is at least this.
+    auto_initialise : bool
+        Initialise from the silhouettes when no pose is given (else wait, reporting
+        'initialising', until :meth:`Tracker.process` gets an initial pose: ground-truth mode).
     auto_reinitialise : bool
         Re-initialise from the silhouettes when the track is lost (else stay lost until a
         pose is given).
@@ -67,6 +70,7 @@ class TrackerSettings:
     initialisation: InitialisationSettings = field(default_factory=InitialisationSettings)
     monitor: MonitorSettings = field(default_factory=MonitorSettings)
     min_foreground_fraction: float = 0.001
+    auto_initialise: bool = True
     auto_reinitialise: bool = True
     use_limits: str = 'auto'
 
@@ -156,6 +160,8 @@ class Tracker:
         if initial_pose is not None:
             self.filter.initialise(np.asarray(initial_pose, dtype=np.float64))
             self.monitor.reset()
+            if self._lost:
+                self.reinitialisations += 1
             self._lost = False
         elif not self.person_visible(evidence):
             if self.filter.initialised:
@@ -165,6 +171,9 @@ class Tracker:
         if not self.filter.initialised:
             if self._lost and not self.settings.auto_reinitialise:
                 return FrameResult('lost', None, self.reinitialisations,
+                                   time.perf_counter() - start)
+            if not self._lost and not self.settings.auto_initialise:
+                return FrameResult('initialising', None, self.reinitialisations,
                                    time.perf_counter() - start)
             estimate = initialise_from_silhouettes(
                 self.filter, self.model, evidence, likelihood, self.settings.initialisation,

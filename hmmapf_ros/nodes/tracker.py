@@ -248,7 +248,10 @@ def _make_node_class():
                                       crossover_rate=p['crossover_rate'],
                                       noise_scale=p['noise_scale']),
                 weighting=WeightingSettings(use_edges=p['use_edges'], gamma=p['gamma']),
-                use_limits=p['use_limits'])
+                use_limits=p['use_limits'],
+                # ground_truth mode waits for the set's ground truth, also after a loss
+                auto_initialise=p['init_mode'] != 'ground_truth',
+                auto_reinitialise=p['init_mode'] != 'ground_truth')
             settings = LiveSettings(background_frames=p['background_frames'],
                                     evidence_threads=p['evidence_threads'],
                                     evidence=EvidenceSettings(scale=p['evidence_scale']),
@@ -267,7 +270,8 @@ def _make_node_class():
             self.poses = {}                 # camera -> latest PoseStamped
             self.camera_cache = {}          # camera -> (key, Camera)
             self.last_heard = {}            # camera -> monotonic time of the last image
-            self.active = []                # cameras in the synchroniser
+            self.started = time.monotonic()
+            self.active = list(self.cameras)    # cameras in the synchroniser
             self._sync = None
             self._sync_dirty = True
             self.ground_truth = deque(maxlen=600)   # (stamp_ns, pose)
@@ -341,6 +345,8 @@ def _make_node_class():
         def _image_callback(self, cam):
             def callback(msg):
                 self.last_heard[cam] = time.monotonic()
+                if cam not in self.active:
+                    self._update_active_cameras()     # back at once, not at the next tick
                 self._add(cam, 'image', msg)
             return callback
 
@@ -390,14 +396,12 @@ def _make_node_class():
                 SyncSettings(slop_s=self.p['sync_slop_s'])) if self.active else None)
 
         def _update_active_cameras(self):
+            # Every camera starts active; one that has sent no image for camera_timeout_s (or
+            # none since the node started) is left out until it publishes again.
             now = time.monotonic()
             timeout = self.p['camera_timeout_s']
-            heard = [c for c in self.cameras if now - self.last_heard.get(c, -1e9) <= timeout]
-            if not self.active and heard and len(heard) < len(self.cameras):
-                # At start-up, wait up to one timeout for every camera before going on.
-                first = min(self.last_heard[c] for c in heard)
-                if now - first < timeout:
-                    return
+            heard = [c for c in self.cameras
+                     if now - self.last_heard.get(c, self.started) <= timeout]
             if heard != self.active:
                 gone = sorted(set(self.active) - set(heard))
                 back = sorted(set(heard) - set(self.active))
@@ -405,7 +409,7 @@ def _make_node_class():
                     self.get_logger().warning(
                         f'camera(s) {gone} stopped publishing (nothing for {timeout} s): '
                         f'tracking with {heard or "no camera"}')
-                if back and self.active:
+                if back:
                     self.get_logger().info(f'camera(s) {back} publishing again')
                 self.active = heard
                 self._sync_dirty = True
@@ -419,23 +423,35 @@ def _make_node_class():
 
         # ------------------------------------------------------------------ worker
         def _work(self):
+            # Two-stage pipeline: the newest set's evidence starts (in the evidence threads)
+            # before the previous set's filter step runs, so both use a core.
+            pending = None
             while True:
                 with self._condition:
-                    while self._running and self._mailbox is None:
+                    while self._running and self._mailbox is None and pending is None:
                         self._condition.wait(timeout=0.5)
                     if not self._running:
                         return
-                    synced, received = self._mailbox
-                    self._mailbox = None
-                try:
-                    self._process(synced, received)
-                except HmmapfError as error:
-                    self.stats['errors'] += 1
-                    self._warn('process', f'set at {synced.stamp_ns} ns skipped: {error}')
-                except Exception as error:  # noqa: BLE001 - the node must keep running
-                    self.stats['errors'] += 1
-                    self._warn('process', f'set at {synced.stamp_ns} ns failed: '
-                               f'{type(error).__name__}: {error}')
+                    item, self._mailbox = self._mailbox, None
+                following = None
+                if item is not None:
+                    following = self._guarded(self._prepare, item, item[0].stamp_ns)
+                if pending is not None:
+                    self._guarded(self._finish, pending, pending[1].stamp_ns)
+                pending = following
+
+        def _guarded(self, step, item, stamp):
+            """Run one pipeline step; a failure is counted and logged, never raised."""
+            try:
+                return step(item)
+            except HmmapfError as error:
+                self.stats['errors'] += 1
+                self._warn('process', f'set at {stamp} ns skipped: {error}')
+            except Exception as error:  # noqa: BLE001 - the node must keep running
+                self.stats['errors'] += 1
+                self._warn('process', f'set at {stamp} ns failed: '
+                           f'{type(error).__name__}: {error}')
+            return None
 
         def _camera(self, cam, info):
             if cam in self.file_cameras:
@@ -455,36 +471,44 @@ def _make_node_class():
                 self.camera_cache[cam] = cached
             return cached[1]
 
-        def _decode(self, msg):
+        @staticmethod
+        def _decoder(msg):
             if isinstance(msg, CompressedImage):
-                return conversions.compressed_to_image(msg, 'rgb8'), 'rgb8'
-            return conversions.msg_to_image(msg), msg.encoding
+                return lambda: (conversions.compressed_to_image(msg, 'rgb8'), 'rgb8')
+            return lambda: (conversions.msg_to_image(msg), msg.encoding)
 
-        def _process(self, synced, received):
-            frames, images = [], {}
+        def _prepare(self, item):
+            """Build the set's camera frames and start their evidence; None if none usable."""
+            synced, received = item
+            frames, messages = [], {}
             for cam in self.active:
                 if cam not in synced.items:
                     continue
                 items = synced.items[cam]
                 try:
                     camera = self._camera(cam, items['camera_info'])
-                    if camera is None:
-                        continue
-                    image, encoding = self._decode(items['image'])
                 except HmmapfError as error:
                     self._warn(('input', cam), f'{cam}: frame at {synced.stamp_ns} ns '
                                f'skipped: {error}')
                     continue
-                frames.append(CameraFrame(camera, image, encoding, synced.stamp_ns))
-                images[cam] = (image, encoding, camera)
+                if camera is None:
+                    continue
+                frames.append(CameraFrame(camera, None, None, synced.stamp_ns,
+                                          decode=self._decoder(items['image'])))
+                messages[cam] = (items['image'], camera)
             if not frames:
-                return
+                return None
+            return self.live.prepare(frames), synced, received, messages
+
+        def _finish(self, item):
+            """Run the filter step of a prepared set and publish its outputs."""
+            prepared, synced, received, messages = item
             initial = self._initial_pose(synced.stamp_ns)
-            result = self.live.process(frames, initial_pose=initial)
+            result = self.live.finish(prepared, initial_pose=initial)
             for cam, problem in result.problems:
                 self._warn(('input', cam), f'{cam}: frame at {synced.stamp_ns} ns skipped: '
                            f'{problem}')
-            self._publish(result, synced.stamp_ns, images)
+            self._publish(result, synced.stamp_ns, messages)
             now = time.monotonic()
             self.stats['processed'] += 1
             self.out_times.append(now)
@@ -548,7 +572,10 @@ def _make_node_class():
             if self.p['publish_visualization']:
                 self.pub_vis.publish(self._visualization(estimate, stamp_ns))
             if self.p['publish_debug_images']:
-                for cam, (image, encoding, camera) in images.items():
+                for cam, (message, camera) in images.items():
+                    if cam not in result.cameras_used:
+                        continue
+                    image, encoding = self._decoder(message)()
                     rgb = image if image.ndim == 3 else np.repeat(image[:, :, None], 3, axis=2)
                     if encoding == 'bgr8':
                         rgb = rgb[:, :, ::-1]
