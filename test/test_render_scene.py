@@ -194,3 +194,15 @@ def test_camera_outside_the_room_is_refused(rng):
     cam = Camera.look_at('c', k, [], 96, 72, [9.0, 0.0, 1.2], [0.0, 0.0, 1.0])
     with pytest.raises(ConfigError, match='outside the room'):
         SceneRenderer([cam], rng=rng)
+
+
+def test_contact_sheet_tiles_every_camera(rng):
+    from hmmapf_ros.render.sheet import contact_sheet
+    images = [rng.integers(0, 256, (12, 16, 3), dtype=np.uint8) for _ in range(3)]
+    sheet = contact_sheet(images, columns=2)
+    assert sheet.shape == (24, 32, 3)
+    np.testing.assert_array_equal(sheet[:12, 16:], images[1])
+    np.testing.assert_array_equal(sheet[12:, :16], images[2])
+    assert not sheet[12:, 16:].any()
+    with pytest.raises(ConfigError):
+        contact_sheet(images, labels=['only one'])

@@ -112,7 +112,8 @@ def render_dataset_bag(trial, rig, path, *, seed, n_frames=None, n_background_fr
     bag_settings : hmmapf_ros.bags.dataset_writer.DatasetBagSettings, optional
     scene_settings : hmmapf_ros.render.scene.SceneSettings, optional
     body_shape : hmmapf_ros.body.BodyShape, optional
-        Recorded in the description.
+        The subject's shape, recorded in the description (default
+        :func:`hmmapf_ros.body.default_body_shape`).
     rig_file : str, optional
         Recorded in the description.
     progress : callable, optional
@@ -125,6 +126,9 @@ def render_dataset_bag(trial, rig, path, *, seed, n_frames=None, n_background_fr
     if trial.fps != rig.fps:
         raise ConfigError(f'trial {trial.name} runs at {trial.fps} fps but the rig at {rig.fps}')
     start = time.perf_counter()
+    if body_shape is None:
+        from hmmapf_ros.body import default_body_shape
+        body_shape = default_body_shape()
     bag_settings = DatasetBagSettings() if bag_settings is None else bag_settings
     rng = np.random.default_rng(seed)
     centred = centre_trial(trial, n_frames, first_frame)
