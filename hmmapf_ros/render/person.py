@@ -61,12 +61,15 @@ _ELLIPSOIDS = (
 )
 ELLIPSOID_NAMES = tuple(e[0] for e in _ELLIPSOIDS)
 
+# Clothing is saturated or dark: a shaded white or grey garment in front of the grey room has
+# the background's own chromaticity at a lower brightness, which background subtraction with
+# shadow detection (the tracker's evidence) takes for a shadow.
 _PALETTES = {
     'shirt': ((200, 60, 50), (50, 90, 170), (60, 140, 80), (220, 190, 60), (150, 70, 150),
-              (230, 230, 225), (40, 150, 160)),
-    'trousers': ((40, 45, 70), (70, 70, 75), (120, 95, 70), (30, 30, 35), (60, 80, 110)),
+              (230, 120, 40), (40, 150, 160)),
+    'trousers': ((40, 45, 70), (150, 130, 90), (120, 95, 70), (30, 30, 35), (95, 40, 40)),
     'skin': ((225, 180, 150), (190, 140, 105), (140, 95, 65), (235, 195, 170)),
-    'shoes': ((25, 25, 28), (230, 230, 230), (90, 50, 30)),
+    'shoes': ((25, 25, 28), (200, 60, 45), (90, 50, 30)),
     'hair': ((40, 28, 20), (90, 60, 30), (20, 20, 20), (170, 140, 90)),
 }
 _REFERENCE_STATURE_M = 1.75

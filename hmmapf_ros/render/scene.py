@@ -198,10 +198,13 @@ def render_background(camera, settings, textures):
     grout = (np.minimum(np.minimum(fracx, 1 - fracx), np.minimum(fracy, 1 - fracy))
              < 0.02).astype(np.float32)
     floor_grey = (0.55 + 0.25 * tile_tint + 0.2 * grain) * (1.0 - 0.45 * grout)
-    floor_rgb = floor_grey[..., None] * np.array([190, 175, 150], dtype=np.float32)
+    # Cool, desaturated room colours: warm skin and clothing then differ from the background
+    # in chromaticity, not only in brightness (background models call a darker pixel of the
+    # background's own chromaticity a shadow).
+    floor_rgb = floor_grey[..., None] * np.array([165, 172, 185], dtype=np.float32)
     # Walls: a different base colour per wall, large-scale blotches and a skirting board.
-    wall_colours = np.array([[170, 180, 190], [185, 170, 150], [160, 175, 160],
-                             [180, 180, 170]], dtype=np.float32)
+    wall_colours = np.array([[170, 182, 195], [178, 180, 190], [160, 178, 172],
+                             [180, 184, 186]], dtype=np.float32)
     along = np.where((surface == 2) | (surface == 3), points[..., 1], points[..., 0])
     blotch = _sample_texture(textures['wall'], along * size / 9.0,
                              points[..., 2] * size / 9.0)
