@@ -137,3 +137,32 @@ def test_solids_follow_the_bones():
     np.testing.assert_allclose(np.swapaxes(r, -1, -2) @ r, np.broadcast_to(np.eye(3), r.shape),
                                atol=1e-9)
     np.testing.assert_allclose(np.linalg.det(r), 1.0, atol=1e-9)
+
+
+@pytest.mark.parametrize('name', ['07_01', '35_01', '39_01'])
+def test_background_subtraction_recovers_the_person(name):
+    """Render and recover: the tracker's MOG2 silhouettes, learned from the empty-room frames
+    (through JPEG, as in the default bag), match the renderer's person mask."""
+    import cv2
+    from hmmapf_ros.evidence.extractor import EvidenceExtractor
+    trial, _ = _real_trial(name)
+    rig = load_rig().subset(['cam0', 'cam1'])
+    sequence = SequenceRenderer(centre_trial(trial, 90), rig.cameras,
+                                rng=np.random.default_rng(2), n_background_frames=20)
+    extractor = EvidenceExtractor(rig.cameras)
+
+    def jpeg(image):
+        data = cv2.imencode('.jpg', image[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 85])[1]
+        return cv2.imdecode(data, cv2.IMREAD_COLOR)[..., ::-1]
+    ious = []
+    for index in [*range(20), *range(20, sequence.n_frames, 35)]:
+        frame = sequence.render(index)
+        for cam, view in zip(rig.cameras, frame.views):
+            if not frame.has_person:
+                extractor.add_background_frame(cam.name, jpeg(view.image), 'rgb8')
+                continue
+            silhouette = extractor.silhouette(cam.name, jpeg(view.image), 'rgb8') > 0.5
+            person = view.person_mask
+            ious.append((silhouette & person).sum() / (silhouette | person).sum())
+    print(f'{name}: MOG2 silhouette vs person mask IoU {np.round(ious, 3).tolist()}')
+    assert len(ious) == 6 and min(ious) > 0.75
