@@ -90,6 +90,12 @@ def bench_weighting(repeats, rng):
           f'{settings.interpolation} lookup, edges on, self-intersection on')
     print(f'  {"particles":>9} {"cameras":>7} {"median ms":>10} {"min ms":>8} '
           f'{"us/particle/camera":>19}')
+    # Warm up (caches, clock) for about half a second before the first figure.
+    warm_poses = POSE + rng.normal(scale=0.05, size=(200, 31))
+    warm_ev = synthetic_evidence(cameras(2), shape)
+    t_end = time.perf_counter() + 0.5
+    while time.perf_counter() < t_end:
+        log_weights(warm_poses, shape, warm_ev, settings)
     for n in (200, 1000):
         poses = POSE + rng.normal(scale=0.05, size=(n, 31))
         for n_cam in (1, 2, 4):
