@@ -88,12 +88,15 @@ def main(argv=None):
     listener = subprocess.Popen([sys.executable, '-P', '-c', LISTENER, str(duration + 12)], env=env,
                                 stdout=subprocess.PIPE, text=True)
     time.sleep(3)
-    cpu0, wall0 = cpu_seconds(tracker.pid), time.monotonic()
-    subprocess.run([str(exe / 'player'), '--ros-args', '-p', f'bag:={bag}',
-                    '-p', 'stamp_mode:=now', '-p', 'wait_for_subscribers_s:=10.0'],
-                   env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
+    player = subprocess.Popen([str(exe / 'player'), '--ros-args', '-p', f'bag:={bag}',
+                               '-p', 'stamp_mode:=now', '-p', 'wait_for_subscribers_s:=10.0'],
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    samples = []                         # (wall clock, tracker CPU seconds)
+    while player.poll() is None:
+        samples.append((time.time(), cpu_seconds(tracker.pid)))
+        time.sleep(0.1)
     time.sleep(1.0)
-    cpu1, wall1 = cpu_seconds(tracker.pid), time.monotonic()
+    samples.append((time.time(), cpu_seconds(tracker.pid)))
     out, _ = listener.communicate(timeout=60)
     tracker.send_signal(signal.SIGINT)
     tracker.wait(timeout=20)
@@ -105,10 +108,14 @@ def main(argv=None):
           f'scale {args.evidence_scale}: {len(result["latencies"])} estimates of {sets} sets '
           f'played; dropped sets (tracker diagnostics): {result["diag"].get("dropped_sets")}')
     received = np.array(result['received'])
+    tracked = received[40:] if len(received) > 41 else received
+    window = [(t, c) for t, c in samples if tracked[0] <= t <= tracked[-1]]
+    cpu_use = ((window[-1][1] - window[0][1]) / (window[-1][0] - window[0][0])
+               if len(window) > 1 else float('nan'))
     rate = (len(received) - 1) / (received[-1] - received[0]) if len(received) > 1 else 0.0
     print(f'processing rate {rate:.1f} Hz (estimates over their span); latency median '
           f'{np.median(latency):.1f} ms, 95th percentile {np.percentile(latency, 95):.1f} ms; '
-          f'tracker CPU {(cpu1 - cpu0) / (wall1 - wall0):.2f} cores')
+          f'tracker CPU {cpu_use:.2f} cores (while tracking)')
     return 0
 
 

@@ -31,6 +31,7 @@ annealed particle filter (or standard APF), publishing /hmmapf/joint_states, /hm
 """
 
 DATA = Path(__file__).resolve().parents[1] / 'data'
+GIL_SWITCH_INTERVAL_S = 0.001
 STATUS_CODES = {'waiting_for_background': 0, 'no_person': 1, 'initialising': 2,
                 'tracking': 3, 'lost': 4}
 INIT_MODES = ('auto', 'ground_truth', 'pose')
@@ -129,6 +130,9 @@ def main(argv=None):
         return 0
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    # The filter thread runs many short numpy calls holding the GIL; with the default 5 ms
+    # switch interval the evidence threads and the executor wait for it in 5 ms slices.
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     try:
         rclpy.init(args=args)
     except Exception as error:  # noqa: BLE001 - malformed --ros-args: say so, no traceback
