@@ -1,0 +1,263 @@
+"""Recording raw CDR messages into a rosbag2 MCAP bag (the ``recorder`` node's library side).
+
+A :class:`BagRecorder` writes a rosbag2 bag directory (``metadata.yaml`` version 9 and one
+``.mcap`` file with zstd-compressed chunks, like the dataset bags of docs/interfaces.md) with
+rosbags, no rosbag2 needed. Messages are stored as the CDR bytes they arrived in, with the time
+they were received as log time; the header stamps inside them are left as they are. Topics may
+be added while recording (a topic whose type is only known once a publisher appears).
+
+:class:`RecorderSettings` holds the ``recorder`` node's parameters: the bag to create, the
+topics (``/topic`` to take the type from the ROS graph, or ``/topic:pkg/msg/Type``) and how long
+to record.
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from hmmapf_ros.errors import BagError, ConfigError
+
+
+def normalise_type_name(type_name):
+    """Return ``'pkg/msg/Name'`` for ``'pkg/msg/Name'`` or ``'pkg/Name'``.
+
+    Raises
+    ------
+    ConfigError
+        For anything else.
+    """
+    parts = str(type_name).strip().split('/')
+    if len(parts) == 2:
+        parts = [parts[0], 'msg', parts[1]]
+    if len(parts) != 3 or not all(parts) or parts[1] != 'msg' or not all(
+            p.replace('_', '').isalnum() for p in parts):
+        raise ConfigError(f'a message type must look like pkg/msg/Name (or pkg/Name), got '
+                          f'{type_name!r}')
+    return '/'.join(parts)
+
+
+def parse_topic_spec(entry):
+    """Split a ``topics`` entry into the topic name and its type (or None).
+
+    Parameters
+    ----------
+    entry : str
+        ``'/topic'`` (the type comes from the ROS graph) or ``'/topic:pkg/msg/Type'``.
+
+    Returns
+    -------
+    tuple
+        ``(topic, type_name)``; ``type_name`` is ``'pkg/msg/Name'`` or None.
+
+    Raises
+    ------
+    ConfigError
+        For a malformed topic name or type.
+    """
+    text = str(entry).strip()
+    topic, _, type_name = text.partition(':')
+    if not topic.startswith('/') or len(topic) < 2 or topic.endswith('/') or '//' in topic or \
+            not all(c.isalnum() or c in '_/' for c in topic):
+        raise ConfigError(f'topics: {entry!r} is not "/topic" or "/topic:pkg/msg/Type" (topic '
+                          f'names are absolute: "/" then letters, digits, "_" and "/")')
+    return topic, (normalise_type_name(type_name) if type_name else None)
+
+
+@dataclass(frozen=True)
+class RecorderSettings:
+    """What the recorder records, where, and for how long.
+
+    Attributes
+    ----------
+    out : str
+        The bag directory to create; it must not exist, its parent must be writable.
+    topics : tuple of str
+        Entries ``'/topic'`` or ``'/topic:pkg/msg/Type'`` (see :func:`parse_topic_spec`).
+    duration_s : float
+        Seconds to record, >= 0; 0 records until interrupted.
+    """
+
+    out: str = ''
+    topics: tuple = ()
+    duration_s: float = 0.0
+
+    def __post_init__(self):
+        if not self.out:
+            raise ConfigError('out must be the path of the bag directory to create, got an '
+                              'empty string')
+        if not self.topics:
+            raise ConfigError('topics must name at least one topic to record')
+        if not self.duration_s >= 0.0:
+            raise ConfigError(f'duration_s must be >= 0 (0 = until interrupted), got '
+                              f'{self.duration_s}')
+        names = [parse_topic_spec(t)[0] for t in self.topics]
+        doubled = sorted({n for n in names if names.count(n) > 1})
+        if doubled:
+            raise ConfigError(f'topics: {", ".join(doubled)} listed more than once')
+
+    @property
+    def topic_types(self):
+        """dict of str to (str or None): topic -> its type as given (None: from the graph)."""
+        return dict(parse_topic_spec(t) for t in self.topics)
+
+
+def check_output_path(path):
+    """Raise BagError unless a bag directory can be created at ``path``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Raises
+    ------
+    BagError
+        If the path exists, or its nearest existing parent is not a writable directory.
+    """
+    import os
+    path = Path(path)
+    if path.exists():
+        raise BagError(f'cannot create bag {path}: it exists already (the recorder never '
+                       f'overwrites)')
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise BagError(f'cannot create bag {path}: {parent} is not a directory')
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise BagError(f'cannot create bag {path}: directory {parent} is not writable')
+
+
+class BagRecorder:
+    """A rosbag2 MCAP bag being recorded (a context manager).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The bag directory to create (it must not exist).
+    typestore : rosbags Typestore, optional
+        Where the types' definitions come from (default: ROS 2 Jazzy plus this package's).
+    compress : bool
+        zstd-compress the MCAP chunks (default True).
+
+    Raises
+    ------
+    BagError
+        From :meth:`open` if the bag cannot be created.
+    """
+
+    def __init__(self, path, typestore=None, compress=True):
+        self.path = Path(path)
+        self._typestore = typestore
+        self._compress = compress
+        self._writer = None
+        self._connections = {}
+        self.counts = {}
+
+    def open(self):
+        """Create the bag directory and its MCAP file.
+
+        Returns
+        -------
+        BagRecorder
+            ``self``.
+        """
+        if self._writer is not None:
+            return self
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+        check_output_path(self.path)
+        if self._typestore is None:
+            from hmmapf_ros.bags.types import project_typestore
+            self._typestore = project_typestore()
+        try:
+            writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+            if self._compress:
+                writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+            writer.open()
+        except Exception as error:  # noqa: BLE001 - WriterError, OSError: say which file
+            text = str(error).strip() or type(error).__name__
+            raise BagError(f'cannot create bag {self.path}: {text}') from None
+        self._writer = writer
+        return self
+
+    def knows_type(self, type_name):
+        """Return True if the typestore has a definition of ``type_name`` to store."""
+        if self._typestore is None:
+            from hmmapf_ros.bags.types import project_typestore
+            self._typestore = project_typestore()
+        return type_name in self._typestore.fielddefs
+
+    def add_topic(self, topic, type_name, transient_local=False):
+        """Add a topic to the bag (before its first message).
+
+        Parameters
+        ----------
+        topic : str
+        type_name : str
+            ``'pkg/msg/Name'``.
+        transient_local : bool
+            Record the topic's offered QoS as transient local (players then latch it).
+
+        Raises
+        ------
+        BagError
+            If the bag is not open, the topic is already added, or the type is unknown.
+        """
+        from rosbags.interfaces import (
+            Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
+        if self._writer is None:
+            raise BagError(f'bag {self.path}: add_topic on a bag that is not open')
+        if topic in self._connections:
+            raise BagError(f'bag {self.path}: topic {topic} added twice')
+        if not self.knows_type(type_name):
+            raise BagError(f'bag {self.path}: no definition of {type_name} (topic {topic}): '
+                           f'only ROS 2 Jazzy and hmmapf_ros types can be recorded')
+        forever = QosTime(sec=0, nsec=0)
+        qos = Qos(history=QosHistory.KEEP_LAST, depth=1 if transient_local else 10,
+                  reliability=QosReliability.RELIABLE,
+                  durability=(QosDurability.TRANSIENT_LOCAL if transient_local
+                              else QosDurability.VOLATILE),
+                  deadline=forever, lifespan=forever, liveliness=QosLiveliness.AUTOMATIC,
+                  liveliness_lease_duration=forever, avoid_ros_namespace_conventions=False)
+        try:
+            self._connections[topic] = self._writer.add_connection(
+                topic, type_name, typestore=self._typestore, offered_qos_profiles=[qos])
+        except Exception as error:  # noqa: BLE001
+            raise BagError(f'bag {self.path}: cannot add topic {topic} ({type_name}): '
+                           f'{error}') from None
+        self.counts[topic] = 0
+
+    def write(self, topic, log_time_ns, data):
+        """Store one message.
+
+        Parameters
+        ----------
+        topic : str
+            A topic added with :meth:`add_topic`.
+        log_time_ns : int
+            Receive time, nanoseconds since the epoch.
+        data : bytes
+            The CDR bytes, encapsulation header included, as received.
+        """
+        connection = self._connections.get(topic)
+        if connection is None or self._writer is None:
+            raise BagError(f'bag {self.path}: write to {topic}, which is not being recorded')
+        self._writer.write(connection, int(log_time_ns), bytes(data))
+        self.counts[topic] += 1
+
+    @property
+    def is_open(self):
+        """bool: True between :meth:`open` and :meth:`close`."""
+        return self._writer is not None
+
+    def close(self):
+        """Finish the bag: the MCAP summary and ``metadata.yaml`` (harmless if not open)."""
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            writer.close()
+
+    def __enter__(self):
+        return self.open()
+
+    def __exit__(self, *exc_info):
+        self.close()
+        return False
