@@ -303,58 +303,100 @@ def tracker_background_frames(args):
     return max(3, args.background_frames - lost)
 
 
+def run_nodes(procs, bag, recorded, tracker_params, player_params, player_timeout_s,
+              on_play=None):
+    """Run recorder, player and tracker on ``bag`` in ``procs``, in an order that loses nothing.
+
+    The recorder starts first. The player starts next: it makes its publishers and waits (up to
+    60 s) for subscribers of the images, which only the tracker has, so it plays nothing until
+    the tracker is up; meanwhile the recorder matches its ``/ground_truth/markers``. The tracker
+    starts last, and the recorder matches its outputs while the tracker ignores its first sets
+    anyway. After the player ends, the tracker gets ``SETTLE_S`` for its last set and final
+    diagnostics; then tracker and recorder are stopped with SIGINT.
+
+    Parameters
+    ----------
+    procs : Processes
+    bag, recorded : pathlib.Path
+        The bag to play, and the bag directory the recorder creates.
+    tracker_params, player_params : dict of str to str
+        ``-p name:=value`` parameters (the player's ``bag`` is set here).
+    player_timeout_s : float
+        How long the player may take once the tracker is up.
+    on_play : callable, optional
+        Called once the tracker is up (to report that playback begins).
+
+    Returns
+    -------
+    float
+        The player's wall time of playback, from its log (NaN if it did not say).
+
+    Raises
+    ------
+    DemoError
+        If a process fails to start, fails, hangs, or prints a traceback.
+    """
+    def params(values):
+        out = []
+        for name, value in values.items():
+            out += ['-p', f'{name}:={value}']
+        return out
+
+    topics = '[' + ', '.join(f"'{t}'" for t in RECORDED_TOPICS) + ']'
+    procs.start('recorder', [_executable('recorder'), '--ros-args', '-p', f'out:={recorded}',
+                             '-p', f'topics:={topics}'])
+    procs.wait_for_output('recorder', r'recording \d+ topics', STARTUP_TIMEOUT_S)
+    procs.start('player', [_executable('player'), '--ros-args'] + params(
+        {'bag': str(bag), 'wait_for_subscribers_s': '60.0', **player_params}))
+    procs.wait_for_output('recorder', r'/ground_truth/markers: [1-9]\d* publisher',
+                          STARTUP_TIMEOUT_S)
+    procs.start('tracker', [_executable('tracker'), '--ros-args'] + params(tracker_params))
+    procs.wait_for_output('tracker', r'learning the background', STARTUP_TIMEOUT_S)
+    if on_play is not None:
+        on_play()
+    status = procs.wait('player', player_timeout_s + 60.0)
+    if status != 0:
+        raise DemoError(f'the player failed (exit status {status}); its output:\n'
+                        f'{procs.tail("player")}')
+    time.sleep(SETTLE_S)
+    for name in ('tracker', 'recorder'):
+        if procs.procs[name].poll() is not None:
+            raise DemoError(f'the {name} ended during the run (exit status '
+                            f'{procs.procs[name].returncode}); its output:\n{procs.tail(name)}')
+    for name in ('tracker', 'recorder'):
+        status = procs.interrupt(name)
+        if status != 0:
+            raise DemoError(f'the {name} exited with status {status} on SIGINT; its '
+                            f'output:\n{procs.tail(name)}')
+    for name in ('player', 'tracker', 'recorder'):
+        if 'Traceback' in procs.log_text(name):
+            raise DemoError(f'the {name} printed a traceback; its output:\n'
+                            f'{procs.tail(name, 30)}')
+    done = re.search(r'done: \d+ messages in ([0-9.]+) s of wall time',
+                     procs.log_text('player'))
+    return float(done.group(1)) if done else float('nan')
+
+
 def run_pipeline(bag, run_dir, cameras, args, n_sets, bag_span_s):
-    """Run recorder, tracker and player on ``bag``; return (recorded bag, wall time of play)."""
-    recorder_exe, tracker_exe, player_exe = (_executable(n)
-                                             for n in ('recorder', 'tracker', 'player'))
+    """Run recorder, player and tracker on ``bag``; return (recorded bag, wall time of play)."""
     recorded = run_dir / 'tracker_outputs'
     env = ros_environment(run_dir)
-    _say(f'starting recorder, tracker and player (ROS_DOMAIN_ID {env["ROS_DOMAIN_ID"]}, '
+    _say(f'starting recorder, player and tracker (ROS_DOMAIN_ID {env["ROS_DOMAIN_ID"]}, '
          f'loopback only; logs in {run_dir})')
-    with Processes(env, run_dir) as procs:
-        procs.start('recorder', [recorder_exe, '--ros-args', '-p', f'out:={recorded}',
-                                 '-p', 'topics:=[' + ', '.join(f"'{t}'" for t in
-                                                               RECORDED_TOPICS) + ']'])
-        procs.wait_for_output('recorder', r'recording \d+ topics', STARTUP_TIMEOUT_S)
-        procs.start('tracker', [
-            tracker_exe, '--ros-args',
-            '-p', 'cameras:=[' + ', '.join(cameras) + ']',
-            '-p', f'background_frames:={tracker_background_frames(args)}',
-            '-p', f'init_mode:={args.init}', '-p', f'filter:={args.filter}',
-            '-p', f'seed:={args.seed}', '-p', 'publish_visualization:=false'])
-        procs.wait_for_output('tracker', r'learning the background', STARTUP_TIMEOUT_S)
-        # Play only once the recorder is matched with the tracker's outputs: from then on it
-        # loses none of them (the player itself waits for the tracker's image subscriptions).
-        for topic in ('/hmmapf/estimate', '/diagnostics'):
-            procs.wait_for_output('recorder', re.escape(topic) + r': [1-9]\d* publisher',
-                                  STARTUP_TIMEOUT_S)
-        procs.start('player', [player_exe, '--ros-args', '-p', f'bag:={bag}',
-                               '-p', f'rate:={args.rate}', '-p', 'stamp_mode:=now',
-                               '-p', 'publish_clock:=false',
-                               '-p', 'wait_for_subscribers_s:=30.0'])
+    tracker_params = {
+        'cameras': '[' + ', '.join(cameras) + ']',
+        'background_frames': str(tracker_background_frames(args)),
+        'init_mode': args.init, 'filter': args.filter, 'seed': str(args.seed),
+        'publish_visualization': 'false'}
+    player_params = {'rate': str(args.rate), 'stamp_mode': 'now', 'publish_clock': 'false'}
+
+    def on_play():
         _say(f'playing {n_sets} sets ({bag_span_s:.2f} s of bag) at rate {args.rate:g} '
              f'({60.0 * args.rate:.1f} sets/s)')
-        start = time.monotonic()
-        status = procs.wait('player', 30.0 + bag_span_s / args.rate + 60.0)
-        play_s = time.monotonic() - start
-        if status != 0:
-            raise DemoError(f'the player failed (exit status {status}); its output:\n'
-                            f'{procs.tail("player")}')
-        time.sleep(SETTLE_S)
-        for name in ('tracker', 'recorder'):
-            if procs.procs[name].poll() is not None:
-                raise DemoError(f'the {name} ended during the run (exit status '
-                                f'{procs.procs[name].returncode}); its output:\n'
-                                f'{procs.tail(name)}')
-        for name in ('tracker', 'recorder'):
-            status = procs.interrupt(name)
-            if status != 0:
-                raise DemoError(f'the {name} exited with status {status} on SIGINT; its '
-                                f'output:\n{procs.tail(name)}')
-        for name in ('tracker', 'player'):
-            if 'Traceback' in procs.log_text(name):
-                raise DemoError(f'the {name} printed a traceback; its output:\n'
-                                f'{procs.tail(name, 30)}')
+
+    with Processes(env, run_dir) as procs:
+        play_s = run_nodes(procs, bag, recorded, tracker_params, player_params,
+                           bag_span_s / args.rate, on_play)
     return recorded, play_s
 
 
@@ -403,6 +445,9 @@ def summary_lines(analysis, args, play_s, init_label):
                      f'processing {diag.get("processing_latency_ms", "?")} ms (medians), '
                      f'sets {diag.get("sets", "?")}, processed {diag.get("processed", "?")}, '
                      f'errors {diag.get("errors", "?")}')
+    if diag.get('processed', '').isdigit() and int(diag['processed']) > n_est:
+        lines.append(f'note               the recorder missed {int(diag["processed"]) - n_est} '
+                     f'of the tracker\'s {diag["processed"]} estimates')
     dropped = diag.get('dropped_sets', '?')
     lines.append(f'dropped sets       {dropped} (tracker); '
                  f'{analysis.n_sets_played - n_est} sets played without an estimate')

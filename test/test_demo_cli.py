@@ -1,0 +1,63 @@
+"""The demo command end to end on a tiny configuration: exit 0, summary, pictures, reuse."""
+
+import re
+import subprocess
+
+import cv2
+import pytest
+
+from helpers.ros import PYTHON, require_built_package
+
+pytestmark = pytest.mark.ros
+TINY = ['--frames', '12', '--background-frames', '16', '--rate', '0.3']
+
+
+def _demo(*args, timeout=180):
+    # -P: the colcon install (with hmmapf_ros.msg) is the package that runs, as in demo.sh.
+    return subprocess.run([PYTHON, '-P', '-m', 'hmmapf_ros.cli.demo', *args],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def test_demo_runs_end_to_end_and_reuses_its_bag(tmp_path):
+    require_built_package()
+    out = tmp_path / 'demo'
+    result = _demo(*TINY, '--out', str(out))
+    assert result.returncode == 0, result.stdout + result.stderr
+    text = result.stdout
+    assert 'rendering the demo bag' in text
+    assert '=== hmmapf_ros demo summary ===' in text
+    processed = re.search(r'frames processed\s+(\d+) of (\d+) sets played', text)
+    assert processed, text
+    assert int(processed.group(2)) == 28
+    assert 0 < int(processed.group(1)) <= 28
+    for label in ('replay rate        0.3', 'processing rate', 'latency            median',
+                  'dropped sets', 'error vs truth     mean', 'initialisation ground truth'):
+        assert label in text, text
+    overlay = out / 'run' / 'overlay.png'
+    plot = out / 'run' / 'error_over_time.png'
+    assert str(overlay) in text and str(plot) in text
+    grid = cv2.imread(str(overlay))
+    assert grid is not None and grid.shape[1] == 2 * 320      # 2 cameras, tiles at half size
+    assert cv2.imread(str(plot)) is not None
+    assert (out / 'run' / 'summary.txt').read_text().strip() in text
+    bags = sorted(p for p in out.glob('dataset_07_01_*') if p.is_dir())
+    assert len(bags) == 1
+
+    # The same configuration again: the bag is reused, not rendered.
+    again = _demo(*TINY, '--out', str(out), '--init', 'auto', '--filter', 'apf')
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert 'reusing' in again.stdout and 'rendering' not in again.stdout
+    assert 'filter apf, initialisation automatic' in again.stdout
+    assert sorted(p for p in out.glob('dataset_07_01_*') if p.is_dir()) == bags
+
+
+def test_demo_fails_clearly(tmp_path):
+    require_built_package()
+    bad = _demo('--rate', '0', '--out', str(tmp_path / 'x'))
+    assert bad.returncode == 2 and '--rate must be in' in bad.stderr
+    missing = _demo('--trial', '99_99', '--frames', '5', '--out', str(tmp_path / 'y'))
+    assert missing.returncode == 1
+    assert "unknown trial '99_99'" in missing.stderr
+    assert 'rendering the demo bag failed' in missing.stderr
+    assert 'Traceback' not in missing.stderr
+    assert not list((tmp_path / 'y').glob('dataset_*'))

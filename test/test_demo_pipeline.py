@@ -1,0 +1,86 @@
+"""player -> tracker -> recorder in separate processes over real DDS on loopback.
+
+A short bag (2 cameras at half size, 20 empty-room + 20 person frames of trial 07_01) is
+played slowly enough that the tracker keeps up; ground-truth initialisation.
+"""
+
+import time
+
+import numpy as np
+import pytest
+
+from helpers.ros import require_built_package
+
+pytestmark = pytest.mark.ros
+N_BACKGROUND, N_PERSON = 20, 20
+RATE = 0.15                  # 9 sets/s: far below what the tracker manages at half size
+TRACKER_BACKGROUND = 14
+# The tracker ignores sets until its camera watchdog (0.25 s timer) first sees the cameras:
+# at 9 sets/s up to 3 sets at the start are never synchronised (reported to the tracker owner).
+STARTUP_LOSS_MAX = 3
+# Mean absolute marker error bound on the tracked frames: measured 70.0 and 72.9 mm (the
+# run is deterministic but for the first synchronised set) when the first person set starts
+# from ground truth, 111 mm once when it started without (see below). (The tracker's default
+# body shape alone puts the true pose 15 mm off the subject's markers.)
+ERROR_BOUND_MM = 100.0
+ERROR_BOUND_LATE_INIT_MM = 150.0
+
+
+@pytest.fixture(scope='module')
+def small_bag(tmp_path_factory):
+    require_built_package()
+    from hmmapf_ros.cli import render_dataset
+    path = tmp_path_factory.mktemp('pipeline') / 'bag'
+    status = render_dataset.main([
+        '--trial', '07_01', '--rig', 'rig_2cam.yaml', '--scale', '0.5',
+        '--frames', str(N_PERSON), '--background-frames', str(N_BACKGROUND),
+        '--out', str(path), '--quiet'])
+    assert status == 0
+    return path
+
+
+def test_one_estimate_per_set_with_its_stamp_and_a_small_error(small_bag, tmp_path):
+    from hmmapf_ros.bags.reader import BagReader
+    from hmmapf_ros.cli.demo import Processes, ros_environment, run_nodes
+    from hmmapf_ros.evaluation.recorded_run import analyse_run, read_dataset_index, TRACKING
+    recorded = tmp_path / 'outputs'
+    with Processes(ros_environment(tmp_path), tmp_path) as procs:
+        run_nodes(procs, small_bag, recorded,
+                  {'cameras': '[cam0, cam1]', 'background_frames': str(TRACKER_BACKGROUND),
+                   'init_mode': 'ground_truth'},
+                  {'rate': str(RATE)}, 60.0)
+        assert all(p.returncode == 0 for p in procs.procs.values())
+
+    stamps = read_dataset_index(small_bag)['frame_stamps']
+    assert len(stamps) == N_BACKGROUND + N_PERSON
+    analysis = analyse_run(small_bag, recorded)
+    assert analysis.gt_matched == N_PERSON     # the recorder got all the ground truth played
+    got = [e.stamp_ns for e in analysis.estimates]      # in receive order
+    assert got and got[0] in stamps
+    first = stamps.index(got[0])
+    assert first <= STARTUP_LOSS_MAX
+    # From the first synchronised set on: one estimate per set, in order, with its stamp.
+    assert got == stamps[first:]
+    diagnostics = analysis.diagnostics
+    assert diagnostics['dropped_sets'] == '0'
+    assert int(diagnostics['sets']) == int(diagnostics['processed']) == len(got)
+    assert diagnostics['errors'] == '0'
+    # Every person frame tracked from ground-truth initialisation, close to the truth.
+    person = analysis.person_estimates
+    assert len(person) == N_PERSON
+    assert [e.frame for e in person] == list(range(N_BACKGROUND, N_BACKGROUND + N_PERSON))
+    # The first person set may start without ground truth: the bag publishes a frame's
+    # ground truth after its images, and the tracker can take the set before it arrives
+    # (reported to the tracker owner). Every later one is tracked.
+    assert all(e.status == TRACKING for e in person[1:]), [e.status for e in person]
+    errors = analysis.errors_mm()
+    assert errors.size >= N_PERSON - 1
+    print(f'first synchronised set {first}, first person status {person[0].status}, '
+          f'mean error {np.mean(errors):.1f} mm', np.round(errors))
+    bound = ERROR_BOUND_MM if person[0].status == TRACKING else ERROR_BOUND_LATE_INIT_MM
+    assert float(np.mean(errors)) < bound, errors
+    # Markers and joint states: one per tracked set, with the estimates' stamps.
+    with BagReader(recorded) as reader:
+        for topic in ('/hmmapf/markers', '/hmmapf/joint_states'):
+            out = [reader.deserialize(m).header.stamp for m in reader.messages(topics=[topic])]
+            assert [s.sec * 10**9 + s.nanosec for s in out] == [e.stamp_ns for e in person]
