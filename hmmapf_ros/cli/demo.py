@@ -305,14 +305,15 @@ def tracker_background_frames(args):
 
 def run_nodes(procs, bag, recorded, tracker_params, player_params, player_timeout_s,
               on_play=None):
-    """Run recorder, player and tracker on ``bag`` in ``procs``, in an order that loses nothing.
+    """Run recorder, tracker and player on ``bag`` in ``procs``, in the order that loses least.
 
-    The recorder starts first. The player starts next: it makes its publishers and waits (up to
-    60 s) for subscribers of the images, which only the tracker has, so it plays nothing until
-    the tracker is up; meanwhile the recorder matches its ``/ground_truth/markers``. The tracker
-    starts last, and the recorder matches its outputs while the tracker ignores its first sets
-    anyway. After the player ends, the tracker gets ``SETTLE_S`` for its last set and final
-    diagnostics; then tracker and recorder are stopped with SIGINT.
+    The recorder starts first, then the tracker; the player starts only once the recorder is
+    matched with the tracker's outputs, so no estimate is lost. The player waits for the
+    tracker's image subscriptions before it plays; the recorder's match with the player's
+    ``/ground_truth/markers`` happens meanwhile, and has the bag's empty-room frames (no ground
+    truth) as a head start. (DDS discovery on these machines takes from milliseconds to about
+    3 s per pair of processes.) After the player ends, the tracker gets ``SETTLE_S`` for its
+    last set and final diagnostics; then tracker and recorder are stopped with SIGINT.
 
     Parameters
     ----------
@@ -322,9 +323,9 @@ def run_nodes(procs, bag, recorded, tracker_params, player_params, player_timeou
     tracker_params, player_params : dict of str to str
         ``-p name:=value`` parameters (the player's ``bag`` is set here).
     player_timeout_s : float
-        How long the player may take once the tracker is up.
+        How long the player may take once started (plus a minute).
     on_play : callable, optional
-        Called once the tracker is up (to report that playback begins).
+        Called when the player starts (to report that playback begins).
 
     Returns
     -------
@@ -346,12 +347,13 @@ def run_nodes(procs, bag, recorded, tracker_params, player_params, player_timeou
     procs.start('recorder', [_executable('recorder'), '--ros-args', '-p', f'out:={recorded}',
                              '-p', f'topics:={topics}'])
     procs.wait_for_output('recorder', r'recording \d+ topics', STARTUP_TIMEOUT_S)
-    procs.start('player', [_executable('player'), '--ros-args'] + params(
-        {'bag': str(bag), 'wait_for_subscribers_s': '60.0', **player_params}))
-    procs.wait_for_output('recorder', r'/ground_truth/markers: [1-9]\d* publisher',
-                          STARTUP_TIMEOUT_S)
     procs.start('tracker', [_executable('tracker'), '--ros-args'] + params(tracker_params))
     procs.wait_for_output('tracker', r'learning the background', STARTUP_TIMEOUT_S)
+    for topic in ('/hmmapf/estimate', '/diagnostics'):
+        procs.wait_for_output('recorder', re.escape(topic) + r': [1-9]\d* publisher',
+                              STARTUP_TIMEOUT_S)
+    procs.start('player', [_executable('player'), '--ros-args'] + params(
+        {'bag': str(bag), 'wait_for_subscribers_s': '60.0', **player_params}))
     if on_play is not None:
         on_play()
     status = procs.wait('player', player_timeout_s + 60.0)
@@ -381,7 +383,7 @@ def run_pipeline(bag, run_dir, cameras, args, n_sets, bag_span_s):
     """Run recorder, player and tracker on ``bag``; return (recorded bag, wall time of play)."""
     recorded = run_dir / 'tracker_outputs'
     env = ros_environment(run_dir)
-    _say(f'starting recorder, player and tracker (ROS_DOMAIN_ID {env["ROS_DOMAIN_ID"]}, '
+    _say(f'starting recorder, tracker and player (ROS_DOMAIN_ID {env["ROS_DOMAIN_ID"]}, '
          f'loopback only; logs in {run_dir})')
     tracker_params = {
         'cameras': '[' + ', '.join(cameras) + ']',
@@ -448,6 +450,10 @@ def summary_lines(analysis, args, play_s, init_label):
     if diag.get('processed', '').isdigit() and int(diag['processed']) > n_est:
         lines.append(f'note               the recorder missed {int(diag["processed"]) - n_est} '
                      f'of the tracker\'s {diag["processed"]} estimates')
+    if analysis.gt_matched < analysis.n_person_frames:
+        lines.append(f'note               the recorder got the ground truth of '
+                     f'{analysis.gt_matched} of {analysis.n_person_frames} person frames; '
+                     f'{analysis.n_frames_by_time} estimates placed by their stamps\' timing')
     dropped = diag.get('dropped_sets', '?')
     lines.append(f'dropped sets       {dropped} (tracker); '
                  f'{analysis.n_sets_played - n_est} sets played without an estimate')

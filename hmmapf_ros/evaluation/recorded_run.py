@@ -15,7 +15,7 @@ paper (mean Euclidean distance over the 15 virtual markers, mm;
 :func:`hmmapf_ros.evaluation.errors.absolute_error_mm`).
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -84,6 +84,11 @@ class RunAnalysis:
     cameras : list of str
     fps : float
         The dataset's frame rate.
+    gt_matched : int
+        Ground-truth messages in the recorded bag that were found in the dataset.
+    n_frames_by_time : int
+        Estimates whose frame was inferred from their stamp's timing (see
+        :func:`_frames_by_time`) rather than matched exactly.
     """
 
     n_sets_played: int
@@ -95,7 +100,7 @@ class RunAnalysis:
     cameras: list
     fps: float
     gt_matched: int = 0
-    notes: list = field(default_factory=list)
+    n_frames_by_time: int = 0
 
     @property
     def tracked(self):
@@ -143,6 +148,37 @@ def _key(markers):
 
 def _stamp(header):
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def _frames_by_time(anchors, tolerance=0.3):
+    """Return a function stamp -> frame from (stamp, frame) anchors, or None with < 2 of them.
+
+    A player restamping with the current time publishes frame k at about ``t0 + k * period``
+    (period = 1 / (fps * rate)), so a stamp between or near the anchors gives its frame by
+    rounding; a stamp further than ``tolerance`` periods from a whole frame gives None. This
+    covers sets whose ground truth the recorder did not receive (its discovery of the player
+    can come late) and the empty-room frames, which have none.
+    """
+    if len(anchors) < 2:
+        return None
+    stamps = np.array(sorted(anchors), dtype=np.float64)
+    frames = np.array([anchors[s] for s in sorted(anchors)], dtype=np.float64)
+    if np.ptp(frames) == 0:
+        return None
+    period, t0 = np.polyfit(frames, stamps, 1)
+    if not period > 0:
+        return None
+
+    def to_frame(stamp_ns):
+        # Relative to the nearest anchor: the local timing is what counts.
+        i = int(np.argmin(np.abs(stamps - stamp_ns)))
+        offset = (stamp_ns - stamps[i]) / period
+        k = int(round(offset))
+        if abs(offset - k) > tolerance or frames[i] + k < 0:
+            return None
+        return int(frames[i]) + k
+
+    return to_frame
 
 
 def read_dataset_index(dataset_bag):
@@ -218,6 +254,8 @@ def analyse_run(dataset_bag, recorded_bag):
                 frame = dataset['by_markers'].get(_key(_markers(msg)))
                 if frame is not None:
                     gt_frame[_stamp(msg.header)] = frame
+        to_frame = _frames_by_time(gt_frame)
+        n_by_time = 0
         estimates = []
         for message in reader.messages(topics=[ESTIMATE_TOPIC]):
             msg = reader.deserialize(message)
@@ -228,6 +266,9 @@ def analyse_run(dataset_bag, recorded_bag):
                 record.markers = _markers(msg.markers)
             # Played with recorded stamps, the stamp is the dataset's own.
             record.frame = gt_frame.get(record.stamp_ns, frame_of_stamp.get(record.stamp_ns))
+            if record.frame is None and to_frame is not None:
+                record.frame = to_frame(record.stamp_ns)
+                n_by_time += record.frame is not None
             if record.frame is not None and record.frame >= len(stamps):
                 record.frame = None
             if record.frame is not None:
@@ -250,7 +291,7 @@ def analyse_run(dataset_bag, recorded_bag):
                        n_background_frames=dataset['n_background'], estimates=estimates,
                        diagnostics=diagnostics, diagnostics_level=level,
                        cameras=dataset['cameras'], fps=dataset['fps'],
-                       gt_matched=len(gt_frame))
+                       gt_matched=len(gt_frame), n_frames_by_time=n_by_time)
 
 
 def _cameras_from_bag(reader, names):

@@ -18,7 +18,8 @@ import importlib
 import sys
 import time
 
-USAGE = """usage: ros2 run hmmapf_ros recorder --ros-args -p out:=DIR -p topics:="['/a', '/b:pkg/msg/T']"
+USAGE = """usage: ros2 run hmmapf_ros recorder --ros-args -p out:=DIR \\
+           -p topics:="['/a', '/b:pkg/msg/T']" [-p duration_s:=0.0]
 
 Records topics as raw CDR into a rosbag2 MCAP bag directory (receive time as log time).
 Parameters:
