@@ -47,6 +47,10 @@ def _estimate(types, stamp_ns, status, markers):
 @pytest.fixture
 def bags(tmp_path, rng):
     """A dataset bag and a run recorded from it with known stamps, latencies and errors."""
+    return _write_bags(tmp_path, rng, n_gt_missed=2)
+
+
+def _write_bags(tmp_path, rng, n_gt_missed):
     store = project_typestore()
     types = store.types
     rig = load_rig('rig_2cam.yaml').scaled(0.125)
@@ -73,8 +77,8 @@ def bags(tmp_path, rng):
                                  ('/ground_truth/markers', 'hmmapf_ros/msg/MarkerSet'),
                                  ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray')):
             bag.add_topic(topic, type_name)
-        # The recorder missed the ground truth of the first two person frames.
-        for k in sorted(truth)[2:]:
+        # The recorder missed the ground truth of the first person frames.
+        for k in sorted(truth)[n_gt_missed:]:
             data = store.serialize_cdr(_marker_set(types, new_stamp[k], truth[k]),
                                        'hmmapf_ros/msg/MarkerSet')
             bag.write('/ground_truth/markers', new_stamp[k] + 1000, data)
@@ -118,6 +122,21 @@ def test_frames_errors_latencies_and_rate(bags):
                                         'tracking': N_PERSON}
     assert analysis.diagnostics == {'dropped_sets': '0'}
     assert analysis.diagnostics_level == 0
+
+
+def test_frames_from_the_playback_schedule_without_ground_truth(tmp_path, rng):
+    dataset, recorded, _ = _write_bags(tmp_path, rng, n_gt_missed=N_PERSON)
+    assert analyse_run(dataset, recorded).person_estimates == []
+    # Frame k (stamp epoch + (k + 1) / fps) was published (k + 1) periods after the start.
+    analysis = analyse_run(dataset, recorded, playback_start_ns=T0_NS - PERIOD_NS, rate=RATE)
+    assert analysis.gt_matched == 0
+    assert analysis.n_frames_by_time == N_BACKGROUND + N_PERSON - 1
+    assert [e.frame for e in analysis.person_estimates] == list(
+        range(N_BACKGROUND, N_BACKGROUND + N_PERSON))
+    np.testing.assert_allclose(analysis.errors_mm(), 10.0, rtol=1e-9)
+    # A schedule one frame off shifts every frame: the errors show it.
+    shifted = analyse_run(dataset, recorded, playback_start_ns=T0_NS, rate=RATE)
+    assert np.all(shifted.errors_mm() > 50.0)
 
 
 def test_pictures(bags, tmp_path):

@@ -4,7 +4,6 @@ A short bag (2 cameras at half size, 20 empty-room + 20 person frames of trial 0
 played slowly enough that the tracker keeps up; ground-truth initialisation.
 """
 
-
 import numpy as np
 import pytest
 

@@ -329,8 +329,9 @@ def run_nodes(procs, bag, recorded, tracker_params, player_params, player_timeou
 
     Returns
     -------
-    float
-        The player's wall time of playback, from its log (NaN if it did not say).
+    tuple
+        The player's wall time of playback in s (NaN if its log does not say) and when it
+        began to play, ns since the epoch (None if its log does not say).
 
     Raises
     ------
@@ -374,13 +375,21 @@ def run_nodes(procs, bag, recorded, tracker_params, player_params, player_timeou
         if 'Traceback' in procs.log_text(name):
             raise DemoError(f'the {name} printed a traceback; its output:\n'
                             f'{procs.tail(name, 30)}')
-    done = re.search(r'done: \d+ messages in ([0-9.]+) s of wall time',
-                     procs.log_text('player'))
-    return float(done.group(1)) if done else float('nan')
+    return _player_timing(procs.log_text('player'))
+
+
+def _player_timing(log):
+    """Return (wall time of playback s or NaN, playback start ns or None) from a player log."""
+    done = re.search(r'done: \d+ messages in ([0-9.]+) s of wall time', log)
+    # The player plays right after saying that its subscribers are there (log times in ns).
+    start = re.search(r'\[(\d+)\.(\d{9})\] \[player\]: every image topic has a subscriber',
+                      log)
+    return (float(done.group(1)) if done else float('nan'),
+            int(start.group(1)) * 10**9 + int(start.group(2)) if start else None)
 
 
 def run_pipeline(bag, run_dir, cameras, args, n_sets, bag_span_s):
-    """Run recorder, player and tracker on ``bag``; return (recorded bag, wall time of play)."""
+    """Run recorder, tracker and player on ``bag``; return (recorded bag, player timing)."""
     recorded = run_dir / 'tracker_outputs'
     env = ros_environment(run_dir)
     _say(f'starting recorder, tracker and player (ROS_DOMAIN_ID {env["ROS_DOMAIN_ID"]}, '
@@ -397,9 +406,9 @@ def run_pipeline(bag, run_dir, cameras, args, n_sets, bag_span_s):
              f'({60.0 * args.rate:.1f} sets/s)')
 
     with Processes(env, run_dir) as procs:
-        play_s = run_nodes(procs, bag, recorded, tracker_params, player_params,
+        timing = run_nodes(procs, bag, recorded, tracker_params, player_params,
                            bag_span_s / args.rate, on_play)
-    return recorded, play_s
+    return recorded, timing
 
 
 # ------------------------------------------------------------------------ step 3: summary
@@ -503,10 +512,11 @@ def main(argv=None):
         run_dir = out_dir / 'run'
         shutil.rmtree(run_dir, ignore_errors=True)
         run_dir.mkdir(parents=True)
-        recorded, play_s = run_pipeline(bag, run_dir, cameras, args, n_sets, span_s)
+        recorded, (play_s, play_start_ns) = run_pipeline(bag, run_dir, cameras, args, n_sets,
+                                                         span_s)
 
         from hmmapf_ros.evaluation.recorded_run import analyse_run, error_plot, overlay_grid
-        analysis = analyse_run(bag, recorded)
+        analysis = analyse_run(bag, recorded, play_start_ns, args.rate)
         if not analysis.estimates:
             raise DemoError(f'the tracker published no estimate; its output is in '
                             f'{run_dir / "tracker.log"}')

@@ -219,13 +219,17 @@ def read_dataset_index(dataset_bag):
                                                  len(truth)))}
 
 
-def analyse_run(dataset_bag, recorded_bag):
+def analyse_run(dataset_bag, recorded_bag, playback_start_ns=None, rate=None):
     """Read a dataset bag and the bag recorded while it was tracked; match and measure.
 
     Parameters
     ----------
     dataset_bag, recorded_bag : str or os.PathLike
         Bag directories (see the module docstring for what the recorded one must hold).
+    playback_start_ns, rate : int and float, optional
+        When a restamping player began to play (wall clock, ns) and at what rate: with fewer
+        than two ground-truth messages recorded, the frames of the estimates are then placed by
+        the schedule ``playback_start_ns + (recorded stamp - bag start) / rate``.
 
     Returns
     -------
@@ -254,7 +258,13 @@ def analyse_run(dataset_bag, recorded_bag):
                 frame = dataset['by_markers'].get(_key(_markers(msg)))
                 if frame is not None:
                     gt_frame[_stamp(msg.header)] = frame
-        to_frame = _frames_by_time(gt_frame)
+        anchors = gt_frame
+        if len(anchors) < 2 and playback_start_ns is not None and rate:
+            with BagReader(dataset_bag) as dataset_reader:
+                bag_start_ns = dataset_reader.start_time_ns
+            anchors = {int(playback_start_ns + (s - bag_start_ns) / rate): k
+                       for k, s in enumerate(stamps)}
+        to_frame = _frames_by_time(anchors)
         n_by_time = 0
         estimates = []
         for message in reader.messages(topics=[ESTIMATE_TOPIC]):
