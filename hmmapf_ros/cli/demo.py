@@ -33,7 +33,9 @@ DEFAULT_TRIAL = '07_01'
 DEFAULT_RIG = 'config/rig_2cam.yaml'
 DEFAULT_FRAMES = 120
 DEFAULT_BACKGROUND_FRAMES = 30
-DEFAULT_RATE = 0.25
+# Replay rate by default: 0.25 for 2 cameras (15 sets/s; the tracker manages ~15-25 sets/s
+# here with 2 cameras and the machine shared), proportionally slower for more cameras.
+DEFAULT_RATE_TIMES_CAMERAS = 0.5
 DEFAULT_INIT = 'ground_truth'
 DEFAULT_OUT = 'artifacts/demo'
 # The tracker learns its background from fewer sets than the bag has empty-room frames: it
@@ -75,9 +77,10 @@ def _parser():
                         help=f'person frames at 60 fps (default {DEFAULT_FRAMES})')
     parser.add_argument('--background-frames', type=int, default=DEFAULT_BACKGROUND_FRAMES,
                         help=f'empty-room frames first (default {DEFAULT_BACKGROUND_FRAMES})')
-    parser.add_argument('--rate', type=float, default=DEFAULT_RATE,
-                        help=f'playback speed factor (default {DEFAULT_RATE}: slow enough '
-                             f'for this 2-core machine to process nearly every set)')
+    parser.add_argument('--rate', type=float, default=None,
+                        help=f'playback speed factor (default {DEFAULT_RATE_TIMES_CAMERAS:g} '
+                             f'/ number of cameras, 0.25 for 2: slow enough for a 2-core '
+                             f'machine to process nearly every set)')
     parser.add_argument('--filter', choices=('hmm_apf', 'apf'), default='hmm_apf',
                         help='HMM-guided or standard APF (default hmm_apf)')
     parser.add_argument('--init', choices=('auto', 'ground_truth'), default=DEFAULT_INIT,
@@ -95,7 +98,7 @@ def _check_args(args):
         raise DemoError(f'--frames must be >= 1, got {args.frames}')
     if args.background_frames < 10:
         raise DemoError(f'--background-frames must be >= 10, got {args.background_frames}')
-    if not 0.001 <= args.rate <= 1000.0:
+    if args.rate is not None and not 0.001 <= args.rate <= 1000.0:
         raise DemoError(f'--rate must be in [0.001, 1000], got {args.rate}')
 
 
@@ -434,10 +437,10 @@ def summary_lines(analysis, args, play_s, init_label):
     errors = analysis.errors_mm()
     counts = analysis.status_counts()
     lines = [
-        f'filter {args.filter}, initialisation {init_label}, {len(analysis.cameras)} cameras '
+        f'filter {args.filter}, initialisation {init_label}, {len(analysis.cameras)} camera(s) '
         f'({", ".join(analysis.cameras)}), trial {args.trial}',
-        f'replay rate        {args.rate:g} ({60.0 * args.rate:.1f} sets/s offered; '
-        f'{play_s:.1f} s of playback)',
+        f'replay rate        {args.rate:g}{args.rate_note} ({60.0 * args.rate:.1f} sets/s '
+        f'offered; {play_s:.1f} s of playback)',
         f'frames processed   {n_est} of {analysis.n_sets_played} sets played '
         f'({analysis.n_background_frames} empty-room, {analysis.n_person_frames} with the '
         f'person: {len(person)} of them processed, {len(tracked)} tracked)',
@@ -507,6 +510,10 @@ def main(argv=None):
         bag, reused = ensure_dataset(args, out_dir)
         description, span_s = _bag_facts(bag)
         cameras = list(description['cameras'])
+        args.rate_note = ''
+        if args.rate is None:
+            args.rate = DEFAULT_RATE_TIMES_CAMERAS / len(cameras)
+            args.rate_note = f', the default for {len(cameras)} camera(s)'
         n_sets = int(description['n_frames'])
         _say(('reusing' if reused else 'rendered') + f' {bag}')
         run_dir = out_dir / 'run'
