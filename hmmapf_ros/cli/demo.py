@@ -68,8 +68,8 @@ def _parser():
                     'pictures of the result.')
     parser.add_argument('--trial', default=DEFAULT_TRIAL,
                         help=f'trial of the shipped CMU dataset, or synthetic '
-                             f'(default {DEFAULT_TRIAL}, held out from the unknown-subject '
-                             f'model of subject 07)')
+                             f'(default {DEFAULT_TRIAL}, a held-out test trial: not in the '
+                             f'training of the shipped models)')
     parser.add_argument('--rig', default=DEFAULT_RIG,
                         help=f'rig YAML (default {DEFAULT_RIG}; a bare name is looked up in '
                              f'the shipped config/)')
