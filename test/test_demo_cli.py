@@ -61,3 +61,61 @@ def test_demo_fails_clearly(tmp_path):
     assert 'rendering the demo bag failed' in missing.stderr
     assert 'Traceback' not in missing.stderr
     assert not list((tmp_path / 'y').glob('dataset_*'))
+
+
+def _children(pid):
+    """Return the pids of the live child processes of ``pid``."""
+    from pathlib import Path
+    children = []
+    for entry in Path('/proc').iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / 'stat').read_text().rsplit(')', 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid and fields[0] != 'Z':
+                children.append(int(entry.name))
+    return children
+
+
+def _alive(pid):
+    from pathlib import Path
+    try:
+        return (Path('/proc') / str(pid) / 'stat').read_text().rsplit(')', 1)[1].split()[0] != 'Z'
+    except OSError:
+        return False
+
+
+def test_sigint_stops_the_demo_and_every_process_it_started(tmp_path):
+    import os
+    import signal
+    import time
+    require_built_package()
+    out = tmp_path / 'demo_int'
+    log = tmp_path / 'demo.log'
+    with open(log, 'w') as handle:
+        demo = subprocess.Popen([PYTHON, '-P', '-m', 'hmmapf_ros.cli.demo', *TINY,
+                                 '--rate', '0.05', '--out', str(out)],
+                                stdout=handle, stderr=subprocess.STDOUT)
+    nodes = []
+    try:
+        deadline = time.monotonic() + 90
+        while 'playing' not in log.read_text() and time.monotonic() < deadline:
+            assert demo.poll() is None, log.read_text()
+            time.sleep(0.2)
+        time.sleep(1.0)
+        nodes = _children(demo.pid)
+        assert len(nodes) == 3, log.read_text()     # recorder, tracker, player
+        demo.send_signal(signal.SIGINT)
+        status = demo.wait(timeout=60)
+    finally:
+        if demo.poll() is None:
+            demo.kill()
+            demo.wait()
+        leftovers = [pid for pid in nodes if _alive(pid)]
+        for pid in leftovers:
+            os.kill(pid, signal.SIGKILL)
+    text = log.read_text()
+    assert status == 1, text
+    assert 'interrupted; every process it started has been stopped' in text
+    assert leftovers == [], text

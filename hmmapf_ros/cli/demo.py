@@ -504,6 +504,9 @@ def main(argv=None):
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGTERM, on_sigterm)
+    # Started in the background by a non-interactive shell, SIGINT comes in ignored: Ctrl-C
+    # (or SIGINT from a supervisor) must still stop the demo and every process it started.
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
         _executable('tracker')   # fail early, before rendering, if nothing is built
@@ -561,6 +564,7 @@ def main(argv=None):
         return 1
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
     return 0
 
 
