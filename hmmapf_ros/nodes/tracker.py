@@ -532,8 +532,9 @@ def _make_node_class():
                 for stamp, pose in reversed(self.ground_truth):
                     if abs(stamp - stamp_ns) <= max(int(self.p['sync_slop_s'] * 1e9), 1):
                         return pose
-                self._warn('gt', f'no /ground_truth/joint_states at {stamp_ns} ns to '
-                           f'initialise from yet')
+                if self.ground_truth:   # empty-room frames come before any ground truth
+                    self._warn('gt', f'no /ground_truth/joint_states at {stamp_ns} ns to '
+                               f'initialise from yet')
             return None
 
         # ------------------------------------------------------------------ outputs
