@@ -1,0 +1,177 @@
+"""evaluate: run tracker configurations offline over dataset bags and report their errors.
+
+One configuration on one bag (10 seeds, results in ``--out``)::
+
+    python -m hmmapf_ros.cli.evaluate --bag /tmp/bags/07_01_2cam --filter hmm_apf \\
+        --particles 40 --model known --seeds 10 --out /tmp/eval_07
+
+The paper's experiments (renders the held-out trials' bags if missing, writes
+``docs/results.md`` and ``docs/figures/``)::
+
+    python -m hmmapf_ros.cli.evaluate --all --bags-dir /tmp/hmmapf_eval/bags
+"""
+
+import os
+
+for _name in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ.setdefault(_name, '1')
+
+import argparse  # noqa: E402
+import shlex  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from hmmapf_ros.errors import HmmapfError  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _parser():
+    parser = argparse.ArgumentParser(
+        prog='evaluate',
+        description='Track dataset bags offline (no DDS) and compute the paper\'s error '
+                    'measures against the ground truth.')
+    what = parser.add_mutually_exclusive_group(required=True)
+    what.add_argument('--bag', help='one dataset bag to evaluate one configuration on')
+    what.add_argument('--all', action='store_true',
+                      help='run every experiment of the paper and write docs/results.md')
+    parser.add_argument('--filter', choices=('hmm_apf', 'apf'), default='hmm_apf')
+    parser.add_argument('--particles', type=int, default=40, help='per layer (40)')
+    parser.add_argument('--layers', type=int, default=5, help='annealing layers (5)')
+    parser.add_argument('--temperature', type=float, default=0.6, help='rho_T (0.6)')
+    parser.add_argument('--gamma', type=float, default=0.0, help='Eq. 9 exponent (0)')
+    parser.add_argument('--no-edges', action='store_true', help='silhouette-only weighting')
+    parser.add_argument('--ratio-mode', choices=('divide', 'multiply'), default='divide')
+    parser.add_argument('--model', default='known',
+                        help="'known', 'unknown_except', 'unknown' or a model file (known)")
+    parser.add_argument('--shape', choices=('subject', 'others_mean', 'default'),
+                        default='subject', help='body shape (subject)')
+    parser.add_argument('--init-mode', choices=('ground_truth', 'auto'), default='ground_truth')
+    parser.add_argument('--frames', type=int, default=150, help='person frames (150)')
+    parser.add_argument('--seeds', type=int, default=10, help='runs, seeds 0..n-1 (10)')
+    parser.add_argument('--evidence-scale', type=float, default=0.5,
+                        help='evidence resolution factor, as the node (0.5)')
+    parser.add_argument('--processes', type=int, default=2, help='worker processes (2)')
+    parser.add_argument('--cache-dir', default='/tmp/hmmapf_eval/cache',
+                        help='evidence cache (default /tmp/hmmapf_eval/cache)')
+    parser.add_argument('--out', default=None,
+                        help='directory for results.json, results.csv, summary.md and plots '
+                             '(default: /tmp/hmmapf_eval/results)')
+    parser.add_argument('--bags-dir', default='/tmp/hmmapf_eval/bags',
+                        help='--all: where the held-out trials\' bags are (rendered if missing)')
+    parser.add_argument('--docs', default=str(REPO / 'docs'),
+                        help='--all: where results.md and figures/ go (the repo\'s docs/)')
+    parser.add_argument('--subjects', nargs='*', default=None,
+                        help='--all: held-out trials to use (default all three)')
+    parser.add_argument('--only', nargs='*', default=None,
+                        help='--all: only these experiment keys (a_known a_unknown b_mono '
+                             'c_rho c_particles d_auto)')
+    parser.add_argument('--quiet', action='store_true', help='no progress output')
+    return parser
+
+
+def _one(args, progress):
+    from hmmapf_ros.evaluation.experiments import run_tasks, Task, machine_metadata
+    from hmmapf_ros.evaluation.offline import RunConfig
+    from hmmapf_ros.evaluation.results import (
+        markdown_table, plot_fig2, summarise, write_results_csv, write_results_json)
+    from hmmapf_ros.evidence import EvidenceSettings
+    from hmmapf_ros.filters import FilterSettings
+    from hmmapf_ros.likelihood import WeightingSettings
+    from hmmapf_ros.tracking import TrackerSettings
+    tracker = TrackerSettings(
+        filter=FilterSettings(kind=args.filter, n_particles=args.particles,
+                              n_layers=args.layers, temperature=args.temperature),
+        weighting=WeightingSettings(use_edges=not args.no_edges, gamma=args.gamma,
+                                    ratio_mode=args.ratio_mode))
+    name = f'{"HMM-APF" if args.filter == "hmm_apf" else "APF"} {args.particles}x{args.layers}'
+    config = RunConfig(name, tracker, model=args.model, shape=args.shape,
+                       init_mode=args.init_mode, n_frames=args.frames)
+    evidence = EvidenceSettings(scale=args.evidence_scale)
+    tasks = [Task(args.bag, config, seed, 'single', args.cache_dir, evidence)
+             for seed in range(args.seeds)]
+    runs = [r for _, r in run_tasks(tasks, args.processes, progress)]
+    out = Path(args.out or '/tmp/hmmapf_eval/results')
+    write_results_json(out / 'results.json', runs, machine_metadata())
+    write_results_csv(out / 'results.csv', runs)
+    summary = summarise(runs)
+    table = markdown_table([summary])
+    (out / 'summary.md').write_text(table)
+    for measure in ('absolute_mm', 'optimistic_mm', 'weighted_relative_mm'):
+        plot_fig2(out / f'{measure.replace("_mm", "")}.png', [summary], measure,
+                  f'{name} on {Path(args.bag).name}')
+    print(table, end='')
+    print(f'wrote {out}/results.json, results.csv, summary.md and 3 plots')
+
+
+def _all(args, progress, argv):
+    from hmmapf_ros.evaluation.experiments import (
+        machine_metadata, paper_experiments, render_bags, run_experiments, write_report)
+    from hmmapf_ros.evaluation.results import write_results_csv, write_results_json
+    start = time.perf_counter()
+    render_bags(args.bags_dir, args.subjects, n_frames=args.frames,
+                progress=None if args.quiet else (lambda m: print(m, file=sys.stderr)))
+    experiments = paper_experiments(args.bags_dir, args.seeds, args.frames, args.subjects)
+    if args.only:
+        experiments = [e for e in experiments if e.key in args.only]
+    results, seconds = run_experiments(experiments, args.cache_dir, args.processes, progress)
+    metadata = machine_metadata()
+    metadata['experiments'] = {e.key: {'title': e.title, 'measures': list(e.measures)}
+                               for e in experiments}
+    metadata['experiment_wall_s'] = seconds
+    docs = Path(args.docs)
+    out = Path(args.out or '/tmp/hmmapf_eval/results')
+    all_runs = [r for runs in results.values() for r in runs]
+    for key, runs in results.items():
+        write_results_json(out / f'{key}.json', runs, metadata)
+        write_results_csv(out / f'{key}.csv', runs)
+    _write_summaries(docs / 'results' / 'summaries.json', results, metadata)
+    command = 'python -m hmmapf_ros.cli.evaluate ' + ' '.join(shlex.quote(a) for a in argv)
+    write_report(docs / 'results.md', results, metadata, docs / 'figures',
+                 time.perf_counter() - start, command)
+    print(f'{len(all_runs)} runs in {(time.perf_counter() - start) / 60:.1f} min; wrote '
+          f'{docs / "results.md"}, figures in {docs / "figures"}, per-frame results in {out}')
+
+
+def _write_summaries(path, results, metadata):
+    """A compact JSON of every configuration's summary (no per-frame rows)."""
+    import json
+    from hmmapf_ros.evaluation.results import group_runs, summarise
+    data = {'format': 'hmmapf_ros/evaluation_summaries', 'version': 1, 'metadata': metadata,
+            'experiments': {key: [summarise(g).to_dict() for g in group_runs(runs).values()]
+                            for key, runs in results.items()}}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=1))
+
+
+def main(argv=None):
+    """Run the command line tool.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 on success, 2 on bad input.
+    """
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = _parser().parse_args(argv)
+    from hmmapf_ros.evaluation.experiments import main_progress
+    progress = None if args.quiet else main_progress()
+    try:
+        if args.all:
+            _all(args, progress, argv)
+        else:
+            _one(args, progress)
+    except HmmapfError as exc:
+        print(f'evaluate: error: {exc}', file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
