@@ -42,7 +42,11 @@ def _parser():
     parser.add_argument('--temperature', type=float, default=0.6, help='rho_T (0.6)')
     parser.add_argument('--gamma', type=float, default=0.0, help='Eq. 9 exponent (0)')
     parser.add_argument('--no-edges', action='store_true', help='silhouette-only weighting')
-    parser.add_argument('--ratio-mode', choices=('divide', 'multiply'), default='divide')
+    parser.add_argument('--ratio-mode', choices=('divide', 'multiply'), default='divide',
+                        help='how the Eq. 9 factor enters (divide = Eq. 8 as printed)')
+    parser.add_argument('--g-x-method', choices=('area', 'union'), default='area',
+                        help="the pose's foreground fraction g_x (area)")
+    parser.add_argument('--name', default=None, help='label of the configuration')
     parser.add_argument('--model', default='known',
                         help="'known', 'unknown_except', 'unknown' or a model file (known)")
     parser.add_argument('--shape', choices=('subject', 'others_mean', 'default'),
@@ -84,8 +88,9 @@ def _one(args, progress):
         filter=FilterSettings(kind=args.filter, n_particles=args.particles,
                               n_layers=args.layers, temperature=args.temperature),
         weighting=WeightingSettings(use_edges=not args.no_edges, gamma=args.gamma,
-                                    ratio_mode=args.ratio_mode))
-    name = f'{"HMM-APF" if args.filter == "hmm_apf" else "APF"} {args.particles}x{args.layers}'
+                                    ratio_mode=args.ratio_mode, g_x_method=args.g_x_method))
+    name = args.name or \
+        f'{"HMM-APF" if args.filter == "hmm_apf" else "APF"} {args.particles}x{args.layers}'
     config = RunConfig(name, tracker, model=args.model, shape=args.shape,
                        init_mode=args.init_mode, n_frames=args.frames)
     evidence = EvidenceSettings(scale=args.evidence_scale)
@@ -135,14 +140,23 @@ def _all(args, progress, argv):
 
 
 def _write_summaries(path, results, metadata):
-    """A compact JSON of every configuration's summary (no per-frame rows)."""
+    """A compact JSON of every configuration's summary (per-frame means over runs, 0.1 mm)."""
     import json
     from hmmapf_ros.evaluation.results import group_runs, summarise
+    def rounded(value, digits=1):
+        if isinstance(value, float):
+            return round(value, digits)
+        if isinstance(value, dict):
+            return {k: rounded(v, 5 if k.endswith('_s') else digits) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [rounded(v, digits) for v in value]
+        return value
     data = {'format': 'hmmapf_ros/evaluation_summaries', 'version': 1, 'metadata': metadata,
-            'experiments': {key: [summarise(g).to_dict() for g in group_runs(runs).values()]
+            'experiments': {key: [rounded(summarise(g).to_dict())
+                                  for g in group_runs(runs).values()]
                             for key, runs in results.items()}}
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=1))
+    path.write_text(json.dumps(data, separators=(',', ':')))
 
 
 def main(argv=None):
