@@ -125,6 +125,9 @@ def _all(args, progress, argv):
     metadata['experiments'] = {e.key: {'title': e.title, 'measures': list(e.measures)}
                                for e in experiments}
     metadata['experiment_wall_s'] = seconds
+    command = 'python -m hmmapf_ros.cli.evaluate ' + ' '.join(shlex.quote(a) for a in argv)
+    metadata['command'] = command
+    metadata['wall_s'] = time.perf_counter() - start
     docs = Path(args.docs)
     out = Path(args.out or '/tmp/hmmapf_eval/results')
     all_runs = [r for runs in results.values() for r in runs]
@@ -132,7 +135,6 @@ def _all(args, progress, argv):
         write_results_json(out / f'{key}.json', runs, metadata)
         write_results_csv(out / f'{key}.csv', runs)
     _write_summaries(docs / 'results' / 'summaries.json', results, metadata)
-    command = 'python -m hmmapf_ros.cli.evaluate ' + ' '.join(shlex.quote(a) for a in argv)
     write_report(docs / 'results.md', results, metadata, docs / 'figures',
                  time.perf_counter() - start, command)
     print(f'{len(all_runs)} runs in {(time.perf_counter() - start) / 60:.1f} min; wrote '

@@ -265,7 +265,7 @@ def run_benchmark(settings=None, progress=None):
         for kind in ('hmm_apf', 'apf'):
             note(f'particles: {kind} {n}x5')
             # Few frames for the largest sets: the step time hardly varies from frame to frame.
-            frames = max(3, min(s.frames, int(s.frames * 200 / n))) if n > 200 else None
+            frames = max(4, min(s.frames, int(s.frames * 200 / n))) if n > 200 else None
             row = time_live(base, FilterSettings(kind=kind, n_particles=n), s.evidence_scale,
                             n_frames=frames)
             out['particles'].append({'filter': kind, 'particles': n, **row})
@@ -279,9 +279,11 @@ def run_benchmark(settings=None, progress=None):
         out['resolutions'].append({'size': f'{size[0]}x{size[1]}', **row})
     note('memory')
     for n in sorted({40, max(s.particles)}):
-        out['memory'][f'tracemalloc peak of Python allocations, one HMM-APF step, {n}x5'] = step_peak_memory(
-            base, FilterSettings(n_particles=n), s.evidence_scale)
-    out['memory']['peak resident set (getrusage ru_maxrss) of the benchmark process'] = max_rss_mib()
+        key = f'tracemalloc peak of Python allocations, one HMM-APF step, {n}x5'
+        out['memory'][key] = step_peak_memory(base, FilterSettings(n_particles=n),
+                                              s.evidence_scale)
+    key = 'peak resident set (getrusage ru_maxrss) of the benchmark process'
+    out['memory'][key] = max_rss_mib()
     return out
 
 
@@ -369,5 +371,6 @@ def markdown_report(results, metadata):
     for key, value in results['memory'].items():
         lines.append(f'| {key} | {_fmt(value)} |')
     lines += ['', 'The resident set includes the rendered scenes held for the benchmark '
-              '(every setting\'s images in memory) and the libraries (numpy, OpenCV, rosbags).', '']
+              '(every setting\'s images in memory) and the libraries (numpy, OpenCV, '
+              'rosbags).', '']
     return '\n'.join(lines)

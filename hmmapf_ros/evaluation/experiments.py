@@ -366,10 +366,11 @@ def check_claims(results):
         recovered = int(np.sum(per_run <= 100.0))
         within = abs(s.mean['weighted_relative_mm'] - 57.0) <= 10.0
         verdict = 'holds' if recovered == s.n_runs and within else 'does not hold'
+        relative = format_mean_std(s.mean['weighted_relative_mm'],
+                                   s.std['weighted_relative_mm'])
         lines.append(f'- 1 camera, known subject, {bag}: HMM-APF 40x5 gamma=5 weighted relative '
-                     f'error {format_mean_std(s.mean["weighted_relative_mm"], s.std["weighted_relative_mm"])}'
-                     f' mm (paper 57 ± 5), {recovered}/{s.n_runs} runs with a mean weighted '
-                     f'relative error <= 100 mm; absolute error '
+                     f'error {relative} mm (paper 57 ± 5), {recovered}/{s.n_runs} runs with a '
+                     f'mean weighted relative error <= 100 mm; absolute error '
                      f'{format_mean_std(s.mean["absolute_mm"], s.std["absolute_mm"])} mm '
                      f'-> the claim **{verdict}**.')
     return lines
@@ -410,7 +411,14 @@ def write_report(path, results, metadata, figures_dir, wall_s=None, command=None
             'paper). Runs start from the ground-truth fit (`/ground_truth/joint_states`) of the '
             'first walking frame unless said otherwise. "ms / frame" is the median tracker time '
             'per frame (evidence excluded).', '']
-    out += ['## The paper\'s claims', ''] + check_claims(results) + ['']
+    out += ['How the runs are set up (data, models, body shapes, settings) and what we found '
+            'where a claim does not hold: [evaluation.md](evaluation.md).', '']
+    out += ['## The paper\'s claims', '',
+            'Claim 1 (Sec. 8): with 2 cameras HMM-APF 40x5 has > 50% lower optimistic absolute '
+            'error than APF 200x5. Claim 2: monocular HMM-APF with gamma = 5, rho_T = 0.6 '
+            'recovers the pose in all 10 runs with a weighted relative error of 57 ± 5 mm '
+            '(checked here as: every run\'s mean weighted relative error <= 100 mm, and the '
+            'mean within 10 mm of 57).', ''] + check_claims(results) + ['']
     for key, info in experiments.items():
         runs = results.get(key, [])
         if not runs:
@@ -435,7 +443,8 @@ def write_report(path, results, metadata, figures_dir, wall_s=None, command=None
             out.append('')
     timings = metadata.get('experiment_wall_s', {})
     if timings:
-        out += ['## Run times', '', '| experiment | runs | CPU s (sum over runs) |', '|---|---|---|']
+        out += ['## Run times', '', '| experiment | runs | worker seconds (sum over runs) |',
+                '|---|---|---|']
         for key, (n, seconds) in timings.items():
             out.append(f'| {key} | {n} | {seconds:.0f} |')
         out.append('')

@@ -108,8 +108,8 @@ def summarise(runs, config=None):
         per_frame[name] = _nanmean(table, axis=0)
     missing = int(sum(np.count_nonzero(~np.isfinite(r.absolute_mm)) for r in runs))
     processing = float(np.median(np.concatenate([r.processing_s for r in runs])))
-    return Summary(config or runs[0].config, runs[0].bag, len(runs), per_run, mean, std, per_frame, missing,
-                   processing)
+    return Summary(config or runs[0].config, runs[0].bag, len(runs), per_run, mean, std,
+                   per_frame, missing, processing)
 
 
 def group_runs(runs):
