@@ -7,7 +7,7 @@ a bag's cached evidence once); :func:`paper_experiments` defines the experiments
   subject (``walk_unknown_except_SS``: leave one subject out; the body shape is the average
   of the other subjects' limb lengths): HMM-APF 40 x 5 against APF 40 x 5 and APF 200 x 5;
 * (b) 1 camera, known subject, silhouette only: APF 200 x 5, HMM-APF 40 x 5 with gamma = 0
-  and gamma = 5 (rho_T = 0.6);
+  and gamma = 5 (rho_T = 0.6), and gamma = 5 with g_x from the union of the cones' images;
 * (c) sweeps of rho_T and of the particles per layer (HMM-APF, 2 cameras, one subject);
 * (d) automatic initialisation (no ground truth) over the first 30 frames.
 
@@ -157,10 +157,12 @@ def run_tasks(tasks, processes=2, progress=None):
 
 # -- the paper's experiments ----------------------------------------------------------------
 
-def _tracker(kind, n, *, temperature=0.6, gamma=0.0, use_edges=True, ratio_mode='divide'):
+def _tracker(kind, n, *, temperature=0.6, gamma=0.0, use_edges=True, ratio_mode='divide',
+             g_x_method='area'):
     return TrackerSettings(
         filter=FilterSettings(kind=kind, n_particles=n, n_layers=5, temperature=temperature),
-        weighting=WeightingSettings(use_edges=use_edges, gamma=gamma, ratio_mode=ratio_mode))
+        weighting=WeightingSettings(use_edges=use_edges, gamma=gamma, ratio_mode=ratio_mode,
+                                    g_x_method=g_x_method))
 
 
 def paper_experiments(bags_dir, seeds=10, n_frames=150, subjects=None, sweep_subject=None):
@@ -201,7 +203,11 @@ def paper_experiments(bags_dir, seeds=10, n_frames=150, subjects=None, sweep_sub
                             shape='others_mean') for c in known)
     mono = (cfg('APF 200x5', _tracker('apf', 200, use_edges=False)),
             cfg('HMM-APF 40x5 gamma=0', _tracker('hmm_apf', 40, use_edges=False)),
-            cfg('HMM-APF 40x5 gamma=5', _tracker('hmm_apf', 40, use_edges=False, gamma=5.0)))
+            cfg('HMM-APF 40x5 gamma=5', _tracker('hmm_apf', 40, use_edges=False, gamma=5.0)),
+            # Beyond the paper: g_x without counting overlapping cones twice (see
+            # docs/evaluation.md, the monocular investigation).
+            cfg('HMM-APF 40x5 gamma=5 g_x=union',
+                _tracker('hmm_apf', 40, use_edges=False, gamma=5.0, g_x_method='union')))
     rho = tuple(cfg(f'HMM-APF 40x5 rho_T={r:g}', _tracker('hmm_apf', 40, temperature=r))
                 for r in (0.0, 0.3, 0.6, 0.8, 0.95))
     particles = tuple(cfg(f'HMM-APF {n}x5', _tracker('hmm_apf', n))
@@ -359,7 +365,7 @@ def check_claims(results):
                          f'{reduction:.0f}% lower -> the >50% claim **{holds}**.')
     mono = results.get('b_mono', [])
     for (bag, config), group in group_runs(mono).items():
-        if config != 'HMM-APF 40x5 gamma=5':
+        if not config.startswith('HMM-APF 40x5 gamma=5'):
             continue
         s = summarise(group)
         per_run = s.per_run['weighted_relative_mm']
@@ -368,7 +374,7 @@ def check_claims(results):
         verdict = 'holds' if recovered == s.n_runs and within else 'does not hold'
         relative = format_mean_std(s.mean['weighted_relative_mm'],
                                    s.std['weighted_relative_mm'])
-        lines.append(f'- 1 camera, known subject, {bag}: HMM-APF 40x5 gamma=5 weighted relative '
+        lines.append(f'- 1 camera, known subject, {bag}: {config} weighted relative '
                      f'error {relative} mm (paper 57 ± 5), {recovered}/{s.n_runs} runs with a '
                      f'mean weighted relative error <= 100 mm; absolute error '
                      f'{format_mean_std(s.mean["absolute_mm"], s.std["absolute_mm"])} mm '
