@@ -38,7 +38,20 @@ from hmmapf_ros.tracking import TrackerSettings
 
 @dataclass(frozen=True)
 class Task:
-    """One run: a configuration and seed on a bag."""
+    """One run: a configuration and seed on a bag.
+
+    Attributes
+    ----------
+    bag_path : str
+    config : RunConfig
+    seed : int
+    experiment : str
+        The experiment's key (results are grouped by it).
+    cache_dir : str, optional
+        The evidence cache (None: extract in the worker, uncached).
+    evidence : EvidenceSettings
+        Default: the node's (scale 0.5).
+    """
 
     bag_path: str
     config: RunConfig

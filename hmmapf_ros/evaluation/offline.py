@@ -292,6 +292,9 @@ class RunResult:
     mean_markers : numpy.ndarray, (F, 15, 3)
         The weighted-mean estimate's markers (NaN where none).
     reinitialisations : int
+    particles : list of (numpy.ndarray, numpy.ndarray) or None
+        Per frame the final layer's (poses (B, 31), weights (B,)), when asked for (tests);
+        None in a frame without an estimate.
     """
 
     config: str
