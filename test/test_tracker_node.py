@@ -51,7 +51,7 @@ def test_bad_input_is_logged_and_the_node_carries_on(tmp_path):
     assert alive, 'the tracker died during the bad input'
     assert code == 0, f'SIGINT exit code {code}'
     assert 'Traceback' not in text
-    estimates = [json.loads(line) for line in feeder.stdout.splitlines()]
+    estimates = [json.loads(line) for line in feeder.stdout.splitlines()][:-1]
     statuses = [e['status'] for e in estimates]
     # each bad case is named once in the log
     for expected in ("got 'yuv422'", 'the camera expects 320x240', 'K is singular',
@@ -67,6 +67,35 @@ def test_bad_input_is_logged_and_the_node_carries_on(tmp_path):
     assert estimates[-1]['n_cameras'] == 2 and estimates[-1]['status'] == 3
     stamps = [e['stamp'] for e in estimates]
     assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+
+
+def test_calibration_from_a_rig_file_and_the_visual_outputs(tmp_path):
+    require_built_package()
+    import yaml
+    from helpers.cone_scenes import ConeScene
+    from hmmapf_ros.render.rig import CameraRig, rig_to_dict
+    rig = tmp_path / 'rig.yaml'
+    rig.write_text(yaml.safe_dump(rig_to_dict(CameraRig(ConeScene('07_01', n_frames=30).cameras))))
+    env = isolated_ros_env()
+    args = [_tracker_exe(), '--ros-args', '-p', f'calibration_file:={rig}',
+            '-p', 'background_frames:=5', '-p', 'n_particles:=20', '-p', 'evidence_scale:=1.0',
+            '-p', 'publish_debug_images:=true', '-p', 'init_mode:=auto']
+    tracker = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL)
+    try:
+        feeder = subprocess.run([PYTHON, str(HERE / 'helpers' / 'tracker_feeder.py'),
+                                 'calibration_file'], env=env, capture_output=True, text=True,
+                                timeout=180)
+    finally:
+        assert _stop(tracker) == 0
+    assert feeder.returncode == 0, feeder.stderr
+    lines = [json.loads(line) for line in feeder.stdout.splitlines()]
+    estimates, summary = lines[:-1], lines[-1]['summary']
+    tracked = [e for e in estimates if e['status'] == 3]
+    assert len(tracked) >= 5 and all(e['n_cameras'] == 2 for e in tracked)
+    # the model overlaid on cam0's image, and 10 cones + a stick figure for RViz
+    assert summary['debug_images'] >= 5 and summary['debug_size'] == [320, 240, 'rgb8']
+    assert summary['visualizations'] >= 5 and summary['vis_markers'] == 11
 
 
 @pytest.mark.parametrize('override, reason', [

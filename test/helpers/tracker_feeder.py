@@ -3,7 +3,9 @@ estimates (one JSON line per /hmmapf/estimate, printed at the end).
 
     python tracker_feeder.py SCRIPT_NAME
 
-Scripts are defined in SCRIPTS below: a list of (what, frames) steps.
+Scripts are defined in SCRIPTS below: the cameras to publish, whether to publish their
+camera_pose, and a list of (what, frames) steps. The last line printed is a JSON summary of the
+debug images and visualization messages received.
 """
 
 import json
@@ -26,10 +28,13 @@ def main(script):
     from geometry_msgs.msg import PoseStamped
     from hmmapf_ros.msg import PoseEstimate
     from sensor_msgs.msg import CameraInfo, CompressedImage, Image
+    from visualization_msgs.msg import MarkerArray
+
+    spec = SCRIPTS[script]
 
     scene = ConeScene('07_01', n_frames=30, n_cameras=2)
     rng = np.random.default_rng(5)
-    names = ['cam0', 'cam1', 'cam2']
+    names = spec['cameras']
     cameras = {'cam0': scene.cameras[0], 'cam1': scene.cameras[1],
                'cam2': scene.cameras[0].__class__.look_at(
                    'cam2', scene.cameras[0].K, scene.cameras[0].D, scene.cameras[0].width,
@@ -51,9 +56,22 @@ def main(script):
         'stamp': conversions.time_to_ns(m.header.stamp), 'status': int(m.status),
         'n_cameras': int(m.n_cameras), 'has_pose': len(m.joint_positions) == 31}), output_qos())
 
-    for n in ('cam0', 'cam1'):        # cam2 never gets a camera_pose
+    for n in spec['posed']:           # e.g. cam2 never gets a camera_pose
         _, pose = conversions.camera_to_messages(cameras[n])
         poses[n].publish(pose)
+    summary = {'debug_images': 0, 'debug_size': None, 'visualizations': 0, 'vis_markers': 0}
+
+    def on_debug(msg):
+        summary['debug_images'] += 1
+        summary['debug_size'] = [msg.width, msg.height, msg.encoding]
+
+    def on_visualization(msg):
+        summary['visualizations'] += 1
+        summary['vis_markers'] = len(msg.markers)
+
+    node.create_subscription(Image, '/hmmapf/debug/cam0/image', on_debug, output_qos())
+    node.create_subscription(MarkerArray, '/hmmapf/visualization', on_visualization,
+                             output_qos())
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and any(
             p.get_subscription_count() == 0 for p in images.values()):
@@ -62,7 +80,7 @@ def main(script):
 
     stamp = 1_000_000_000_000
     frame = 0
-    for what, n_frames in SCRIPTS[script]:
+    for what, n_frames in spec['steps']:
         for _ in range(n_frames):
             stamp += 50_000_000
             person = what not in ('background', 'empty')
@@ -103,20 +121,27 @@ def main(script):
         rclpy.spin_once(node, timeout_sec=0.05)
     for item in received:
         print(json.dumps(item))
+    print(json.dumps({'summary': summary}))
     node.destroy_node()
     rclpy.try_shutdown()
     return 0
 
 
 SCRIPTS = {
-    'bad_input': [
-        ('background', 6), ('person', 4),
-        ('wrong_encoding', 2), ('person', 2), ('size_mismatch', 2), ('person', 2),
-        ('zero_k', 2), ('person', 2), ('nan_k', 2), ('person', 2),
-        ('corrupt_compressed', 2), ('person', 3),
-        ('empty', 3), ('person', 4),
-        ('cam1_stopped', 25), ('person', 6),
-    ],
+    'bad_input': {
+        'cameras': ['cam0', 'cam1', 'cam2'], 'posed': ['cam0', 'cam1'],
+        'steps': [
+            ('background', 6), ('person', 4),
+            ('wrong_encoding', 2), ('person', 2), ('size_mismatch', 2), ('person', 2),
+            ('zero_k', 2), ('person', 2), ('nan_k', 2), ('person', 2),
+            ('corrupt_compressed', 2), ('person', 3),
+            ('empty', 3), ('person', 4),
+            ('cam1_stopped', 25), ('person', 6),
+        ]},
+    # calibration from a rig file: no camera_pose topic at all
+    'calibration_file': {
+        'cameras': ['cam0', 'cam1'], 'posed': [],
+        'steps': [('background', 6), ('person', 10)]},
 }
 
 if __name__ == '__main__':
