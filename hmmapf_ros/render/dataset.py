@@ -97,7 +97,8 @@ def render_dataset_bag(trial, rig, path, *, seed, n_frames=None, n_background_fr
 
     Parameters
     ----------
-    trial : hmmapf_ros.mocap.MotionTrial or hmmapf_ros.render.synthetic.SyntheticTrial
+    trial : hmmapf_ros.mocap.dataset.MotionTrial
+        A shipped trial, or one made by :func:`hmmapf_ros.render.synthetic.synthetic_walk_trial`.
     rig : hmmapf_ros.render.rig.CameraRig
     path : str or os.PathLike
         Bag directory to create.

@@ -104,15 +104,7 @@ def pixel_rays(camera):
     """
     u, v = np.meshgrid(np.arange(camera.width, dtype=np.float64),
                        np.arange(camera.height, dtype=np.float64))
-    pixels = np.stack([u, v], axis=-1).reshape(-1, 1, 2)
-    d = np.asarray(camera.D, dtype=np.float64)
-    # Iterative undistortion to convergence (the default 5 iterations leave ~0.1 px).
-    normalised = cv2.undistortPoints(
-        pixels, np.asarray(camera.K), d, None, None, None,
-        (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)).reshape(-1, 2)
-    rays_cam = np.concatenate([normalised, np.ones((normalised.shape[0], 1))], axis=1)
-    rays_cam /= np.linalg.norm(rays_cam, axis=1, keepdims=True)
-    rays_world = rays_cam @ np.asarray(camera.R_world_cam).T
+    _, rays_world = camera.pixel_rays(np.stack([u.ravel(), v.ravel()], axis=1))
     return rays_world.reshape(camera.height, camera.width, 3).astype(np.float32)
 
 

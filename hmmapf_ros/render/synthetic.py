@@ -1,19 +1,17 @@
 """A synthetic walker with a CMU-style skeleton, for tests and for demos without mocap data.
 
-:func:`synthetic_walk_trial` makes a trial with the attributes of
-:class:`hmmapf_ros.mocap.dataset.MotionTrial`: a periodic walk in the 31-DOF model (angles
-oscillating about the CMU walking means of cmu-mocap.md), its markers from the body model's
-forward kinematics, and CMU-named bones (:func:`skeleton_from_model`) built on those joints,
+:func:`synthetic_walk_trial` makes a :class:`hmmapf_ros.mocap.dataset.MotionTrial`: a periodic
+walk in the 31-DOF model (angles oscillating about the CMU walking means of cmu-mocap.md), its
+markers from the body model's forward kinematics, and CMU-named bones (:func:`skeleton_from_model`) built on those joints,
 including feet, hands and neck. The rendered person built on these bones is still not the cone
 model: only its joint centres coincide with the model's.
 """
-
-from dataclasses import dataclass
 
 import numpy as np
 
 from hmmapf_ros.body import default_body_shape, forward_kinematics, MARKER_NAMES, N_DOF
 from hmmapf_ros.errors import ConfigError
+from hmmapf_ros.mocap.dataset import MotionTrial
 
 #: Bone order of :func:`skeleton_from_model` (a subset of the CMU skeleton's bones).
 SKELETON_BONES = (
@@ -29,26 +27,6 @@ _MEAN_DEG = {0: -0.1, 1: -0.2, 2: -91.2, 6: -0.4, 7: 14.0, 8: 1.2, 9: -35.0, 10:
              12: 1.3, 13: -38.0, 14: -21.7, 15: -5.0, 16: -14.3, 17: -83.5, 18: 178.4,
              19: 27.2, 20: 16.2, 21: -5.2, 22: -14.4, 23: 84.3, 24: 9.7, 25: 30.0, 26: -0.8,
              27: -0.2, 28: -0.9, 29: -4.0, 30: 4.7}
-
-
-@dataclass(frozen=True, eq=False)
-class SyntheticTrial:
-    """A trial with the attributes of ``MotionTrial`` (see the module docstring)."""
-
-    name: str
-    subject: str
-    fps: float
-    poses: np.ndarray
-    markers: np.ndarray
-    fit_residual_mm: np.ndarray
-    bone_names: tuple
-    bone_starts: np.ndarray
-    bone_ends: np.ndarray
-
-    @property
-    def n_frames(self):
-        """int: Number of frames."""
-        return self.poses.shape[0]
 
 
 def _unit(v):
@@ -161,13 +139,13 @@ def synthetic_walk_trial(n_frames=120, fps=60.0, shape=None, name='synthetic_01'
 
     Returns
     -------
-    SyntheticTrial
+    hmmapf_ros.mocap.dataset.MotionTrial
     """
     shape = default_body_shape() if shape is None else shape
     poses = walking_poses(n_frames, fps)
     markers = forward_kinematics(poses, shape).markers
     names, starts, ends = skeleton_from_model(poses, shape)
-    return SyntheticTrial(name=name, subject=subject, fps=float(fps), poses=poses,
-                          markers=markers, fit_residual_mm=np.zeros(markers.shape[:2]),
-                          bone_names=names, bone_starts=starts.astype(np.float32),
-                          bone_ends=ends.astype(np.float32))
+    return MotionTrial(name=name, subject=subject, fps=float(fps), poses=poses,
+                       markers=markers, fit_residual_mm=np.zeros(markers.shape[:2]),
+                       bone_names=names, bone_starts=starts.astype(np.float32),
+                       bone_ends=ends.astype(np.float32))
