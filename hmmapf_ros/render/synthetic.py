@@ -3,8 +3,9 @@
 :func:`synthetic_walk_trial` makes a :class:`hmmapf_ros.mocap.dataset.MotionTrial`: a periodic
 walk in the 31-DOF model (angles oscillating about the CMU walking means of cmu-mocap.md), its
 markers from the body model's forward kinematics, and CMU-named bones
-(:func:`skeleton_from_model`) built on those joints, including feet, hands and neck. The rendered person built on these bones is still not the cone
-model: only its joint centres coincide with the model's.
+(:func:`skeleton_from_model`) built on those joints, including feet, hands and neck. The
+rendered person built on these bones is still not the cone model: only its joint centres
+coincide with the model's.
 """
 
 import numpy as np
