@@ -35,3 +35,6 @@
     # topic (sensor_msgs/Image or CompressedImage), so that a subscriber started together
     # with the player loses no frames; 0 does not wait.
     wait_for_subscribers_s: 0.0
+    # Other published topics (after remapping) that must also have a subscriber before playing
+    # (waited for with wait_for_subscribers_s), e.g. a recorder's /ground_truth/markers.
+    wait_for_topics: []

@@ -29,7 +29,8 @@ def test_settings_validation():
             ({'bag': 'b', 'stamp_mode': 'wall'}, "stamp_mode must be one of recorded, now"),
             ({'bag': 'b', 'topics': ('cam0/image_raw',)}, 'absolute ROS topic name'),
             ({'bag': 'b', 'topics': ('/a', '/a')}, 'lists a topic twice'),
-            ({'bag': 'b', 'remap': ('/a:/b',)}, 'remap entries must look like /from:=/to')]:
+            ({'bag': 'b', 'remap': ('/a:/b',)}, 'remap entries must look like /from:=/to'),
+            ({'bag': 'b', 'wait_for_topics': ('ground_truth',)}, 'absolute ROS topic name')]:
         with pytest.raises(ConfigError, match=message):
             PlayerSettings(**kwargs)
 

@@ -130,6 +130,42 @@ def test_rate_two_halves_the_wall_time_and_now_restamps_consistently(bag):
         assert record['size'] - message[3]['size'] in range(4)
 
 
+@pytest.mark.parametrize('wait_for_gt', [True, False])
+def test_wait_for_topics_holds_playback_for_a_late_subscriber(bag, wait_for_gt):
+    """A subscriber of only /ground_truth/markers that starts 2 s after the player gets every
+    message when the player waits for it, and (the control) none when it does not."""
+    env = isolated_ros_env()
+    images = {f'/{c}/image_raw': ['sensor_msgs/msg/Image', N_FRAMES] for c in CAMERAS}
+    gt = {'/ground_truth/markers': ['hmmapf_ros/msg/MarkerSet', N_FRAMES]}
+    image_sub = subprocess.Popen([PYTHON, str(SUBSCRIBER), json.dumps(
+        {'topics': images, 'timeout_s': 30.0})], env=env, stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL)
+    args = [_player(), '--ros-args', '-p', f'bag:={bag.path}',
+            '-p', 'wait_for_subscribers_s:=30.0']
+    if wait_for_gt:
+        args += ['-p', "wait_for_topics:=['/ground_truth/markers']"]
+    player = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(2.0)
+        late = subprocess.run([PYTHON, str(SUBSCRIBER), json.dumps(
+            {'topics': gt, 'timeout_s': 8.0})], env=env, capture_output=True, text=True,
+            timeout=60)
+        _, player_err = player.communicate(timeout=60)
+    finally:
+        for process in (player, image_sub):
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+                process.wait(timeout=10)
+    assert player.returncode == 0, player_err
+    received = [json.loads(line) for line in late.stdout.splitlines()]
+    if wait_for_gt:
+        assert late.returncode == 0
+        assert [r['stamp'] for r in received] == list(bag.frame_stamps_ns)
+    else:
+        assert len(received) < N_FRAMES     # played before the subscriber was there
+
+
 def test_latched_topics_reach_a_late_subscriber(bag):
     spec = {'topics': {'/cam0/image_raw': ['sensor_msgs/msg/Image', N_FRAMES]},
             'late': {'/cam1/camera_pose': ['geometry_msgs/msg/PoseStamped', 1, 3],

@@ -91,7 +91,11 @@ class PlayerSettings:
     publish_clock : bool
         Publish ``/clock`` with the bag's log time.
     wait_for_subscribers_s : float
-        Before playing, wait up to this long for a subscriber on every image topic (0 = no wait).
+        Before playing, wait up to this long for a subscriber on every image topic and every
+        topic of ``wait_for_topics`` (0 = no wait).
+    wait_for_topics : tuple of str
+        Published (after remapping) topic names that must also have a subscriber before
+        playing, e.g. a recorder's ground truth.
     """
 
     bag: str
@@ -104,6 +108,7 @@ class PlayerSettings:
     stamp_mode: str = 'recorded'
     publish_clock: bool = True
     wait_for_subscribers_s: float = 0.0
+    wait_for_topics: tuple = ()
 
     def __post_init__(self):
         if not isinstance(self.bag, str) or not self.bag.strip():
@@ -120,8 +125,11 @@ class PlayerSettings:
                               f'got {self.stamp_mode!r}')
         object.__setattr__(self, 'topics', tuple(self.topics))
         object.__setattr__(self, 'remap', tuple(self.remap))
+        object.__setattr__(self, 'wait_for_topics', tuple(self.wait_for_topics))
         for topic in self.topics:
             check_topic_name(topic, 'every entry of topics')
+        for topic in self.wait_for_topics:
+            check_topic_name(topic, 'every entry of wait_for_topics')
         if len(set(self.topics)) != len(self.topics):
             raise ConfigError(f'topics lists a topic twice: {list(self.topics)}')
         parse_remaps(self.remap)

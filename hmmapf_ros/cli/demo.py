@@ -357,7 +357,10 @@ def run_nodes(procs, bag, recorded, tracker_params, player_params, player_timeou
         procs.wait_for_output('recorder', re.escape(topic) + r': [1-9]\d* publisher',
                               STARTUP_TIMEOUT_S)
     procs.start('player', [_executable('player'), '--ros-args'] + params(
-        {'bag': str(bag), 'wait_for_subscribers_s': '60.0', **player_params}))
+        {'bag': str(bag), 'wait_for_subscribers_s': '60.0',
+         # the recorder records the ground truth the player publishes: no message may go
+         # out before its subscription has matched
+         'wait_for_topics': "['/ground_truth/markers']", **player_params}))
     if on_play is not None:
         on_play()
     status = procs.wait('player', player_timeout_s + 60.0)

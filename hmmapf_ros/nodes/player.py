@@ -35,6 +35,7 @@ and /clock from the bag's log time. Parameters (see config/player.yaml):
   stamp_mode              "recorded" keeps header stamps, "now" restamps them (default recorded)
   publish_clock           publish /clock (default true)
   wait_for_subscribers_s  wait up to this long for subscribers of every image topic (default 0)
+  wait_for_topics         other published topics to wait for too, [] = none (default [])
 Exit status: 0 at the end of the bag or on Ctrl-C, 1 for a bad bag, 2 for bad parameters.
 """
 
@@ -71,6 +72,9 @@ def _parameter_table():
         ('wait_for_subscribers_s', 0.0, Parameter.Type.DOUBLE,
          'Before playing, wait up to this long for at least one subscriber on every image '
          'topic (0: do not wait).', (0.0, 3600.0)),
+        ('wait_for_topics', None, Parameter.Type.STRING_ARRAY,
+         'Published topics that must also have a subscriber before playing (with '
+         'wait_for_subscribers_s), e.g. a recorder\'s /ground_truth/markers.', None),
     )
 
 
@@ -97,9 +101,9 @@ def check_parameter(parameter):
             return f'{name} must be >= 0, got {value}'
         if name == 'stamp_mode' and value not in STAMP_MODES:
             return f'stamp_mode must be one of {", ".join(STAMP_MODES)}, got {value!r}'
-        if name == 'topics' and value:
+        if name in ('topics', 'wait_for_topics') and value:
             for topic in value:
-                check_topic_name(topic, 'every entry of topics')
+                check_topic_name(topic, f'every entry of {name}')
         if name == 'remap' and value:
             parse_remaps(value)
     except ConfigError as error:
@@ -200,7 +204,12 @@ class Player:
 
     def _wait_for_subscribers(self):
         timeout_s = self.settings.wait_for_subscribers_s
-        images = [(pub, out) for pub, out, is_image in self.publishers.values() if is_image]
+        wanted = set(self.settings.wait_for_topics)
+        published = {out for _, out, _ in self.publishers.values()}
+        for topic in sorted(wanted - published):
+            self.log.warning(f'wait_for_topics: {topic} is not published from this bag')
+        images = [(pub, out) for pub, out, is_image in self.publishers.values()
+                  if is_image or out in wanted]
         if timeout_s <= 0 or not images:
             return
         deadline = time.monotonic() + timeout_s
@@ -346,6 +355,7 @@ def _declare(node):
         values[name] = parameter.value
     values['topics'] = tuple(values['topics'] or ())
     values['remap'] = tuple(values['remap'] or ())
+    values['wait_for_topics'] = tuple(values['wait_for_topics'] or ())
     return PlayerSettings(**values)
 
 

@@ -274,7 +274,7 @@ def _make_node_class():
             self.poses = {}                 # camera -> latest PoseStamped
             self.camera_cache = {}          # camera -> (key, Camera)
             self.last_heard = {}            # camera -> monotonic time of the last image
-            self.started = time.monotonic()
+            self.first_image = None         # monotonic time of the first image of any camera
             self.active = list(self.cameras)    # cameras in the synchroniser
             self._sync = None
             self._sync_dirty = True
@@ -349,6 +349,8 @@ def _make_node_class():
         def _image_callback(self, cam):
             def callback(msg):
                 self.last_heard[cam] = time.monotonic()
+                if self.first_image is None:
+                    self.first_image = self.last_heard[cam]
                 if cam not in self.active:
                     self._update_active_cameras()     # back at once, not at the next tick
                 self._add(cam, 'image', msg)
@@ -401,11 +403,14 @@ def _make_node_class():
 
         def _update_active_cameras(self):
             # Every camera starts active; one that has sent no image for camera_timeout_s (or
-            # none since the node started) is left out until it publishes again.
+            # none since the first image of any camera) is left out until it publishes again.
+            # Before any image arrives there is nothing to judge by.
+            if self.first_image is None:
+                return
             now = time.monotonic()
             timeout = self.p['camera_timeout_s']
             heard = [c for c in self.cameras
-                     if now - self.last_heard.get(c, self.started) <= timeout]
+                     if now - self.last_heard.get(c, self.first_image) <= timeout]
             if heard != self.active:
                 gone = sorted(set(self.active) - set(heard))
                 back = sorted(set(heard) - set(self.active))
