@@ -87,8 +87,10 @@ def test_one_estimate_per_set_with_its_stamp_and_a_small_error(small_bag, tmp_pa
     print(f'first synchronised set {first}, first person status {person[0].status}, '
           f'mean error {np.mean(errors):.1f} mm', np.round(errors))
     assert float(np.mean(errors)) < ERROR_BOUND_MM, errors
-    # Markers and joint states: one per tracked set, with the estimates' stamps.
+    # Markers and joint states: one per tracked set (a set still waiting for its ground truth
+    # has no pose), with the estimates' stamps.
+    tracked = [e.stamp_ns for e in person if e.status == TRACKING]
     with BagReader(recorded) as reader:
         for topic in ('/hmmapf/markers', '/hmmapf/joint_states'):
             out = [reader.deserialize(m).header.stamp for m in reader.messages(topics=[topic])]
-            assert [s.sec * 10**9 + s.nanosec for s in out] == [e.stamp_ns for e in person]
+            assert [s.sec * 10**9 + s.nanosec for s in out] == tracked
