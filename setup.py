@@ -7,7 +7,7 @@ resource/executables.txt and the hmmapf_ros/data/ and config/ folders.
 from pathlib import Path
 import xml.etree.ElementTree as ElementTree
 
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 HERE = Path(__file__).resolve().parent
 PACKAGE = 'hmmapf_ros'
@@ -50,4 +50,8 @@ setup(
         'test': ['pytest', 'hmmlearn'],
     },
     entry_points={'console_scripts': read_executables()},
+    # The C weighting function, loaded with ctypes by hmmapf_ros/native.py (not a CPython
+    # extension: it needs no Python headers, and the library falls back to numpy without it).
+    ext_modules=[Extension(f'{PACKAGE}._hmmapf_native', ['src/hmmapf_native.c'],
+                           libraries=['m'], extra_compile_args=['-O2', '-std=c99'])],
 )

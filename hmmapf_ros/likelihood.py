@@ -56,8 +56,11 @@ sample set, about ten times the cost of a camera's weighting; meant for monocula
 outside ``limits`` (when given and ``use_limits``), and self-intersecting poses
 (``reject_self_intersection``) get log w = -inf; no NaN is ever returned.
 
-:func:`log_weights` is vectorised over particles (one Python loop over cameras only);
-:func:`log_weights_loop` is a plain per-particle, per-camera, per-sample version for tests.
+:func:`log_weights` runs one of two implementations that agree to rounding: the C port of
+:mod:`hmmapf_ros.native` (one pass per particle; the default when it is built) and a numpy
+version vectorised over particles (one Python loop over cameras only). :func:`log_weights_loop`
+is a plain per-particle, per-camera, per-sample version for tests. :class:`FrameWeighting`
+prepares one frame's evidence once for the several calls of an annealing step.
 """
 
 from dataclasses import dataclass
@@ -66,6 +69,7 @@ import numbers
 
 import numpy as np
 
+from hmmapf_ros import native
 from hmmapf_ros.body import (forward_kinematics, forward_kinematics_loop, JointLimits, N_CONES,
                              self_intersecting)
 from hmmapf_ros.body.kinematics import as_pose_array
@@ -82,6 +86,7 @@ _END_ON_TOL = 1e-12
 INTERPOLATIONS = ('nearest', 'bilinear')
 G_X_METHODS = ('area', 'union')
 RATIO_MODES = ('divide', 'multiply')
+BACKENDS = ('auto', 'native', 'numpy')
 
 
 @dataclass(frozen=True)
@@ -424,7 +429,7 @@ def _combine(e_sil, e_edge, W, use_edges, ratio_mode):
     return out
 
 
-def weighting_terms(poses, shape, evidence, settings=None, limits=None):
+def weighting_terms(poses, shape, evidence, settings=None, limits=None, backend='auto'):
     """Evaluate Eqs. 8 and 9 for many particles and cameras, returning every term.
 
     Parameters
@@ -439,12 +444,126 @@ def weighting_terms(poses, shape, evidence, settings=None, limits=None):
         Defaults to ``WeightingSettings()``.
     limits : JointLimits, optional
         Joint limits; applied when given and ``settings.use_limits``.
+    backend : {'auto', 'native', 'numpy'}
+        Which implementation runs (see :func:`resolve_backend`); both give the same result.
 
     Returns
     -------
     WeightingTerms
     """
-    q, evidence, s = _check_inputs(poses, evidence, settings, limits)
+    return FrameWeighting(shape, evidence, settings, limits, backend).terms(poses)
+
+
+def resolve_backend(backend):
+    """The implementation a ``backend`` choice runs: 'native' (the C port) or 'numpy'.
+
+    Parameters
+    ----------
+    backend : {'auto', 'native', 'numpy'}
+        'auto' is 'native' when the compiled library loads (:func:`hmmapf_ros.native.available`)
+        and 'numpy' otherwise; 'native' insists on the C port.
+
+    Returns
+    -------
+    str
+        'native' or 'numpy'.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown choice, or 'native' when the library is not available.
+    """
+    if backend not in BACKENDS:
+        raise ConfigError(f'backend must be one of {BACKENDS}, got {backend!r}')
+    if backend == 'numpy':
+        return 'numpy'
+    if native.available():
+        return 'native'
+    if backend == 'native':
+        raise ConfigError(f'backend native: {native.unavailable_reason()}')
+    return 'numpy'
+
+
+def prepare_evidence(evidence, backend='auto'):
+    """Make the per-frame maps a backend reads, ahead of the weighting (e.g. in a worker thread).
+
+    The native backend reads the zero-padded float32 maps (:meth:`CameraEvidence.padded`);
+    the numpy one, for nearest-pixel lookups, the padded float64 cost maps
+    (:meth:`CameraEvidence.padded_cost`). Both are cached on the evidence.
+
+    Parameters
+    ----------
+    evidence : CameraEvidence
+    backend : {'auto', 'native', 'numpy'}
+        See :func:`resolve_backend`.
+
+    Returns
+    -------
+    CameraEvidence
+        The same object.
+    """
+    for name in ('silhouette', 'edges'):
+        if resolve_backend(backend) == 'native':
+            evidence.padded(name)
+        else:
+            evidence.padded_cost(name)
+    return evidence
+
+
+class FrameWeighting:
+    """The weighting function of one frame's evidence, set up once and called once per layer.
+
+    Parameters
+    ----------
+    shape : BodyShape
+    evidence : sequence of CameraEvidence
+        One per camera (C >= 1).
+    settings : WeightingSettings, optional
+    limits : JointLimits, optional
+        Applied when given and ``settings.use_limits``.
+    backend : {'auto', 'native', 'numpy'}
+        See :func:`resolve_backend`.
+
+    Attributes
+    ----------
+    backend : str
+        'native' or 'numpy', the implementation that runs.
+    """
+
+    def __init__(self, shape, evidence, settings=None, limits=None, backend='auto'):
+        _, self.evidence, self.settings = _check_inputs(np.zeros((0, 31)), evidence, settings,
+                                                        limits)
+        self.shape, self.limits = shape, limits
+        self.backend = resolve_backend(backend)
+        self._native = None
+        if self.backend == 'native':
+            s = self.settings
+            self._native = native.NativeWeighting(
+                shape, self.evidence, s, limits, _bilinear_weights(*s.silhouette_fractions),
+                _bilinear_weights(*s.edge_fractions))
+
+    def terms(self, poses):
+        """Every term of the weighting function for ``poses`` ((n, 31) or (31,)).
+
+        Returns
+        -------
+        WeightingTerms
+        """
+        q = as_pose_array(poses)
+        if self._native is None:
+            return _weighting_terms_numpy(q, self.shape, self.evidence, self.settings,
+                                          self.limits)
+        log_w, valid, e_sil, e_edge, g_x, W = self._native(q)
+        g_z = np.array([ev.foreground_fraction for ev in self.evidence])
+        return WeightingTerms(log_w, e_sil, e_edge, g_x, g_z, W, valid)
+
+    def __call__(self, poses):
+        """log w per pose (n,) float64, -inf for rejected poses."""
+        return self.terms(poses).log_weights
+
+
+def _weighting_terms_numpy(q, shape, evidence, s, limits):
+    """The vectorised numpy implementation of :func:`weighting_terms` (inputs checked)."""
     n = q.shape[0]
     valid = np.all(np.isfinite(q), axis=1)
     valid &= np.all(np.abs(np.where(valid[:, None], q[:, 3:6], 0.0)) <= MAX_TRANSLATION_M, axis=1)
@@ -525,7 +644,7 @@ def weighting_terms(poses, shape, evidence, settings=None, limits=None):
     return WeightingTerms(out, e_sil, e_edge, g_x, g_z, W, valid)
 
 
-def log_weights(poses, shape, evidence, settings=None, limits=None):
+def log_weights(poses, shape, evidence, settings=None, limits=None, backend='auto'):
     """The log-weight of each particle (Eq. 8, with Eq. 9's W), vectorised.
 
     Parameters
@@ -540,13 +659,15 @@ def log_weights(poses, shape, evidence, settings=None, limits=None):
         Defaults to ``WeightingSettings()``.
     limits : JointLimits, optional
         Joint limits; applied when given and ``settings.use_limits``.
+    backend : {'auto', 'native', 'numpy'}
+        See :func:`resolve_backend`.
 
     Returns
     -------
     numpy.ndarray, (n,) float64
         log w in [-2 / min W, 0], or -inf for rejected poses. Never NaN.
     """
-    return weighting_terms(poses, shape, evidence, settings, limits).log_weights
+    return weighting_terms(poses, shape, evidence, settings, limits, backend).log_weights
 
 
 # ---------------------------------------------------------------------------- loop version

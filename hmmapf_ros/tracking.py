@@ -22,7 +22,7 @@ from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.filters import FilterSettings, make_filter
 from hmmapf_ros.filters.initialisation import (
     initialise_from_silhouettes, InitialisationSettings, MonitorSettings, TrackMonitor)
-from hmmapf_ros.likelihood import weighting_terms, WeightingSettings
+from hmmapf_ros.likelihood import FrameWeighting, WeightingSettings
 
 STATUSES = ('no_person', 'initialising', 'tracking', 'lost')
 LIMIT_MODES = ('auto', 'on', 'off')
@@ -34,13 +34,13 @@ class FrameLikelihood:
     It records the seconds spent per call in ``timing_s`` (the filter adds them up).
     """
 
-    def __init__(self, shape, evidence, settings, limits=None):
+    def __init__(self, shape, evidence, settings, limits=None, backend='auto'):
         self.shape, self.evidence, self.settings, self.limits = shape, evidence, settings, limits
+        self.weighting = FrameWeighting(shape, evidence, settings, limits, backend)
         self.timing_s = {}
 
     def __call__(self, poses):
-        return weighting_terms(poses, self.shape, self.evidence, self.settings,
-                               self.limits).log_weights
+        return self.weighting(poses)
 
 
 @dataclass(frozen=True)

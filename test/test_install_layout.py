@@ -74,7 +74,7 @@ def test_pip_wheel_shares_version_executables_and_data(tmp_path):
     source = tmp_path / 'src'
     source.mkdir()
     ignore = shutil.ignore_patterns('__pycache__', '*.pyc')
-    for entry in ('setup.py', 'package.xml', 'resource', 'config', 'msg', 'hmmapf_ros'):
+    for entry in ('setup.py', 'package.xml', 'resource', 'config', 'msg', 'src', 'hmmapf_ros'):
         path = REPO / entry
         if path.is_dir():
             shutil.copytree(path, source / entry, ignore=ignore)
@@ -99,3 +99,16 @@ def test_pip_wheel_shares_version_executables_and_data(tmp_path):
     for config in (REPO / 'config').iterdir():
         assert any(n.endswith(f'data/share/hmmapf_ros/config/{config.name}') for n in names)
     assert 'hmmapf_ros/nodes/tracker.py' in names
+    # The compiled weighting function is in the wheel and loads from where pip puts it.
+    assert any(n.startswith('hmmapf_ros/_hmmapf_native') and n.endswith('.so') for n in names)
+    unpacked = tmp_path / 'unpacked'
+    with zipfile.ZipFile(wheel) as archive:
+        archive.extractall(unpacked)
+    check = subprocess.run(
+        [sys.executable, '-P', '-c',
+         'import sys; sys.path.insert(0, sys.argv[1]); from hmmapf_ros import native; '
+         'assert native.available(), native.unavailable_reason(); print(native.library_path())',
+         str(unpacked)], capture_output=True, text=True, timeout=120,
+        env={k: v for k, v in os.environ.items() if k != 'HMMAPF_NATIVE_LIBRARY'})
+    assert check.returncode == 0, check.stderr
+    assert check.stdout.strip().startswith(str(unpacked))

@@ -233,15 +233,16 @@ SETTINGS_VARIANTS = [
 ]
 
 
+@pytest.mark.parametrize('backend', ['numpy', 'native'])
 @pytest.mark.parametrize('settings', SETTINGS_VARIANTS)
-def test_vectorised_equals_loop(scene, rng, settings):
+def test_vectorised_equals_loop(scene, rng, settings, backend):
     poses = POSE + rng.normal(scale=0.08, size=(12, 31))
     poses[0] = POSE
     poses[1, 3] = 1.8            # partly out of the front image
     poses[2, 9] = np.nan
     poses[3, 3:6] = scene[0].camera.t_world_cam + [0.0, 0.0, -0.3]
     limits = JointLimits(lower=POSE - 0.3, upper=POSE + 0.3)
-    fast = log_weights(poses, SHAPE, scene, settings, limits=limits)
+    fast = log_weights(poses, SHAPE, scene, settings, limits=limits, backend=backend)
     slow = log_weights_loop(poses, SHAPE, scene, settings, limits=limits)
     np.testing.assert_array_equal(np.isfinite(fast), np.isfinite(slow))
     assert np.isfinite(fast).sum() >= 4
@@ -325,25 +326,28 @@ def test_rasteriser_covers_the_markers():
         rasterise_silhouette(np.full(31, np.nan), SHAPE, cam)
 
 
-def test_empty_and_absurd_poses(scene):
+@pytest.mark.parametrize('backend', ['numpy', 'native'])
+def test_empty_and_absurd_poses(scene, backend):
     for settings in (WeightingSettings(), WeightingSettings(gamma=2.0, g_x_method='union'),
                      WeightingSettings(interpolation='bilinear', gamma=1.0)):
-        assert log_weights(np.zeros((0, 31)), SHAPE, scene, settings).shape == (0,)
+        assert log_weights(np.zeros((0, 31)), SHAPE, scene, settings,
+                           backend=backend).shape == (0,)
         far = np.repeat(POSE[None], 3, axis=0)
         far[1, 3] = 1e300
         far[2, 28] = 1e300          # a huge but finite angle is still a pose
-        lw = log_weights(far, SHAPE, scene, settings)
+        lw = log_weights(far, SHAPE, scene, settings, backend=backend)
         assert np.isfinite(lw[0]) and lw[1] == -np.inf and not np.isnan(lw[2])
         np.testing.assert_allclose(lw, log_weights_loop(far, SHAPE, scene, settings), rtol=0,
                                    atol=1e-9)
 
 
-def test_vectorised_equals_loop_all_in_image(scene, rng):
+@pytest.mark.parametrize('backend', ['numpy', 'native'])
+def test_vectorised_equals_loop_all_in_image(scene, rng, backend):
     """The same agreement when every sample is in the image (the lookup skips clipping)."""
     poses = POSE + rng.normal(scale=0.03, size=(8, 31))
     for settings in (WeightingSettings(reject_self_intersection=False),
                      WeightingSettings(gamma=2.0, reject_self_intersection=False)):
-        fast = log_weights(poses, SHAPE, scene, settings)
+        fast = log_weights(poses, SHAPE, scene, settings, backend=backend)
         slow = log_weights_loop(poses, SHAPE, scene, settings)
         assert np.all(np.isfinite(fast))
         np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-9)

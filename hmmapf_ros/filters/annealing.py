@@ -22,6 +22,7 @@ different particles can combine.
 
 import numpy as np
 
+from hmmapf_ros import native
 from hmmapf_ros.errors import ConfigError
 
 
@@ -57,7 +58,7 @@ def _survival_rates(shifted_log_w, n, betas):
 
 
 def find_beta(log_likelihoods, target_survival=0.5, beta_max=1000.0, tolerance=1e-4,
-              max_rounds=12, grid_points=33):
+              max_rounds=12, grid_points=33, backend='auto'):
     """Choose the annealing exponent beta for a target survival rate (Eqs. 6-7).
 
     alpha(beta) falls monotonically, so the root is bracketed and the bracket narrowed: each
@@ -79,6 +80,10 @@ def find_beta(log_likelihoods, target_survival=0.5, beta_max=1000.0, tolerance=1
         Narrowing rounds at most.
     grid_points : int
         Betas evaluated per round (>= 3).
+    backend : {'auto', 'native', 'numpy'}
+        'native' runs the same search in C (:func:`hmmapf_ros.native.find_beta`: one call
+        instead of a few dozen numpy operations); 'auto' uses it when it is built. Both give
+        the same beta up to rounding.
 
     Returns
     -------
@@ -95,6 +100,11 @@ def find_beta(log_likelihoods, target_survival=0.5, beta_max=1000.0, tolerance=1
     if finite.size == 0 or finite.size / n <= target_survival:
         return 0.0                       # alpha(0) = (alive / n) is already at or below tau
     shifted = finite - finite.max()
+    if backend not in ('auto', 'native', 'numpy'):
+        raise ConfigError(f"backend must be 'auto', 'native' or 'numpy', got {backend!r}")
+    if backend == 'native' or (backend == 'auto' and native.available()):
+        return float(native.find_beta(shifted, n, target_survival, beta_max, tolerance,
+                                      max_rounds, grid_points))
     if _survival_rates(shifted, n, np.array([beta_max]))[0] >= target_survival:
         return float(beta_max)
     low, high = 0.0, float(beta_max)

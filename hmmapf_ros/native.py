@@ -1,0 +1,323 @@
+"""The C port of the weighting function (``src/hmmapf_native.c``), loaded through ctypes.
+
+At the paper's setting (40 particles, 2 cameras) the numpy weighting function of
+:mod:`hmmapf_ros.likelihood` spends nearly all of its time in the fixed cost of some two hundred
+small array operations per call; the C port evaluates Eqs. 8 and 9 in one pass per particle and
+is an order of magnitude faster there. It is a port, not a second model: the same forward
+kinematics, self-intersection test, quad projection, sample layout and normalisation, in the
+same operation order, and the tests hold the two to 1e-9. ctypes releases the GIL during the
+call, so other Python threads (the tracker node's evidence extraction) run meanwhile.
+
+The library is built by CMake (colcon) or by ``setup.py`` (pip) and installed next to this
+module. Without it everything still works on numpy: :func:`available` says which one runs and
+:func:`unavailable_reason` why. ``HMMAPF_NATIVE=0`` in the environment disables the C port;
+``HMMAPF_NATIVE_LIBRARY`` names a library file to load instead of the installed one.
+"""
+
+import ctypes
+import functools
+import os
+from pathlib import Path
+
+import numpy as np
+
+from hmmapf_ros.body import N_CONES, N_DOF
+
+#: The ABI version this module speaks (``HMMAPF_NATIVE_ABI`` in the C file).
+ABI_VERSION = 3
+_LIBRARY_GLOBS = ('libhmmapf_native.so', '_hmmapf_native*.so', 'libhmmapf_native.dylib',
+                  '_hmmapf_native*.pyd')
+
+
+class _Body(ctypes.Structure):
+    _fields_ = [('lengths_m', ctypes.c_double * 18),
+                ('cone_axis_lengths_m', ctypes.c_double * N_CONES),
+                ('radii_m', ctypes.c_double * (2 * N_CONES)),
+                ('scales', ctypes.c_double * (2 * N_CONES))]
+
+
+class _Camera(ctypes.Structure):
+    _fields_ = [('R_world_cam', ctypes.c_double * 9),
+                ('t_world_cam', ctypes.c_double * 3),
+                ('K', ctypes.c_double * 9),
+                ('D', ctypes.c_double * 8),
+                ('n_distortion', ctypes.c_int32),
+                ('width', ctypes.c_int32),
+                ('height', ctypes.c_int32),
+                ('reserved', ctypes.c_int32),
+                ('g_z', ctypes.c_double),
+                ('silhouette', ctypes.c_void_p),
+                ('edges', ctypes.c_void_p)]
+
+
+class _Settings(ctypes.Structure):
+    _fields_ = [('n_sil', ctypes.c_int32),
+                ('n_edge_samples', ctypes.c_int32),
+                ('use_edges', ctypes.c_int32),
+                ('bilinear', ctypes.c_int32),
+                ('union_g_x', ctypes.c_int32),
+                ('divide', ctypes.c_int32),
+                ('use_limits', ctypes.c_int32),
+                ('reject_self_intersection', ctypes.c_int32),
+                ('gamma', ctypes.c_double),
+                ('sil_weights', ctypes.c_void_p),
+                ('edge_weights', ctypes.c_void_p),
+                ('lower', ctypes.c_double * N_DOF),
+                ('upper', ctypes.c_double * N_DOF)]
+
+
+def _candidates():
+    override = os.environ.get('HMMAPF_NATIVE_LIBRARY')
+    if override:
+        return [Path(override)]
+    here = Path(__file__).resolve().parent
+    found = []
+    for pattern in _LIBRARY_GLOBS:
+        found.extend(sorted(here.glob(pattern)))
+    return found
+
+
+@functools.lru_cache(maxsize=1)
+def _load():
+    """(library or None, reason it is None)."""
+    if os.environ.get('HMMAPF_NATIVE', '1').strip().lower() in ('0', 'false', 'no', 'off'):
+        return None, 'disabled by HMMAPF_NATIVE=0'
+    candidates = _candidates()
+    if not candidates:
+        return None, f'no compiled library next to {Path(__file__).name} (build with colcon or pip)'
+    errors = []
+    for path in candidates:
+        try:
+            lib = ctypes.CDLL(str(path))
+        except OSError as exc:
+            errors.append(f'{path}: {exc}')
+            continue
+        lib.hmmapf_native_abi.restype = ctypes.c_int
+        lib.hmmapf_native_abi.argtypes = []
+        abi = lib.hmmapf_native_abi()
+        if abi != ABI_VERSION:
+            errors.append(f'{path}: ABI {abi}, expected {ABI_VERSION} (rebuild)')
+            continue
+        pointer = ctypes.c_void_p
+        lib.hmmapf_weighting_terms.restype = ctypes.c_int
+        lib.hmmapf_weighting_terms.argtypes = [
+            ctypes.c_int64, pointer, ctypes.POINTER(_Body), ctypes.POINTER(_Settings),
+            ctypes.c_int32, ctypes.POINTER(_Camera), pointer, pointer, pointer, pointer,
+            pointer, pointer]
+        lib.hmmapf_cone_frames.restype = None
+        lib.hmmapf_cone_frames.argtypes = [ctypes.c_int64, pointer, ctypes.POINTER(_Body),
+                                           pointer, pointer]
+        lib.hmmapf_find_beta.restype = ctypes.c_double
+        lib.hmmapf_find_beta.argtypes = [ctypes.c_int64, pointer, ctypes.c_int64,
+                                         ctypes.c_double, ctypes.c_double, ctypes.c_double,
+                                         ctypes.c_int32, ctypes.c_int32]
+        lib.hmmapf_cone_quads.restype = None
+        lib.hmmapf_cone_quads.argtypes = [ctypes.c_int64, pointer, ctypes.POINTER(_Body),
+                                          ctypes.POINTER(_Camera), pointer, pointer]
+        return lib, ''
+    return None, '; '.join(errors)
+
+
+def available():
+    """bool: whether the compiled weighting function can be used."""
+    return _load()[0] is not None
+
+
+def unavailable_reason():
+    """str: why :func:`available` is False ('' when it is True)."""
+    return _load()[1]
+
+
+def library_path():
+    """str: the loaded library's file, or '' when none is loaded."""
+    lib = _load()[0]
+    return '' if lib is None else str(lib._name)
+
+
+def _library():
+    lib, reason = _load()
+    if lib is None:
+        raise RuntimeError(f'the native weighting function is not available: {reason}')
+    return lib
+
+
+def _body(shape):
+    body = _Body()
+    body.lengths_m[:] = [float(x) for x in shape.lengths_m]
+    body.cone_axis_lengths_m[:] = [float(x) for x in shape.cone_axis_lengths_m]
+    body.radii_m[:] = [float(x) for x in np.ravel(shape.radii_m)]
+    body.scales[:] = [float(x) for x in np.ravel(shape.scales)]
+    return body
+
+
+def _address(array):
+    return array.ctypes.data
+
+
+def cone_frames(poses, shape):
+    """Cone frames of the forward kinematics, computed in C (for the agreement tests).
+
+    Parameters
+    ----------
+    poses : numpy.ndarray, (n, 31) float64
+    shape : BodyShape
+
+    Returns
+    -------
+    R_world_part : numpy.ndarray, (n, 10, 3, 3)
+    t_world_part : numpy.ndarray, (n, 10, 3)
+    """
+    q = np.ascontiguousarray(poses, dtype=np.float64)
+    n = q.shape[0]
+    R = np.empty((n, N_CONES, 3, 3))
+    t = np.empty((n, N_CONES, 3))
+    body = _body(shape)
+    _library().hmmapf_cone_frames(n, _address(q), ctypes.byref(body), _address(R), _address(t))
+    return R, t
+
+
+def find_beta(shifted, n, target, beta_max, tolerance, max_rounds, grid_points):
+    """The annealing exponent of :func:`hmmapf_ros.filters.annealing.find_beta`, in C.
+
+    Parameters
+    ----------
+    shifted : numpy.ndarray, (m,) float64
+        The finite log-weights minus their maximum, m >= 1.
+    n : int
+        Number of particles (rejected ones included).
+    target, beta_max, tolerance, max_rounds, grid_points
+        As for the numpy function.
+
+    Returns
+    -------
+    float
+    """
+    shifted = np.ascontiguousarray(shifted, dtype=np.float64)
+    return _library().hmmapf_find_beta(shifted.size, _address(shifted), int(n), float(target),
+                                       float(beta_max), float(tolerance), int(max_rounds),
+                                       int(grid_points))
+
+
+def _camera(camera):
+    item = _Camera()
+    item.R_world_cam[:] = [float(x) for x in np.ravel(camera.R_world_cam)]
+    item.t_world_cam[:] = [float(x) for x in camera.t_world_cam]
+    item.K[:] = [float(x) for x in np.ravel(camera.K)]
+    d = np.zeros(8)
+    d[:camera.D.size] = camera.D
+    item.D[:] = [float(x) for x in d]
+    item.n_distortion = int(camera.D.size)
+    item.width = int(camera.width)
+    item.height = int(camera.height)
+    return item
+
+
+def cone_quads(poses, shape, camera):
+    """Forward kinematics and the projected quad of every cone, computed in C.
+
+    The counterpart of :func:`hmmapf_ros.likelihood.cone_quads` (for the agreement tests and
+    the benchmark's kinematics/projection figure).
+
+    Parameters
+    ----------
+    poses : numpy.ndarray, (n, 31) float64
+    shape : BodyShape
+    camera : Camera
+
+    Returns
+    -------
+    quads : numpy.ndarray, (n, 10, 4, 2) float64
+        Pixel corners; every corner of a cone that is not wholly in front of the camera is
+        -1e7 (the numpy version has NaN at the corners behind the camera).
+    visible : numpy.ndarray, (n, 10) bool
+    """
+    q = np.ascontiguousarray(poses, dtype=np.float64)
+    n = q.shape[0]
+    quads = np.empty((n, N_CONES, 4, 2))
+    visible = np.empty((n, N_CONES), dtype=np.uint8)
+    body, cam = _body(shape), _camera(camera)
+    _library().hmmapf_cone_quads(n, _address(q), ctypes.byref(body), ctypes.byref(cam),
+                                 _address(quads), _address(visible))
+    return quads, visible.view(bool)
+
+
+class NativeWeighting:
+    """The weighting function of one frame, prepared once for the C port and called per layer.
+
+    Parameters
+    ----------
+    shape : BodyShape
+    evidence : list of CameraEvidence
+    settings : WeightingSettings
+    limits : JointLimits or None
+        Applied when given and ``settings.use_limits``.
+    sil_weights, edge_weights : numpy.ndarray, (S, 4) float64
+        The corner weights of the silhouette and edge samples
+        (:func:`hmmapf_ros.likelihood._bilinear_weights`).
+
+    The evidence maps are referenced, not copied: they must stay alive and unchanged while
+    this object is used (CameraEvidence maps are read-only).
+    """
+
+    def __init__(self, shape, evidence, settings, limits, sil_weights, edge_weights):
+        self._lib = _library()
+        self._body = _body(shape)
+        self._keep = []
+        s = _Settings()
+        sil_weights = self._kept(sil_weights, np.float64)
+        edge_weights = self._kept(edge_weights, np.float64)
+        s.n_sil = sil_weights.shape[0]
+        s.n_edge_samples = edge_weights.shape[0]
+        s.use_edges = int(settings.use_edges)
+        s.bilinear = int(settings.interpolation == 'bilinear')
+        s.union_g_x = int(settings.g_x_method == 'union')
+        s.divide = int(settings.ratio_mode == 'divide')
+        s.use_limits = int(limits is not None and settings.use_limits)
+        s.reject_self_intersection = int(settings.reject_self_intersection)
+        s.gamma = float(settings.gamma)
+        s.sil_weights = _address(sil_weights)
+        s.edge_weights = _address(edge_weights)
+        if s.use_limits:
+            s.lower[:] = [float(x) for x in limits.lower]
+            s.upper[:] = [float(x) for x in limits.upper]
+        self._settings = s
+        self.n_cameras = len(evidence)
+        self._cameras = (_Camera * self.n_cameras)()
+        for c, ev in enumerate(evidence):
+            item = self._cameras[c] = _camera(ev.camera)
+            item = self._cameras[c]
+            item.g_z = float(ev.foreground_fraction)
+            item.silhouette = _address(self._kept(ev.padded('silhouette'), np.float32))
+            item.edges = _address(self._kept(ev.padded('edges'), np.float32))
+
+    def _kept(self, array, dtype):
+        array = np.ascontiguousarray(array, dtype=dtype)
+        self._keep.append(array)
+        return array
+
+    def __call__(self, q):
+        """Evaluate the weighting function.
+
+        Parameters
+        ----------
+        q : numpy.ndarray, (n, 31) float64
+            Poses (validated by the caller).
+
+        Returns
+        -------
+        log_w, valid, e_sil, e_edge, g_x, W
+            (n,) float64, (n,) bool and four (n, C) float64 arrays, as
+            :class:`hmmapf_ros.likelihood.WeightingTerms`.
+        """
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        n = q.shape[0]
+        log_w = np.empty(n)
+        valid = np.empty(n, dtype=np.uint8)
+        terms = np.empty((4, n, self.n_cameras))
+        status = self._lib.hmmapf_weighting_terms(
+            n, _address(q), ctypes.byref(self._body), ctypes.byref(self._settings),
+            self.n_cameras, self._cameras, _address(log_w), _address(valid),
+            _address(terms[0]), _address(terms[1]), _address(terms[2]), _address(terms[3]))
+        if status != 0:
+            raise RuntimeError(f'hmmapf_weighting_terms refused its input (status {status})')
+        return log_w, valid.view(bool), terms[0], terms[1], terms[2], terms[3]
