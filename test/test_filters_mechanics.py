@@ -11,8 +11,8 @@ from hmmapf_ros.filters.annealing import (
     crossover, effective_sample_size, find_beta, normalised_log_weights, resample_indices,
     survival_rate)
 from hmmapf_ros.filters.propagation import (
-    DiffusionPropagator, HmmPropagator, layer_scale, MAX_TRANSITIONS, transitions_required,
-    walk_markov_chain)
+    DiffusionPropagator, draw_states, HmmPropagator, k_step_transition_matrix, layer_scale,
+    MAX_TRANSITIONS, transitions_required, walk_markov_chain)
 from hmmapf_ros.filters.state_space import PoseStateSpace
 
 
@@ -192,6 +192,42 @@ def test_walk_markov_chain_distribution(rng):
     final = walk_markov_chain(np.zeros(100_000, int), np.full(100_000, 3), transmat, rng)
     expected = np.linalg.matrix_power(transmat, 3)[0]
     np.testing.assert_allclose(np.bincount(final, minlength=2) / 1e5, expected, atol=0.006)
+
+
+def test_k_step_matrix_is_the_walk_in_one_draw(rng):
+    # A sticky state (A_00 = 0.999 asks for K = 916 transitions at rho = 0.6) and two others.
+    transmat = np.array([[0.999, 0.001, 0.0], [0.2, 0.3, 0.5], [0.3, 0.3, 0.4]])
+    k = transitions_required(np.diagonal(transmat), 0.6)
+    assert k.tolist() == [916, 1, 1]
+    matrix = k_step_transition_matrix(transmat, k)
+    for i in range(3):
+        np.testing.assert_allclose(matrix[i], np.linalg.matrix_power(transmat, k[i])[i],
+                                   rtol=0, atol=1e-12)
+    np.testing.assert_allclose(matrix.sum(axis=1), 1.0, rtol=0, atol=1e-12)
+    # The one-draw sampler and the step-by-step walk give the same distribution.
+    start = np.repeat(np.arange(3), 30_000)
+    cdf = np.cumsum(matrix, axis=1)
+    cdf[:, -1] = 1.0
+    one_draw = draw_states(cdf[start], rng)
+    walked = walk_markov_chain(start, k[start], transmat, rng)
+    for i in range(3):
+        a = np.bincount(one_draw[start == i], minlength=3) / 30_000
+        b = np.bincount(walked[start == i], minlength=3) / 30_000
+        np.testing.assert_allclose(a, matrix[i], rtol=0, atol=0.012)
+        np.testing.assert_allclose(b, matrix[i], rtol=0, atol=0.012)
+
+
+def test_hmm_propagation_cost_does_not_grow_with_k(rng):
+    """A state with A_ii = 1 - 1e-6 (K = MAX_TRANSITIONS) propagates as a plain one does."""
+    hmm = _hmm([[1 - 1e-6, 1e-6], [0.5, 0.5]], [[0.0], [10.0]], np.full((2, 1, 1), 0.01))
+    propagator = HmmPropagator(hmm, np.zeros(9), temperature=0.6)
+    cdf = propagator.walk_cdf(0.6)
+    expected = np.linalg.matrix_power(hmm.transmat_, MAX_TRANSITIONS)[0]
+    np.testing.assert_allclose(np.diff(np.concatenate([[0.0], cdf[0]])), expected, rtol=0,
+                               atol=1e-12)
+    assert propagator.walk_cdf(0.6) is cdf                      # cached per temperature
+    _, final = propagator.propagate(np.zeros((20_000, 10)), 1.0, rng)
+    assert np.mean(final == 1) == pytest.approx(expected[1], abs=0.01)
 
 
 # ------------------------------------------------------------------ the filter loop

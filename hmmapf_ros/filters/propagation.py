@@ -22,7 +22,10 @@ HMM-APF propagation of one particle at layer r (the four steps at the end of Sec
 1. find the state s_i most likely to have emitted the particle's features f,
 2. walk K_i^r transitions from s_i through A to a state s_j; if s_j != s_i, draw the new f
    from N(mu_j, Sigma_j^r); if s_j == s_i, draw it from N(f, Sigma_i^r) (noise around the
-   particle's own estimate, so the training data does not dominate refinement),
+   particle's own estimate, so the training data does not dominate refinement). The walk is
+   drawn in one step from row s_i of A^(K_i^r), which has the distribution of K_i^r single
+   transitions at a cost independent of K (:func:`walk_markov_chain` is the step-by-step
+   walk, kept for tests),
 3. draw the 9 free parameters from N(omega', P_r) as the standard APF does,
 4. the new state is x = omega' || f (Eq. 3).
 
@@ -121,6 +124,45 @@ def walk_markov_chain(start_states, n_transitions, transmat, rng):
     return states
 
 
+def k_step_transition_matrix(transmat, n_transitions):
+    """The distribution of the state reached after K_i transitions from each state i.
+
+    Row i is row i of A^(K_i): making K_i transitions through A one at a time
+    (:func:`walk_markov_chain`) and drawing once from this row give the same distribution, but
+    the draw costs the same for any K (Eq. 12 asks for hundreds of transitions from a state
+    whose A_ii is close to 1, which a step-by-step walk pays for in time).
+
+    Parameters
+    ----------
+    transmat : numpy.ndarray, shape (N, N)
+        A, rows summing to 1.
+    n_transitions : numpy.ndarray, shape (N,)
+        K_i >= 0 for each state.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, N)
+        Row-stochastic.
+    """
+    transmat = np.asarray(transmat, dtype=np.float64)
+    k = np.asarray(n_transitions, dtype=np.int64)
+    out = np.empty_like(transmat)
+    powers = {}
+    for i, ki in enumerate(k):
+        if ki not in powers:
+            powers[ki] = np.linalg.matrix_power(transmat, int(ki))
+        out[i] = powers[ki][i]
+    return out
+
+
+def draw_states(cdf_rows, rng):
+    """One categorical draw per row of cumulative probabilities (n, N) -> (n,) int64."""
+    draws = rng.random(cdf_rows.shape[0])
+    # The first column whose cumulative probability exceeds the draw.
+    nxt = (cdf_rows <= draws[:, None]).sum(axis=1)
+    return np.minimum(nxt, cdf_rows.shape[1] - 1)
+
+
 @dataclass(frozen=True)
 class DiffusionPropagator:
     """Gaussian diffusion x' ~ N(x, P_r) with a diagonal P (standard APF, Sec. 6.2, Eq. 10).
@@ -178,6 +220,28 @@ class HmmPropagator:
             raise ConfigError(f'temperature (rho_T) must be in [0, 1), got {self.temperature}')
         chol = np.linalg.cholesky(np.asarray(self.hmm.covars_, dtype=np.float64))
         object.__setattr__(self, '_covariance_cholesky', chol)
+        object.__setattr__(self, '_walk_cdfs', {})
+
+    def walk_cdf(self, temperature):
+        """Cumulative rows of the K_i-step transition matrix at temperature rho (Eqs. 11-12).
+
+        Row i holds the cumulative distribution of the state a walk of K_i transitions from
+        state i ends in, K_i from :func:`transitions_required`; cached per temperature (an
+        annealing step uses R of them).
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, N)
+        """
+        cdf = self._walk_cdfs.get(temperature)
+        if cdf is None:
+            transmat = np.asarray(self.hmm.transmat_, dtype=np.float64)
+            k = transitions_required(np.diagonal(transmat), temperature)
+            cdf = np.cumsum(k_step_transition_matrix(transmat, k), axis=1)
+            cdf[:, -1] = 1.0
+            cdf.setflags(write=False)
+            self._walk_cdfs[temperature] = cdf
+        return cdf
 
     def propagate(self, states, scale, rng):
         """Propagate states at a layer whose Eq. 10/11 factor is ``scale`` = tau ** (R - r).
@@ -196,9 +260,8 @@ class HmmPropagator:
         """
         free, features = states[:, :9], states[:, 9:]
         start = self.hmm.most_likely_state(features)                          # step 1
-        transmat = self.hmm.transmat_
-        k = transitions_required(transmat[start, start], scale * self.temperature)  # Eqs. 11-12
-        final = walk_markov_chain(start, k, transmat, rng)                    # step 2
+        # K_i^r transitions (Eqs. 11-12), drawn at once from the K-step transition matrix.
+        final = draw_states(self.walk_cdf(scale * self.temperature)[start], rng)  # step 2
         stayed = final == start
         centre = np.where(stayed[:, None], features, self.hmm.means_[final])
         z = rng.standard_normal(features.shape)
