@@ -27,6 +27,7 @@ import numpy as np
 
 from hmmapf_ros.errors import ConfigError, HmmapfError
 from hmmapf_ros.evidence import CameraEvidence, EvidenceExtractor, EvidenceSettings
+from hmmapf_ros.likelihood import prepare_evidence
 from hmmapf_ros.tracking import Tracker, TrackerSettings
 
 LIVE_STATUSES = ('waiting_for_background',)
@@ -174,9 +175,8 @@ class LiveTracker:
             # so its background model still holds): weigh against the latest calibration.
             camera = frame.camera.scaled(self.settings.evidence.scale)
             evidence = CameraEvidence(camera, evidence.silhouette, evidence.edges)
-        # Make the weighting function's per-frame cost maps here, in the worker thread.
-        evidence.padded_cost('silhouette')
-        evidence.padded_cost('edges')
+        # Make the maps the weighting function reads here, in the worker thread.
+        prepare_evidence(evidence)
         return evidence, time.perf_counter() - start
 
     def process(self, frames, initial_pose=None):

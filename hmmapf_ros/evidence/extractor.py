@@ -88,7 +88,11 @@ class CameraEvidence:
         """
         cache = self.__dict__.setdefault('_padded', {})
         if name not in cache:
-            cache[name] = np.pad(getattr(self, name), 1)
+            value = getattr(self, name)
+            padded = np.zeros((value.shape[0] + 2, value.shape[1] + 2), dtype=value.dtype)
+            padded[1:-1, 1:-1] = value      # (np.pad does the same several times slower)
+            padded.setflags(write=False)
+            cache[name] = padded
         return cache[name]
 
     def padded_cost(self, name):

@@ -16,6 +16,7 @@ Every output is stamped with its input set's stamp.
 
 from collections import deque
 from pathlib import Path
+import gc
 import signal
 import sys
 import threading
@@ -133,6 +134,11 @@ def main(argv=None):
     # The filter thread runs many short numpy calls holding the GIL; with the default 5 ms
     # switch interval the evidence threads and the executor wait for it in 5 ms slices.
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+    # Each camera's evidence already has a thread of its own, beside the filter thread: OpenCV's
+    # own worker threads would only contend for the same cores (measured on the 2-core
+    # machine: one frame's extraction took 2.8 ms with OpenCV's 2 threads, 1.5 ms with 1).
+    import cv2
+    cv2.setNumThreads(1)
     try:
         rclpy.init(args=args)
     except Exception as error:  # noqa: BLE001 - malformed --ros-args: say so, no traceback
@@ -144,6 +150,10 @@ def main(argv=None):
         node = TrackerNode()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
+        # Everything allocated so far (modules, message classes, the model) lives as long as
+        # the process: keep it out of the garbage collector's full passes, which otherwise
+        # stop every thread for ~15 ms at a time (measured on the 2-core machine).
+        gc.freeze()
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -316,7 +326,8 @@ def _make_node_class():
             self.create_timer(p['diagnostics_period_s'], self._publish_diagnostics)
             self.create_timer(0.25, self._update_active_cameras)
 
-            self._mailbox = None
+            self._mailbox = None         # a set waiting for the evidence stage
+            self._prepared = None        # a set whose evidence runs or waits for the filter
             self._condition = threading.Condition()
             self._running = True
             self._worker = threading.Thread(target=self._work, name='tracker-worker',
@@ -389,10 +400,16 @@ def _make_node_class():
                 return
             self.stats['sets'] += 1
             self.in_times.append(time.monotonic())
+            item = (synced, time.monotonic())
             with self._condition:
-                if self._mailbox is not None:
-                    self.stats['dropped'] += 1     # the worker is behind: keep the newest
-                self._mailbox = (synced, time.monotonic())
+                if self._prepared is None:
+                    # The evidence stage is free: start this set's evidence now, in the
+                    # evidence threads, while the worker may still be filtering the last set.
+                    self._prepared = self._guarded(self._prepare, item, synced.stamp_ns)
+                else:
+                    if self._mailbox is not None:
+                        self.stats['dropped'] += 1     # behind: keep the newest set only
+                    self._mailbox = item
                 self._condition.notify()
 
         def _rebuild_sync(self):
@@ -432,22 +449,25 @@ def _make_node_class():
 
         # ------------------------------------------------------------------ worker
         def _work(self):
-            # Two-stage pipeline: the newest set's evidence starts (in the evidence threads)
-            # before the previous set's filter step runs, so both use a core.
-            pending = None
+            # Two-stage pipeline: a set's evidence (evidence threads) starts as soon as it
+            # arrives if no other set's evidence is waiting to be filtered; the worker filters
+            # and publishes. So the filter step of set n overlaps the evidence of set n + 1,
+            # and at most one more set waits (in the mailbox; a newer one replaces it). If a
+            # set is waiting when the worker takes the prepared one, the worker fell behind by
+            # more than a set: it drops the prepared set and goes on with the newest.
             while True:
                 with self._condition:
-                    while self._running and self._mailbox is None and pending is None:
+                    while self._running and self._prepared is None:
                         self._condition.wait(timeout=0.5)
                     if not self._running:
                         return
-                    item, self._mailbox = self._mailbox, None
-                following = None
-                if item is not None:
-                    following = self._guarded(self._prepare, item, item[0].stamp_ns)
-                if pending is not None:
-                    self._guarded(self._finish, pending, pending[1].stamp_ns)
-                pending = following
+                    current, self._prepared = self._prepared, None
+                    if self._mailbox is not None:
+                        self.stats['dropped'] += 1
+                        newest, self._mailbox = self._mailbox, None
+                        current = self._guarded(self._prepare, newest, newest[0].stamp_ns)
+                if current is not None:
+                    self._guarded(self._finish, current, current[1].stamp_ns)
 
         def _guarded(self, step, item, stamp):
             """Run one pipeline step; a failure is counted and logged, never raised."""
