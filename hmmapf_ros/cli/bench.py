@@ -61,6 +61,7 @@ def main(argv=None):
         from hmmapf_ros.evaluation.benchmark import (
             BenchmarkSettings, markdown_report, run_benchmark)
         from hmmapf_ros.evaluation.experiments import machine_metadata
+        from hmmapf_ros.likelihood import resolve_backend
         try:
             sizes = tuple(tuple(int(v) for v in r.lower().split('x')) for r in args.resolutions)
         except ValueError:
@@ -78,6 +79,7 @@ def main(argv=None):
         progress = None if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
         metadata = machine_metadata()
         metadata['openblas_coretype'] = os.environ.get('OPENBLAS_CORETYPE', 'unset')
+        metadata['weighting_backend'] = resolve_backend('auto')
         metadata['command'] = 'python -m hmmapf_ros.cli.bench ' + ' '.join(
             shlex.quote(a) for a in argv)
         print(f'CPU: {metadata["cpu"]}, {metadata["cores"]} cores; numpy/BLAS and OpenCV on 1 '

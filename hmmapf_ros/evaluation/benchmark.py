@@ -12,6 +12,7 @@ truth. Per frame it records:
   (resampling, crossover, the beta bisection), estimate,
 * kinematics/projection alone: forward kinematics and the cones' image quads of the same number
   of poses, R layers' worth, timed after the step (so "weighting (rest)" = weighting minus it),
+  by the weighting backend in use (the C port of :mod:`hmmapf_ros.native` when it is built),
 * the end-to-end wall time of ``LiveTracker.process``; the real-time factor is the video's
   frame period (1/60 s) over the median of it (> 1: faster than real time).
 
@@ -27,13 +28,14 @@ import tracemalloc
 
 import numpy as np
 
+from hmmapf_ros import native
 from hmmapf_ros.activity.model_file import ActivityModel
 from hmmapf_ros.body import default_body_shape, forward_kinematics
 from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.evaluation.offline import DATA_DIR
 from hmmapf_ros.evidence import EvidenceSettings
 from hmmapf_ros.filters import FilterSettings
-from hmmapf_ros.likelihood import cone_quads, WeightingSettings
+from hmmapf_ros.likelihood import cone_quads, resolve_backend, WeightingSettings
 from hmmapf_ros.tracking import TrackerSettings
 
 BASE_SIZE = (640, 480)
@@ -164,6 +166,7 @@ def time_live(scene, filter_settings, evidence_scale=0.5, weighting=None, seed=0
             live.process(frames)
         frames_list = scene.frames[:n_frames] if n_frames else scene.frames
         scaled = [c.scaled(evidence_scale) for c in scene.cameras]
+        native_backend = resolve_backend('auto') == 'native'
         for k, frames in enumerate(frames_list):
             t0 = time.perf_counter()
             result = live.process(frames, scene.poses[0] if k == 0 else None)
@@ -183,9 +186,13 @@ def time_live(scene, filter_settings, evidence_scale=0.5, weighting=None, seed=0
                 add(key, timing.get(key, 0.0))
             t1 = time.perf_counter()
             for _ in range(filter_settings.n_layers):
-                geometry = forward_kinematics(estimate.particle_poses, scene.shape)
-                for camera in scaled:
-                    cone_quads(geometry, scene.shape, camera)
+                if native_backend:
+                    for camera in scaled:
+                        native.cone_quads(estimate.particle_poses, scene.shape, camera)
+                else:
+                    geometry = forward_kinematics(estimate.particle_poses, scene.shape)
+                    for camera in scaled:
+                        cone_quads(geometry, scene.shape, camera)
             kin = time.perf_counter() - t1
             add('kinematics/projection', kin)
             add('weighting (rest)', max(timing.get('weighting', 0.0) - kin, 0.0))
@@ -311,7 +318,9 @@ def markdown_report(results, metadata):
              f'Produced {metadata["utc"]} on {metadata["cpu"]}, {metadata["cores"]} cores (shared '
              f'with other engineers\' work: every figure is a **median** over frames, so a '
              f'busy neighbour shifts it less than a mean), from commit `{metadata["commit"]}`, '
-             f'Python {metadata["python"]}, numpy {metadata["numpy"]}. numpy/BLAS and OpenCV '
+             f'Python {metadata["python"]}, numpy {metadata["numpy"]}, weighting backend '
+             f'{metadata.get("weighting_backend", "numpy")} (see hmmapf_ros/native.py). '
+             f'numpy/BLAS and OpenCV '
              f'pinned to **1 thread** (OMP/OPENBLAS/MKL_NUM_THREADS=1, cv2.setNumThreads(1); '
              f'OPENBLAS_CORETYPE={metadata.get("openblas_coretype", "unset")}): per-core figures. '
              f'LiveTracker still extracts the cameras\' evidence in its 2 worker threads, so the '
