@@ -1,6 +1,6 @@
 """Per-frame time of one filter step (issue: trackers), split by stage.
 
-    python benchmarks/bench_filters.py [--frames 30] [--repeats 3]
+    python benchmarks/bench_filters.py [--frames 30] [--repeats 3] [--backend both]
 
 Setting: 2 cameras with 640x480 evidence of a cone-model rendering of held-out trial 07_01,
 the shipped unknown-subject model, HMM-APF and standard APF at 40 x 5, 200 x 5 and 1000 x 5
@@ -8,7 +8,10 @@ particles. Evidence extraction is excluded (it is measured by bench_measurement.
 stages: propagation (HMM walk or diffusion), kinematics/projection (forward kinematics and the
 cones' image quads, measured on the same poses), weighting (the rest of Eq. 8: sampling the maps,
 limits, self-intersection), resampling (resampling, crossover, the beta bisection), estimate.
-Single-threaded numpy (OPENBLAS/OMP threads pinned to 1 by this script).
+Each weighting backend is measured: 'native' (the C port, the default) and 'numpy'; the
+kinematics/projection figure comes from the same backend (hmmapf_ros.native.cone_quads or
+forward_kinematics + likelihood.cone_quads). Single-threaded numpy (OPENBLAS/OMP threads
+pinned to 1 by this script), one process.
 """
 
 import os
@@ -25,6 +28,7 @@ import time  # noqa: E402
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
+from hmmapf_ros import native  # noqa: E402
 from hmmapf_ros.activity.model_file import ActivityModel  # noqa: E402
 from hmmapf_ros.body import default_body_shape, forward_kinematics  # noqa: E402
 from hmmapf_ros.camera import Camera  # noqa: E402
@@ -76,7 +80,7 @@ def scene(n_frames):
     return poses, shape, cameras, frames
 
 
-def run(kind, n_particles, model, poses, shape, cameras, frames, repeats):
+def run(kind, n_particles, model, poses, shape, cameras, frames, repeats, backend):
     settings = FilterSettings(kind=kind, n_particles=n_particles, n_layers=5)
     totals = []
     stages = {}
@@ -84,7 +88,8 @@ def run(kind, n_particles, model, poses, shape, cameras, frames, repeats):
         tracker = make_filter(model, shape, settings, np.random.default_rng(repeat))
         tracker.initialise(poses[0])
         for evidence in frames:
-            likelihood = FrameLikelihood(shape, evidence, WeightingSettings())
+            likelihood = FrameLikelihood(shape, evidence, WeightingSettings(),
+                                         backend=backend)
             t0 = time.perf_counter()
             estimate = tracker.step(likelihood)
             totals.append(time.perf_counter() - t0)
@@ -93,9 +98,13 @@ def run(kind, n_particles, model, poses, shape, cameras, frames, repeats):
             # kinematics/projection of the same number of poses, 5 layers' worth
             t1 = time.perf_counter()
             for _ in range(settings.n_layers):
-                geometry = forward_kinematics(estimate.particle_poses, shape)
-                for camera in cameras:
-                    cone_quads(geometry, shape, camera)
+                if backend == 'native':
+                    for camera in cameras:
+                        native.cone_quads(estimate.particle_poses, shape, camera)
+                else:
+                    geometry = forward_kinematics(estimate.particle_poses, shape)
+                    for camera in cameras:
+                        cone_quads(geometry, shape, camera)
             stages.setdefault('kinematics/projection', []).append(time.perf_counter() - t1)
     median = {k: 1000 * float(np.median(v)) for k, v in stages.items()}
     median['weighting (rest)'] = median['weighting'] - median['kinematics/projection']
@@ -106,21 +115,30 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--frames', type=int, default=30)
     parser.add_argument('--repeats', type=int, default=3)
+    parser.add_argument('--backend', choices=('both', 'native', 'numpy'), default='both',
+                        help='weighting implementation(s) to measure')
     args = parser.parse_args(argv)
+    backends = ('native', 'numpy') if args.backend == 'both' else (args.backend,)
+    if 'native' in backends and not native.available():
+        print(f'native backend unavailable: {native.unavailable_reason()}')
+        backends = tuple(b for b in backends if b != 'native')
     model = ActivityModel.load(DATA / 'walk_unknown.npz')
     poses, shape, cameras, frames = scene(args.frames)
     print(f'CPU: {cpu_model()}, {os.cpu_count()} cores; single-threaded numpy')
     print(f'{args.frames} frames x {args.repeats} runs, 2 cameras of 640x480 evidence; '
           'median ms per frame (evidence extraction excluded)')
-    print(f'{"filter":>8} {"B x R":>9} {"step":>7} {"propag.":>8} {"kin/proj":>9} '
-          f'{"weight":>7} {"resamp.":>8} {"estim.":>7}')
-    for kind in ('hmm_apf', 'apf'):
-        for n in (40, 200, 1000):
-            total, m = run(kind, n, model, poses, shape, cameras, frames, args.repeats)
-            print(f'{kind:>8} {f"{n} x 5":>9} {total:7.2f} {m["propagation"]:8.2f} '
-                  f'{m["kinematics/projection"]:9.2f} {m["weighting (rest)"]:7.2f} '
-                  f'{m["resampling"]:8.2f} {m["estimate"]:7.2f}')
-            sys.stdout.flush()
+    print(f'{"backend":>7} {"filter":>8} {"B x R":>9} {"step":>7} {"propag.":>8} '
+          f'{"kin/proj":>9} {"weight":>7} {"resamp.":>8} {"estim.":>7}')
+    for backend in backends:
+        for kind in ('hmm_apf', 'apf'):
+            for n in (40, 200, 1000):
+                total, m = run(kind, n, model, poses, shape, cameras, frames, args.repeats,
+                               backend)
+                print(f'{backend:>7} {kind:>8} {f"{n} x 5":>9} {total:7.2f} '
+                      f'{m["propagation"]:8.2f} {m["kinematics/projection"]:9.2f} '
+                      f'{m["weighting (rest)"]:7.2f} {m["resampling"]:8.2f} '
+                      f'{m["estimate"]:7.2f}')
+                sys.stdout.flush()
     return 0
 
 

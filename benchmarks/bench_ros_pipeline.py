@@ -7,7 +7,14 @@ rig at 640x480, 60 fps; plays it in real time with header stamps restamped to th
 (stamp_mode now), so that latency = (receive time of /hmmapf/estimate) - (input set's stamp);
 the tracker runs HMM-APF with its default parameters and the given particles. Prints the
 processing rate, median and 95th-percentile latency, the tracker process's CPU use (user +
-system time over wall time, in cores) and the dropped sets from its /diagnostics.
+system time over wall time, in cores) and the dropped sets from its /diagnostics, split into
+those during initialisation and those while tracking.
+
+This machine stalls now and then under load (its 2 virtual cores are shared with the host): an
+idle probe process that only sleeps 10 ms at a time runs beside the pipeline and reports every
+wake-up more than 20 ms late (a 1 ms probe was seen to slow the pipeline itself). Each set missing from the estimate stream while tracking is
+counted as explained by such a stall when a probe stall overlaps the time from the last
+estimate before it to the first after it; the remaining ones are the tracker's own.
 Run from the repository after scripts/build.sh, with scripts/env.sh sourced.
 """
 
@@ -35,6 +42,19 @@ def cpu_seconds(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
+PROBE = r'''
+import json, sys, time
+stalls, end = [], time.time() + float(sys.argv[1])
+last = time.time()
+while last < end:
+    time.sleep(0.01)
+    now = time.time()
+    if now - last > 0.03:
+        stalls.append((last, now))
+    last = now
+print(json.dumps(stalls))
+'''
+
 LISTENER = r'''
 import json, sys, time, rclpy
 from rclpy.qos import QoSProfile
@@ -42,22 +62,27 @@ from diagnostic_msgs.msg import DiagnosticArray
 from hmmapf_ros.msg import PoseEstimate
 rclpy.init()
 node = rclpy.create_node('bench_listener')
-latencies, statuses, received, diag = [], [], [], {}
+latencies, statuses, received, diag, timing, stamps = [], [], [], {}, [], []
 def on_estimate(m):
     stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
     now = time.time()
     latencies.append(now - stamp); statuses.append(m.status); received.append(now)
+    stamps.append(stamp)
+    timing.append(dict(zip(m.timing_names, m.timing_s)))
+drops = []
 def on_diag(m):
     for s in m.status:
         if s.name.startswith('hmmapf_tracker'):
             diag.update({kv.key: kv.value for kv in s.values})
+            if 'dropped_sets' in diag:
+                drops.append((time.time(), int(diag['dropped_sets'])))
 node.create_subscription(PoseEstimate, '/hmmapf/estimate', on_estimate, QoSProfile(depth=100))
 node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, QoSProfile(depth=10))
 end = time.time() + float(sys.argv[1])
 while time.time() < end:
     rclpy.spin_once(node, timeout_sec=0.05)
 print(json.dumps({'latencies': latencies, 'statuses': statuses, 'received': received,
-                  'diag': diag}))
+                  'diag': diag, 'timing': timing, 'drops': drops, 'stamps': stamps}))
 '''
 
 
@@ -67,6 +92,8 @@ def main(argv=None):
     parser.add_argument('--particles', type=int, default=40)
     parser.add_argument('--frames', type=int, default=120, help='person frames')
     parser.add_argument('--evidence-scale', type=float, default=0.5)
+    parser.add_argument('--evidence-threads', type=int, default=None,
+                        help='the tracker\'s evidence_threads parameter (default: its default)')
     args = parser.parse_args(argv)
     import json
     import numpy as np
@@ -82,18 +109,27 @@ def main(argv=None):
     tracker = subprocess.Popen(
         [str(exe / 'tracker'), '--ros-args', '-p', f'cameras:={cameras}',
          '-p', f'n_particles:={args.particles}', '-p', 'background_frames:=30',
-         '-p', f'evidence_scale:={args.evidence_scale}', '-p', 'diagnostics_period_s:=0.5'],
+         '-p', f'evidence_scale:={args.evidence_scale}', '-p', 'diagnostics_period_s:=0.5']
+        + (['-p', f'evidence_threads:={args.evidence_threads}'] if args.evidence_threads else []),
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     duration = (args.frames + 40) / 60.0
     listener = subprocess.Popen([sys.executable, '-P', '-c', LISTENER, str(duration + 12)], env=env,
                                 stdout=subprocess.PIPE, text=True)
+    probe = subprocess.Popen([sys.executable, '-c', PROBE, str(duration + 10)],
+                             stdout=subprocess.PIPE, text=True)
     time.sleep(3)
     player = subprocess.Popen([str(exe / 'player'), '--ros-args', '-p', f'bag:={bag}',
                                '-p', 'stamp_mode:=now', '-p', 'wait_for_subscribers_s:=10.0'],
                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     samples = []                         # (wall clock, tracker CPU seconds)
+    player_cpu = listener_cpu = 0.0
     while player.poll() is None:
         samples.append((time.time(), cpu_seconds(tracker.pid)))
+        try:
+            player_cpu = cpu_seconds(player.pid)
+            listener_cpu = cpu_seconds(listener.pid)
+        except OSError:
+            pass
         time.sleep(0.1)
     time.sleep(1.0)
     samples.append((time.time(), cpu_seconds(tracker.pid)))
@@ -116,6 +152,48 @@ def main(argv=None):
     print(f'processing rate {rate:.1f} Hz (estimates over their span); latency median '
           f'{np.median(latency):.1f} ms, 95th percentile {np.percentile(latency, 95):.1f} ms; '
           f'tracker CPU {cpu_use:.2f} cores (while tracking)')
+    played_s = samples[-1][0] - samples[0][0]
+    print(f'on the same machine meanwhile: player CPU {player_cpu / played_s:.2f} cores, '
+          f'listener {listener_cpu / played_s:.2f} cores (averaged over the playback, '
+          f'{played_s:.1f} s)')
+    stages = {}
+    for entry in result['timing'][40:]:
+        for key, value in entry.items():
+            if key == 'evidence' or key == 'tracking' or key.startswith('filter/') and \
+                    '/' not in key[len('filter/'):]:
+                stages.setdefault(key, []).append(1000 * value)
+    # Drops while tracking: from the first tracked estimate on (initialisation from the
+    # silhouettes is a longer step, whose drops are expected).
+    first = next((t for t, st in zip(result['received'], result['statuses']) if st == 3), None)
+    if first is not None and result['drops']:
+        before = max([d for t, d in result['drops'] if t <= first] or [0])
+        after = result['drops'][-1][1]
+        print(f'dropped sets while tracking (after the first tracked estimate): '
+              f'{after - before}')
+    probe_out, _ = probe.communicate(timeout=60)
+    stalls = json.loads(probe_out)
+    tracked = [(stamp, now) for stamp, now, st in zip(result['stamps'], result['received'],
+                                                      result['statuses'])
+               if first is not None and now >= first and st == 3]
+    missing = explained = 0
+    for (s0, r0), (s1, r1) in zip(tracked, tracked[1:]):
+        gap = int(round((s1 - s0) * 60.0)) - 1        # sets between two estimates
+        if gap > 0:
+            missing += gap
+            if any(a < r1 and b > s0 for a, b in stalls):
+                explained += gap
+    worst = max((b - a for a, b in stalls), default=0.0)
+    print(f'machine stalls seen by an idle probe process (> 20 ms late): {len(stalls)}, '
+          f'longest {1000 * worst:.0f} ms; sets missing while tracking: {missing}, of which '
+          f'{explained} overlap a probe stall, {missing - explained} do not')
+    slow = sorted(((1000 * e.get('tracking', 0.0), i) for i, e in enumerate(result['timing'])),
+                  reverse=True)[:5]
+    print('slowest filter steps (ms, estimate index): ' + ', '.join(
+        f'{ms:.0f} (#{i}, {result["statuses"][i]})' for ms, i in slow))
+    for ms, i in slow[:2]:
+        print('   ', {k: round(1000 * v, 1) for k, v in result['timing'][i].items()})
+    print('tracker stages, ms per set (median / 95th percentile): ' + ', '.join(
+        f'{k} {np.median(v):.1f} / {np.percentile(v, 95):.1f}' for k, v in stages.items()))
     return 0
 
 
