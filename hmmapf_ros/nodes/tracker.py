@@ -452,10 +452,10 @@ def _make_node_class():
             # Two-stage pipeline: a set's evidence (evidence threads) starts as soon as it
             # arrives if no other set's evidence is waiting to be filtered; the worker filters
             # and publishes. So the filter step of set n overlaps the evidence of set n + 1,
-            # and at most one more set waits (in the mailbox; a newer one replaces it and the
-            # older is counted as dropped). So a set is at most two filter steps old when its
-            # own starts, and one slow step (a stall of the shared machine) costs latency for
-            # the next sets but no drop; falling behind for longer drops to the newest set.
+            # and at most one more set waits (in the mailbox; a newer one replaces it). If a
+            # set is waiting when the worker takes the prepared one, the worker is more than a
+            # set behind: it drops the prepared set and goes on with the newest (measured: a
+            # policy that filtered the prepared set anyway doubled the median latency).
             while True:
                 with self._condition:
                     while self._running and self._prepared is None:
@@ -464,9 +464,9 @@ def _make_node_class():
                         return
                     current, self._prepared = self._prepared, None
                     if self._mailbox is not None:
-                        waiting, self._mailbox = self._mailbox, None
-                        self._prepared = self._guarded(self._prepare, waiting,
-                                                       waiting[0].stamp_ns)
+                        self.stats['dropped'] += 1
+                        newest, self._mailbox = self._mailbox, None
+                        current = self._guarded(self._prepare, newest, newest[0].stamp_ns)
                 if current is not None:
                     self._guarded(self._finish, current, current[1].stamp_ns)
 
