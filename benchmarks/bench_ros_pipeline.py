@@ -12,9 +12,10 @@ those during initialisation and those while tracking.
 
 This machine stalls now and then under load (its 2 virtual cores are shared with the host): an
 idle probe process that only sleeps 10 ms at a time runs beside the pipeline and reports every
-wake-up more than 20 ms late (a 1 ms probe was seen to slow the pipeline itself). Each set missing from the estimate stream while tracking is
-counted as explained by such a stall when a probe stall overlaps the time from the last
-estimate before it to the first after it; the remaining ones are the tracker's own.
+wake-up more than 20 ms late (a 1 ms probe was seen to slow the pipeline itself). Each set
+missing from the estimate stream while tracking is counted as explained by such a stall when a
+probe stall overlaps the time from the last estimate before it to the first after it; the
+remaining ones are the tracker's own.
 Run from the repository after scripts/build.sh, with scripts/env.sh sourced.
 """
 
@@ -113,8 +114,8 @@ def main(argv=None):
         + (['-p', f'evidence_threads:={args.evidence_threads}'] if args.evidence_threads else []),
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     duration = (args.frames + 40) / 60.0
-    listener = subprocess.Popen([sys.executable, '-P', '-c', LISTENER, str(duration + 12)], env=env,
-                                stdout=subprocess.PIPE, text=True)
+    listener = subprocess.Popen([sys.executable, '-P', '-c', LISTENER, str(duration + 12)],
+                                env=env, stdout=subprocess.PIPE, text=True)
     probe = subprocess.Popen([sys.executable, '-c', PROBE, str(duration + 10)],
                              stdout=subprocess.PIPE, text=True)
     time.sleep(3)

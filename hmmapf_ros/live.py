@@ -134,7 +134,7 @@ class LiveTracker:
     def __init__(self, model, shape, settings, rng):
         self.settings = settings
         self.tracker = Tracker(model, shape, settings.tracker, rng)
-        self._extractors = {}        # camera name -> (EvidenceExtractor, the camera it was made for)
+        self._extractors = {}        # camera name -> (EvidenceExtractor, camera it was made for)
         self._locks = {}             # camera name -> lock around its extractor
         self._pool = ThreadPoolExecutor(max_workers=settings.evidence_threads,
                                         thread_name_prefix='evidence')

@@ -84,7 +84,8 @@ def _load():
         return None, 'disabled by HMMAPF_NATIVE=0'
     candidates = _candidates()
     if not candidates:
-        return None, f'no compiled library next to {Path(__file__).name} (build with colcon or pip)'
+        return None, (f'no compiled library next to {Path(__file__).name} '
+                      '(build with colcon or pip)')
     errors = []
     for path in candidates:
         try:
