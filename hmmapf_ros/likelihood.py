@@ -47,10 +47,11 @@ Annealing raises w to a power beta (Eq. 6), so the overall scale is immaterial.
 
 **g_x.** The projected area of the pose is estimated as the sum over cones of the quad's area
 (half the cross product of its diagonals) times the fraction of its silhouette samples that
-fall inside the image, divided by the image area and clipped to 1. Overlapping cones are counted twice (an
-overestimate where limbs cross the torso); ``g_x_method='union'`` removes overlap by counting
-each silhouette sample of cone k only if it lies in no quad of cones 0..k-1 (45 quad tests per
-sample set, about ten times the cost of a camera's weighting; meant for monocular use).
+fall inside the image, divided by the image area and clipped to 1. Overlapping cones are
+counted twice (an overestimate where limbs cross the torso); ``g_x_method='union'`` removes
+overlap by counting each silhouette sample of cone k only if it lies in no quad of cones
+0..k-1 (45 quad tests per sample set, about ten times the cost of a camera's weighting; meant
+for monocular use).
 
 **Zero weights.** Non-finite poses (or a pelvis farther than ``MAX_TRANSLATION_M``), poses
 outside ``limits`` (when given and ``use_limits``), and self-intersecting poses
