@@ -129,6 +129,10 @@ def main(argv=None):
           'median ms per frame (evidence extraction excluded)')
     print(f'{"backend":>7} {"filter":>8} {"B x R":>9} {"step":>7} {"propag.":>8} '
           f'{"kin/proj":>9} {"weight":>7} {"resamp.":>8} {"estim.":>7}')
+    # Warm-up, untimed: the first configuration measured in a fresh process was ~30 % slower
+    # in every stage, resampling included (page faults, caches, the CPU clock ramping up).
+    for backend in backends:
+        run('hmm_apf', 40, model, poses, shape, cameras, frames[:10], 1, backend)
     for backend in backends:
         for kind in ('hmm_apf', 'apf'):
             for n in (40, 200, 1000):
