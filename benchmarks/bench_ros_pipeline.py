@@ -11,8 +11,9 @@ system time over wall time, in cores) and the dropped sets from its /diagnostics
 those during initialisation and those while tracking.
 
 This machine stalls now and then under load (its 2 virtual cores are shared with the host): an
-idle probe process that only sleeps 10 ms at a time runs beside the pipeline and reports every
-wake-up more than 20 ms late (a 1 ms probe was seen to slow the pipeline itself). Each set
+idle probe process pinned to each CPU, which only sleeps 10 ms at a time, runs beside the
+pipeline and reports every wake-up more than 20 ms late (a 1 ms probe was seen to slow the
+pipeline itself). Each set
 missing from the estimate stream while tracking is counted as explained by such a stall when a
 probe stall overlaps the time from the last estimate before it to the first after it; the
 remaining ones are the tracker's own.
@@ -44,7 +45,9 @@ def cpu_seconds(pid):
 
 
 PROBE = r'''
-import json, sys, time
+import json, os, sys, time
+if len(sys.argv) > 2:
+    os.sched_setaffinity(0, {int(sys.argv[2])})
 stalls, end = [], time.time() + float(sys.argv[1])
 last = time.time()
 while last < end:
@@ -116,8 +119,10 @@ def main(argv=None):
     duration = (args.frames + 40) / 60.0
     listener = subprocess.Popen([sys.executable, '-P', '-c', LISTENER, str(duration + 12)],
                                 env=env, stdout=subprocess.PIPE, text=True)
-    probe = subprocess.Popen([sys.executable, '-c', PROBE, str(duration + 10)],
-                             stdout=subprocess.PIPE, text=True)
+    # One probe pinned to each CPU: a stall of one virtual CPU delays the probe on it.
+    cpus = sorted(os.sched_getaffinity(0))
+    probes = [subprocess.Popen([sys.executable, '-c', PROBE, str(duration + 10), str(cpu)],
+                               stdout=subprocess.PIPE, text=True) for cpu in cpus]
     time.sleep(3)
     player = subprocess.Popen([str(exe / 'player'), '--ros-args', '-p', f'bag:={bag}',
                                '-p', 'stamp_mode:=now', '-p', 'wait_for_subscribers_s:=10.0'],
@@ -171,8 +176,8 @@ def main(argv=None):
         after = result['drops'][-1][1]
         print(f'dropped sets while tracking (after the first tracked estimate): '
               f'{after - before}')
-    probe_out, _ = probe.communicate(timeout=60)
-    stalls = json.loads(probe_out)
+    per_cpu = [json.loads(probe.communicate(timeout=60)[0]) for probe in probes]
+    stalls = [stall for found in per_cpu for stall in found]
     tracked = [(stamp, now) for stamp, now, st in zip(result['stamps'], result['received'],
                                                       result['statuses'])
                if first is not None and now >= first and st == 3]
@@ -184,9 +189,10 @@ def main(argv=None):
             if any(a < r1 and b > s0 for a, b in stalls):
                 explained += gap
     worst = max((b - a for a, b in stalls), default=0.0)
-    print(f'machine stalls seen by an idle probe process (> 20 ms late): {len(stalls)}, '
-          f'longest {1000 * worst:.0f} ms; sets missing while tracking: {missing}, of which '
-          f'{explained} overlap a probe stall, {missing - explained} do not')
+    print(f'machine stalls seen by idle probe processes pinned to CPUs {cpus} (> 20 ms late): '
+          f'{[len(found) for found in per_cpu]}, longest {1000 * worst:.0f} ms; sets missing '
+          f'while tracking: {missing}, of which {explained} overlap a probe stall, '
+          f'{missing - explained} do not')
     slow = sorted(((1000 * e.get('tracking', 0.0), i) for i, e in enumerate(result['timing'])),
                   reverse=True)[:5]
     print('slowest filter steps (ms, estimate index): ' + ', '.join(

@@ -28,7 +28,6 @@
 #define MAX_TRANSLATION_M 1.0e4
 #define TWO_PI 6.283185307179586
 #define N_AXIS_SAMPLES 11
-#define MAX_SAMPLES 4096
 
 /* Keep in step with hmmapf_ros/native.py. */
 #define HMMAPF_NATIVE_ABI 3
@@ -552,8 +551,7 @@ int hmmapf_weighting_terms(int64_t n, const double *q, const hm_body *body,
                            double *log_w, uint8_t *valid, double *e_sil, double *e_edge,
                            double *g_x, double *ratio_w)
 {
-    if (n_cameras < 1 || s->n_sil < 1 || s->n_sil > MAX_SAMPLES || s->n_edge_samples < 1 ||
-        s->n_edge_samples > MAX_SAMPLES)
+    if (n_cameras < 1 || s->n_sil < 1 || s->n_edge_samples < 1)
         return -1;
     for (int64_t i = 0; i < n; ++i) {
         const double *qi = q + i * N_DOF;

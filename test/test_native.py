@@ -223,3 +223,14 @@ def test_find_beta_agrees_with_numpy(rng):
         assert fast == pytest.approx(ref, rel=1e-9, abs=1e-12), (trial, fast, ref)
         if 0.0 < ref < 1000.0:
             assert abs(survival_rate(log_w, fast) - target) < 2e-4
+
+
+def test_many_samples_per_cone(rng):
+    evidence = _evidence(rng)
+    poses = _poses(rng, evidence, 20)
+    settings = WeightingSettings(n_axial=90, n_across=60, n_edge=300)   # 5400 samples a cone
+    fast = weighting_terms(poses, SHAPE, evidence, settings, backend='native').log_weights
+    ref = weighting_terms(poses, SHAPE, evidence, settings, backend='numpy').log_weights
+    np.testing.assert_array_equal(np.isfinite(fast), np.isfinite(ref))
+    ok = np.isfinite(ref)
+    np.testing.assert_allclose(fast[ok], ref[ok], rtol=0, atol=1e-9)

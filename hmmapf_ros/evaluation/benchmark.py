@@ -264,6 +264,11 @@ def run_benchmark(settings=None, progress=None):
     base = scene(2, BASE_SIZE)
     out = {'fps': base.fps, 'settings': s, 'stages': [], 'particles': [], 'cameras': [],
            'resolutions': [], 'memory': {}}
+    # Untimed warm-up: the first configuration timed in a fresh process was ~30 % slower in
+    # every stage (page faults, caches, the CPU clock ramping up).
+    note('warm-up (untimed)')
+    time_live(base, FilterSettings(kind='hmm_apf', n_particles=40), s.evidence_scale,
+              n_frames=min(s.frames, 10))
     for kind, n in (('hmm_apf', 40), ('apf', 40), ('apf', 200)):
         note(f'stages: {kind} {n}x5')
         row = time_live(base, FilterSettings(kind=kind, n_particles=n), s.evidence_scale)
