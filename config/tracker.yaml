@@ -57,9 +57,9 @@
     sync_slop_s: 0.005
     # A camera silent for this long is left out until it returns (s). Range [0.05, 600.0].
     camera_timeout_s: 1.0
-    # Publish /hmmapf/visualization (MarkerArray).
+    # Publish /hmmapf/visualization (MarkerArray) while it has a subscriber.
     publish_visualization: true
-    # Publish /hmmapf/debug/<cam>/image with the model overlaid.
+    # Publish /hmmapf/debug/<cam>/image with the model overlaid while it has a subscriber.
     publish_debug_images: false
     # Period of /diagnostics (s). Range [0.1, 60.0]. (read-only)
     diagnostics_period_s: 1.0

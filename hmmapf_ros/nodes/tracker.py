@@ -82,9 +82,10 @@ PARAMETERS = {
                     False),
     'camera_timeout_s': (1.0, 'A camera silent for this long is left out until it returns (s)',
                          (0.05, 600.0), False),
-    'publish_visualization': (True, 'Publish /hmmapf/visualization (MarkerArray)', None, False),
+    'publish_visualization': (True, 'Publish /hmmapf/visualization (MarkerArray) while it has '
+                              'a subscriber', None, False),
     'publish_debug_images': (False, 'Publish /hmmapf/debug/<cam>/image with the model '
-                             'overlaid', None, False),
+                             'overlaid while it has a subscriber', None, False),
     'diagnostics_period_s': (1.0, 'Period of /diagnostics (s)', (0.1, 60.0), True),
     'seed': (0, 'Seed of the filter\'s random generator', (0, 2**31 - 1), True),
 }
@@ -600,11 +601,13 @@ def _make_node_class():
             self.pub_joints.publish(conversions.joint_state_to_msg(estimate.mean_pose,
                                                                    stamp_ns))
             self.pub_markers.publish(msg.markers)
-            if self.p['publish_visualization']:
+            # The visual outputs are built only for someone: they cost more than the others.
+            if self.p['publish_visualization'] and self.pub_vis.get_subscription_count() > 0:
                 self.pub_vis.publish(self._visualization(estimate, stamp_ns))
             if self.p['publish_debug_images']:
                 for cam, (message, camera) in images.items():
-                    if cam not in result.cameras_used:
+                    if cam not in result.cameras_used or \
+                            self.pub_debug[cam].get_subscription_count() == 0:
                         continue
                     image, encoding = self._decoder(message)()
                     rgb = image if image.ndim == 3 else np.repeat(image[:, :, None], 3, axis=2)
