@@ -27,7 +27,7 @@ import numpy as np
 
 from hmmapf_ros.errors import ConfigError, HmmapfError
 from hmmapf_ros.evidence import CameraEvidence, EvidenceExtractor, EvidenceSettings
-from hmmapf_ros.likelihood import prepare_evidence
+from hmmapf_ros.likelihood import prepare_evidence, resolve_backend
 from hmmapf_ros.tracking import Tracker, TrackerSettings
 
 LIVE_STATUSES = ('waiting_for_background',)
@@ -138,6 +138,7 @@ class LiveTracker:
         self._locks = {}             # camera name -> lock around its extractor
         self._pool = ThreadPoolExecutor(max_workers=settings.evidence_threads,
                                         thread_name_prefix='evidence')
+        resolve_backend('auto')         # load the C library now, not on the first frame
 
     def close(self):
         """Stop the worker threads."""

@@ -18,6 +18,7 @@ import ctypes
 import functools
 import os
 from pathlib import Path
+import threading
 
 import numpy as np
 
@@ -77,9 +78,17 @@ def _candidates():
     return found
 
 
-@functools.lru_cache(maxsize=1)
+_LOAD_LOCK = threading.Lock()
+
+
 def _load():
-    """(library or None, reason it is None)."""
+    """(library or None, reason it is None), loaded once per process (thread-safe)."""
+    with _LOAD_LOCK:
+        return _load_once()
+
+
+@functools.lru_cache(maxsize=1)
+def _load_once():
     if os.environ.get('HMMAPF_NATIVE', '1').strip().lower() in ('0', 'false', 'no', 'off'):
         return None, 'disabled by HMMAPF_NATIVE=0'
     candidates = _candidates()
