@@ -21,7 +21,6 @@ for _var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
 
 import argparse  # noqa: E402
 from pathlib import Path  # noqa: E402
-import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 
@@ -32,6 +31,7 @@ from hmmapf_ros import native  # noqa: E402
 from hmmapf_ros.activity.model_file import ActivityModel  # noqa: E402
 from hmmapf_ros.body import default_body_shape, forward_kinematics  # noqa: E402
 from hmmapf_ros.camera import Camera  # noqa: E402
+from hmmapf_ros.evaluation.experiments import cpu_model  # noqa: E402
 from hmmapf_ros.evidence import CameraEvidence, edge_map  # noqa: E402
 from hmmapf_ros.filters import FilterSettings, make_filter  # noqa: E402
 from hmmapf_ros.likelihood import cone_quads, WeightingSettings  # noqa: E402
@@ -42,15 +42,6 @@ from hmmapf_ros.tracking import FrameLikelihood  # noqa: E402
 DATA = Path(__file__).resolve().parents[1] / 'hmmapf_ros' / 'data'
 
 
-def cpu_model():
-    """The CPU model name from /proc/cpuinfo (or the platform's processor string)."""
-    try:
-        for line in Path('/proc/cpuinfo').read_text().splitlines():
-            if line.startswith('model name'):
-                return line.split(':', 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or 'unknown'
 
 
 def scene(n_frames):

@@ -27,6 +27,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'
 
 from hmmapf_ros.body import default_body_shape, forward_kinematics, self_intersecting  # noqa
 from hmmapf_ros.camera import Camera  # noqa: E402
+from hmmapf_ros.evaluation.experiments import cpu_model  # noqa: E402
 from hmmapf_ros.evidence import CameraEvidence, edge_map, EvidenceExtractor, \
     EvidenceSettings  # noqa: E402
 from hmmapf_ros.likelihood import cone_quads, log_weights, WeightingSettings  # noqa: E402
@@ -37,16 +38,6 @@ POSE = np.array([0.0, 0.0, 0.3, 0.1, -0.05, 0.95, 0.0, 0.3, 0.0, -0.5, 0.0, -0.2
                  0.0, 0.0, 0.0, 0.0])
 
 
-def cpu_model():
-    """The CPU model name from /proc/cpuinfo (or platform.processor())."""
-    try:
-        with open('/proc/cpuinfo') as f:
-            for line in f:
-                if line.startswith('model name'):
-                    return line.split(':', 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or 'unknown'
 
 
 def timed(fn, repeats):

@@ -32,11 +32,6 @@ import time
 REPO = Path(__file__).resolve().parents[1]
 
 
-def cpu_model():
-    for line in Path('/proc/cpuinfo').read_text().splitlines():
-        if line.startswith('model name'):
-            return line.split(':', 1)[1].strip()
-    return 'unknown'
 
 
 def cpu_seconds(pid):
@@ -101,6 +96,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
     import json
     import numpy as np
+    from hmmapf_ros.evaluation.experiments import cpu_model
     bag = REPO / 'artifacts' / 'bench' / f'07_05_{args.cameras}cam_{args.frames}'
     if not (bag / 'metadata.yaml').exists():
         subprocess.run([sys.executable, '-m', 'hmmapf_ros.cli.render_dataset', '--trial',

@@ -503,11 +503,9 @@ def prepare_evidence(evidence, backend='auto'):
     CameraEvidence
         The same object.
     """
+    make = evidence.padded if resolve_backend(backend) == 'native' else evidence.padded_cost
     for name in ('silhouette', 'edges'):
-        if resolve_backend(backend) == 'native':
-            evidence.padded(name)
-        else:
-            evidence.padded_cost(name)
+        make(name)
     return evidence
 
 

@@ -294,8 +294,8 @@ class NativeWeighting:
         self.n_cameras = len(evidence)
         self._cameras = (_Camera * self.n_cameras)()
         for c, ev in enumerate(evidence):
-            item = self._cameras[c] = _camera(ev.camera)
-            item = self._cameras[c]
+            self._cameras[c] = _camera(ev.camera)
+            item = self._cameras[c]         # the array's own element (assignment copied it)
             item.g_z = float(ev.foreground_fraction)
             item.silhouette = _address(self._kept(ev.padded('silhouette'), np.float32))
             item.edges = _address(self._kept(ev.padded('edges'), np.float32))
