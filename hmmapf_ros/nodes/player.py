@@ -20,6 +20,8 @@ import sys
 import threading
 import time
 
+from hmmapf_ros.nodes._startup import report_bad_ros_arguments, wants_help
+
 USAGE = """usage: ros2 run hmmapf_ros player --ros-args -p bag:=PATH [-p rate:=1.0] ...
        ros2 run hmmapf_ros player --ros-args --params-file config/player.yaml -p bag:=PATH
 
@@ -373,8 +375,7 @@ def main(argv=None):
         The exit status.
     """
     argv = sys.argv[1:] if argv is None else list(argv)
-    ros_start = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
-    if '-h' in argv[:ros_start] or '--help' in argv[:ros_start]:
+    if wants_help(argv):
         print(USAGE, end='')
         return EXIT_OK
 
@@ -393,8 +394,7 @@ def main(argv=None):
         signal.signal(signal.SIGINT, signal.default_int_handler)
         signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
     except Exception as error:  # noqa: BLE001 - rcl refuses malformed --ros-args
-        message = str(error).splitlines()[0] if str(error) else type(error).__name__
-        print(f'player: bad ROS arguments: {message}', file=sys.stderr)
+        report_bad_ros_arguments('player', error)
         return EXIT_BAD_PARAMETERS
     node = None
     executor = None

@@ -18,6 +18,8 @@ import importlib
 import sys
 import time
 
+from hmmapf_ros.nodes._startup import report_bad_ros_arguments, wants_help
+
 USAGE = """usage: ros2 run hmmapf_ros recorder --ros-args -p out:=DIR \\
            -p topics:="['/a', '/b:pkg/msg/T']" [-p duration_s:=0.0]
 
@@ -208,8 +210,7 @@ def main(argv=None):
         The exit status.
     """
     argv = sys.argv[1:] if argv is None else list(argv)
-    ros_start = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
-    if '-h' in argv[:ros_start] or '--help' in argv[:ros_start]:
+    if wants_help(argv):
         print(USAGE, end='')
         return EXIT_OK
 
@@ -222,8 +223,7 @@ def main(argv=None):
     try:
         rclpy.init(args=['recorder', *argv])
     except Exception as error:  # noqa: BLE001 - rcl refuses malformed --ros-args
-        message = str(error).splitlines()[0] if str(error) else type(error).__name__
-        print(f'recorder: bad ROS arguments: {message}', file=sys.stderr)
+        report_bad_ros_arguments('recorder', error)
         return EXIT_BAD_PARAMETERS
     node = None
     bag = None
