@@ -34,6 +34,13 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 
+def steal_seconds():
+    """Time the hypervisor ran something else while this machine's CPUs wanted to run (all
+    CPUs, seconds; the 8th field of the cpu line of /proc/stat)."""
+    fields = Path('/proc/stat').read_text().split('\n', 1)[0].split()
+    return int(fields[8]) / os.sysconf('SC_CLK_TCK')
+
+
 def cpu_seconds(pid):
     fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
@@ -123,6 +130,7 @@ def main(argv=None):
     player = subprocess.Popen([str(exe / 'player'), '--ros-args', '-p', f'bag:={bag}',
                                '-p', 'stamp_mode:=now', '-p', 'wait_for_subscribers_s:=10.0'],
                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    steal_before = steal_seconds()
     samples = []                         # (wall clock, tracker CPU seconds)
     player_cpu = listener_cpu = 0.0
     while player.poll() is None:
@@ -155,9 +163,11 @@ def main(argv=None):
           f'{np.median(latency):.1f} ms, 95th percentile {np.percentile(latency, 95):.1f} ms; '
           f'tracker CPU {cpu_use:.2f} cores (while tracking)')
     played_s = samples[-1][0] - samples[0][0]
+    steal = steal_seconds() - steal_before
     print(f'on the same machine meanwhile: player CPU {player_cpu / played_s:.2f} cores, '
           f'listener {listener_cpu / played_s:.2f} cores (averaged over the playback, '
-          f'{played_s:.1f} s)')
+          f'{played_s:.1f} s); CPU time stolen by the hypervisor (/proc/stat steal, all CPUs): '
+          f'{steal:.2f} s')
     stages = {}
     for entry in result['timing'][40:]:
         for key, value in entry.items():

@@ -48,6 +48,10 @@
     background_frames: 30
     # Worker threads for per-camera evidence. Range [1, 32]. (read-only)
     evidence_threads: 2
+    # Decode compressed frames at the reduced size the evidence maps allow (a power of 2 dividing
+    # the image, e.g. 1/2 for evidence_scale 0.5): cheaper than decoding in full and resizing.
+    # (read-only)
+    decode_reduced: true
     # 'auto' (from silhouettes), 'ground_truth' (from /ground_truth/joint_states), 'pose' (from
     # initial_pose). One of: auto, ground_truth, pose. (read-only)
     init_mode: 'auto'

@@ -26,7 +26,8 @@ import time
 import numpy as np
 
 from hmmapf_ros.errors import ConfigError, HmmapfError
-from hmmapf_ros.evidence import CameraEvidence, EvidenceExtractor, EvidenceSettings
+from hmmapf_ros.evidence import (CameraEvidence, decode_reduction, EvidenceExtractor,
+                                 EvidenceSettings)
 from hmmapf_ros.likelihood import prepare_evidence, resolve_backend
 from hmmapf_ros.tracking import Tracker, TrackerSettings
 
@@ -48,8 +49,11 @@ class CameraFrame:
     stamp_ns : int
         The frame's header stamp.
     decode : callable, optional
-        ``decode() -> (image, encoding)``, run in the evidence thread (e.g. JPEG decoding);
-        it may raise an HmmapfError for a corrupt frame.
+        ``decode(reduction) -> (image, encoding, applied)``, run in the evidence thread (e.g.
+        JPEG decoding); it may raise an HmmapfError for a corrupt frame. ``reduction`` is a
+        factor the decoder may shrink the image by (see
+        :func:`hmmapf_ros.evidence.decode_reduction`); ``applied`` says whether it did
+        (``reduction``) or not (1).
     """
 
     camera: object
@@ -69,12 +73,18 @@ class LiveSettings:
         Frames per camera that train its background model before it is used for tracking.
     evidence_threads : int
         Worker threads for the per-camera evidence.
+    decode_reduced : bool
+        Let ``CameraFrame.decode`` shrink a frame while decoding it, by the largest factor
+        that keeps it at least as large as the evidence maps (a 640x480 JPEG decodes at
+        320x240 in ~0.9 ms instead of ~1.4 ms in full, and needs no resize after); False
+        always asks for the full frame, which the extractor then resizes.
     evidence : EvidenceSettings
     tracker : TrackerSettings
     """
 
     background_frames: int = 30
     evidence_threads: int = 2
+    decode_reduced: bool = True
     evidence: EvidenceSettings = field(default_factory=EvidenceSettings)
     tracker: TrackerSettings = field(default_factory=TrackerSettings)
 
@@ -83,6 +93,8 @@ class LiveSettings:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ConfigError(f'{name} must be an integer >= 1, got {value!r}')
+        if not isinstance(self.decode_reduced, bool):
+            raise ConfigError(f'decode_reduced must be a bool, got {self.decode_reduced!r}')
 
 
 @dataclass(frozen=True)
@@ -162,15 +174,22 @@ class LiveTracker:
 
     def _evidence_locked(self, frame):
         start = time.perf_counter()
+        reduction = 1
         if frame.decode is not None:
-            image, encoding = frame.decode()
-            frame = CameraFrame(frame.camera, image, encoding, frame.stamp_ns)
+            camera = frame.camera
+            offered = (decode_reduction(camera, self.settings.evidence.scale)
+                       if self.settings.decode_reduced else 1)
+            image, encoding, reduction = frame.decode(offered)
+            if reduction not in (1, offered):
+                raise HmmapfError(f'the decoder of camera {camera.name!r} was offered a '
+                                  f'reduction of {offered} and says it applied {reduction}')
+            frame = CameraFrame(camera, image, encoding, frame.stamp_ns)
         extractor, made_for = self._extractor(frame.camera)
         name = frame.camera.name
         if extractor.n_background_frames(name) < self.settings.background_frames:
-            extractor.add_background_frame(name, frame.image, frame.encoding)
+            extractor.add_background_frame(name, frame.image, frame.encoding, reduction)
             return None, time.perf_counter() - start
-        evidence = extractor.extract(name, frame.image, frame.encoding)
+        evidence = extractor.extract(name, frame.image, frame.encoding, reduction)
         if not _same_calibration(frame.camera, made_for):
             # The calibration changed since this camera's extractor was made (same image size,
             # so its background model still holds): weigh against the latest calibration.

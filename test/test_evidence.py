@@ -6,8 +6,8 @@ import pytest
 
 from hmmapf_ros.camera import Camera
 from hmmapf_ros.errors import ConfigError, EvidenceError
-from hmmapf_ros.evidence import (CameraEvidence, edge_map, edge_response_of_step,
-                                 EvidenceExtractor, EvidenceSettings)
+from hmmapf_ros.evidence import (CameraEvidence, decode_reduction, edge_map,
+                                 edge_response_of_step, EvidenceExtractor, EvidenceSettings)
 
 W, H = 160, 120
 
@@ -109,6 +109,65 @@ def test_reduced_resolution_evidence(rng):
     truth[40:80, 50:70] = True
     assert _iou(evidence.silhouette > 0.5, truth) > 0.85
     assert evidence.foreground_fraction == pytest.approx(truth.mean(), rel=0.2)
+
+
+def _learned_pair(rng, scale, frames=20):
+    """Two extractors of one 320x240 camera fed the same background, and a frame with a box."""
+    background = _textured_background(rng, 320, 240)
+    cam = _camera(width=320, height=240)
+    settings = EvidenceSettings(scale=scale, min_blob_area_px=10)
+    pair = EvidenceExtractor([cam], settings), EvidenceExtractor([cam], settings)
+    for _ in range(frames):
+        image = _noisy(rng, background)
+        pair[0].add_background_frame('cam', image, 'rgb8')
+        pair[1].add_background_frame(
+            'cam', cv2.resize(image, (160, 120), interpolation=cv2.INTER_AREA), 'rgb8',
+            reduction=2)
+    frame = background.copy()
+    frame[80:160, 100:140] = (10.0, 250.0, 10.0)
+    return pair, _noisy(rng, frame)
+
+
+def test_a_frame_shrunk_to_the_evidence_size_gives_the_same_maps(rng):
+    # At scale 0.5 a frame shrunk by 2 beforehand (as INTER_AREA would) is not resized again:
+    # the maps must equal those of the full frame, bit for bit.
+    (full, shrunk), frame = _learned_pair(rng, 0.5)
+    a = full.extract('cam', frame, 'rgb8')
+    b = shrunk.extract('cam', cv2.resize(frame, (160, 120), interpolation=cv2.INTER_AREA),
+                       'rgb8', reduction=2)
+    assert a.silhouette.any()
+    np.testing.assert_array_equal(a.silhouette, b.silhouette)
+    np.testing.assert_array_equal(a.edges, b.edges)
+    assert (b.camera.width, b.camera.height) == (160, 120)
+
+
+def test_a_shrunk_frame_is_resized_on_to_the_evidence_size(rng):
+    (full, shrunk), frame = _learned_pair(rng, 0.25)
+    a = full.extract('cam', frame, 'rgb8')
+    b = shrunk.extract('cam', cv2.resize(frame, (160, 120), interpolation=cv2.INTER_AREA),
+                       'rgb8', reduction=2)
+    assert b.silhouette.shape == (60, 80) == a.silhouette.shape
+    assert _iou(a.silhouette > 0.5, b.silhouette > 0.5) > 0.95
+    assert np.abs(a.edges - b.edges).mean() < 0.02
+
+
+def test_shrunk_frames_of_the_wrong_size_are_refused(rng):
+    extractor = EvidenceExtractor([_camera(width=320, height=240)], EvidenceSettings(scale=0.5))
+    with pytest.raises(EvidenceError, match=r'80x60 pixels at 1/2 size \(160x120 in full.*'
+                                            r'expects 320x240'):
+        extractor.add_background_frame('cam', np.zeros((60, 80, 3), np.uint8), 'rgb8', 2)
+    with pytest.raises(EvidenceError, match='does not divide'):
+        extractor.add_background_frame('cam', np.zeros((24, 32, 3), np.uint8), 'rgb8', 3)
+    with pytest.raises(EvidenceError, match='integer >= 1'):
+        extractor.add_background_frame('cam', np.zeros((240, 320, 3), np.uint8), 'rgb8', 0)
+    assert extractor.n_background_frames('cam') == 0
+
+
+@pytest.mark.parametrize('size, scale, expected', [
+    ((640, 480), 1.0, 1), ((640, 480), 0.5, 2), ((640, 480), 0.3, 2), ((640, 480), 0.25, 4),
+    ((640, 480), 0.05, 8), ((641, 480), 0.5, 1), ((644, 482), 0.25, 2), ((640, 480), 0.51, 1)])
+def test_decode_reduction(size, scale, expected):
+    assert decode_reduction(_camera(width=size[0], height=size[1]), scale) == expected
 
 
 def test_edge_map_of_step_edge():

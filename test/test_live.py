@@ -1,5 +1,6 @@
 """LiveTracker: background learning, per-camera evidence threads, tracking and bad frames."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -93,5 +94,67 @@ def test_a_new_image_size_starts_a_new_background(model, scene, rng):
         result = live.process([_frames(scene, backgrounds, rng, stamp_ns=5)[0], frame])
         assert result.cameras_used == ('cam0',)
         assert live.background_progress()['cam1'] == 1
+    finally:
+        live.close()
+
+
+def _decoded(frame, offered, honour=True, half_size=False):
+    """A CameraFrame whose decode callable records the reduction it was offered."""
+    def decode(reduction):
+        offered.append(reduction)
+        image = frame.image
+        if half_size or (honour and reduction > 1):
+            h, w = image.shape[:2]
+            image = cv2.resize(image, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+        return image, frame.encoding, (reduction if honour else 1)
+    return CameraFrame(frame.camera, None, None, frame.stamp_ns, decode=decode)
+
+
+@pytest.mark.parametrize('decode_reduced', [True, False])
+def test_decoders_are_offered_the_reduction_the_evidence_allows(model, scene, rng,
+                                                                decode_reduced):
+    backgrounds = [textured_background(rng) for _ in scene.cameras]
+    settings = LiveSettings(background_frames=3, decode_reduced=decode_reduced,
+                            evidence=EvidenceSettings(scale=0.5, min_blob_area_px=10))
+    live = LiveTracker(model, scene.shape, settings, np.random.default_rng(0))
+    offered = []
+    try:
+        for i in range(3):
+            live.process([_decoded(f, offered) for f in _frames(scene, backgrounds, rng,
+                                                                stamp_ns=i)])
+        errors = []
+        for i, pose in enumerate(scene.poses[:8]):
+            frames = [_decoded(f, offered) for f in _frames(scene, backgrounds, rng, pose,
+                                                            stamp_ns=10 + i)]
+            result = live.process(frames, initial_pose=pose if i == 0 else None)
+            assert result.status == 'tracking' and not result.problems
+            errors.append(marker_error_mm(result.frame.estimate.mean_markers,
+                                          scene.true_markers[i]))
+        assert set(offered) == {2 if decode_reduced else 1}
+        assert np.mean(errors) < 80.0
+    finally:
+        live.close()
+
+
+def test_a_decoder_that_did_not_shrink_must_deliver_the_full_frame(model, scene, rng):
+    # A raw frame of half the calibrated size must be refused even though the evidence
+    # would accept a frame shrunk by 2: its decoder says it applied no reduction.
+    backgrounds = [textured_background(rng) for _ in scene.cameras]
+    settings = LiveSettings(background_frames=2,
+                            evidence=EvidenceSettings(scale=0.5, min_blob_area_px=10))
+    live = LiveTracker(model, scene.shape, settings, np.random.default_rng(0))
+    offered = []
+    try:
+        good = _frames(scene, backgrounds, rng, stamp_ns=1)
+        result = live.process([good[0], _decoded(good[1], offered, honour=False,
+                                                 half_size=True)])
+        assert [name for name, _ in result.problems] == ['cam1']
+        assert 'the camera expects 320x240' in result.problems[0][1]
+
+        def liar(reduction):
+            return good[1].image, 'bgr8', 4
+        result = live.process([good[0], CameraFrame(good[1].camera, None, None, 2,
+                                                    decode=liar)])
+        assert 'says it applied 4' in result.problems[0][1]
     finally:
         live.close()

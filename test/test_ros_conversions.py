@@ -3,6 +3,7 @@
 import sys
 import types
 
+import cv2
 import numpy as np
 import pytest
 
@@ -96,6 +97,26 @@ def test_compressed_png_is_lossless_and_jpeg_close(conv, rng):
     np.testing.assert_allclose(conv.compressed_to_image(jpeg).astype(float), smooth, atol=8)
     gray = conv.image_to_compressed(image[:, :, 0], 'png')
     np.testing.assert_array_equal(conv.compressed_to_image(gray, 'mono8'), image[:, :, 0])
+
+
+@pytest.mark.parametrize('fmt', ['jpeg', 'png'])
+@pytest.mark.parametrize('reduction', [2, 4, 8])
+def test_compressed_image_decoded_at_reduced_size(conv, rng, fmt, reduction):
+    # A smooth image: the reduced decode (reduced inverse DCT for JPEG) must be close to the
+    # area average of the full decode.
+    image = cv2.resize(rng.uniform(0, 255, (6, 8, 3)), (64, 48),
+                       interpolation=cv2.INTER_CUBIC).clip(0, 255).astype(np.uint8)
+    msg = conv.image_to_compressed(image, fmt, jpeg_quality=95)
+    full = conv.compressed_to_image(msg, 'rgb8')
+    small = conv.compressed_to_image(msg, 'rgb8', reduction=reduction)
+    size = (64 // reduction, 48 // reduction)
+    assert small.shape == (size[1], size[0], 3)
+    area = cv2.resize(full, size, interpolation=cv2.INTER_AREA)
+    assert np.abs(small.astype(float) - area).mean() < 3.0
+    gray = conv.compressed_to_image(msg, 'mono8', reduction=reduction)
+    assert gray.shape == (size[1], size[0])
+    with pytest.raises(EvidenceError, match='reduction must be one of'):
+        conv.compressed_to_image(msg, 'rgb8', reduction=3)
 
 
 def test_corrupt_compressed_image(conv, rng):

@@ -9,6 +9,11 @@ full or reduced resolution. With ``EvidenceSettings.scale = s`` the frame is res
 scaled to match (:meth:`hmmapf_ros.camera.Camera.scaled`), so the weighting function samples
 the maps in their own pixel grid. Pixel sizes in the settings (kernels, blob area) are in pixels
 of the resized image.
+
+A frame may also come already shrunk by an integer factor ``r`` (``reduction=r``: e.g. a JPEG
+decoded at half size, which is cheaper than decoding it whole, see :func:`decode_reduction`);
+it is then resized from its own size to the evidence size (not at all when ``1 / r`` is the
+scale).
 """
 
 from dataclasses import dataclass, field
@@ -120,6 +125,39 @@ class CameraEvidence:
             cost.setflags(write=False)
             cache[name] = cost
         return cache[name]
+
+
+def decode_reduction(camera, scale, reductions=(1, 2, 4, 8)):
+    """The largest factor a frame can be shrunk by while decoding, for evidence at ``scale``.
+
+    The factor ``r`` must divide the camera's width and height (so the shrunk frame is exactly
+    ``width / r x height / r``) and not shrink the frame below the evidence size
+    (``r * scale <= 1``).
+
+    Parameters
+    ----------
+    camera : Camera
+        The full-resolution camera.
+    scale : float
+        The evidence scale (``EvidenceSettings.scale``).
+    reductions : sequence of int
+        The factors the decoder offers.
+
+    Returns
+    -------
+    int
+        1 when no factor above 1 fits.
+
+    Examples
+    --------
+    >>> decode_reduction(camera_640x480, 0.5)    # doctest: +SKIP
+    2
+    """
+    best = 1
+    for r in reductions:
+        if r * scale <= 1.0 + 1e-9 and camera.width % r == 0 and camera.height % r == 0:
+            best = max(best, r)
+    return best
 
 
 def _check_int(name, value, lo):
@@ -286,13 +324,26 @@ class EvidenceExtractor:
             raise EvidenceError(
                 f'unknown camera {name!r}; known cameras: {list(self._states)}') from None
 
-    def _prepare(self, state, image, encoding):
-        image = check_image(image, encoding, state.camera.width, state.camera.height)
+    def _prepare(self, state, image, encoding, reduction=1):
+        if isinstance(reduction, bool) or not isinstance(reduction, numbers.Integral) or \
+                reduction < 1:
+            raise EvidenceError(f'reduction must be an integer >= 1, got {reduction!r}')
+        width, height = state.camera.width, state.camera.height
+        if width % reduction or height % reduction:
+            raise EvidenceError(
+                f'reduction {reduction} does not divide the {width}x{height} image of camera '
+                f'{state.camera.name!r}')
+        image = check_image(image, encoding)
+        if (image.shape[1] * reduction, image.shape[0] * reduction) != (width, height):
+            shrunk = (f' at 1/{reduction} size ({image.shape[1] * reduction}x'
+                      f'{image.shape[0] * reduction} in full, about)' if reduction > 1 else '')
+            raise EvidenceError(f'image is {image.shape[1]}x{image.shape[0]} pixels{shrunk}, '
+                                f'the camera expects {width}x{height}')
         if state.encoding and encoding != state.encoding:
             raise EvidenceError(
                 f'camera {state.camera.name!r} learned its background from {state.encoding} '
                 f'frames, got a {encoding} frame')
-        if state.scaled is not state.camera:
+        if (image.shape[1], image.shape[0]) != (state.scaled.width, state.scaled.height):
             image = cv2.resize(image, (state.scaled.width, state.scaled.height),
                                interpolation=cv2.INTER_AREA)
         gray = to_gray(image, encoding)
@@ -301,7 +352,7 @@ class EvidenceExtractor:
         model_input = gray if not self.settings.use_colour else image
         return model_input, gray
 
-    def add_background_frame(self, name, image, encoding):
+    def add_background_frame(self, name, image, encoding, reduction=1):
         """Learn one background-only frame.
 
         Parameters
@@ -309,11 +360,14 @@ class EvidenceExtractor:
         name : str
             Camera name.
         image : numpy.ndarray
-            The frame (full resolution), see :func:`~.maps.check_image`.
+            The frame (full resolution, or shrunk by ``reduction``), see
+            :func:`~.maps.check_image`.
         encoding : {'rgb8', 'bgr8', 'mono8'}
+        reduction : int, optional
+            The frame is ``width / reduction x height / reduction`` (default 1: full size).
         """
         state = self._state(name)
-        model_input, _ = self._prepare(state, image, encoding)
+        model_input, _ = self._prepare(state, image, encoding, reduction)
         # A negative rate lets MOG2 average the first frames equally (1 / n).
         state.model.apply(model_input, learningRate=-1.0)
         state.n_background_frames += 1
@@ -375,7 +429,7 @@ class EvidenceExtractor:
         return edge_map(gray, s.edge_threshold, s.edge_blur_taps, s.edge_blur_sigma_px,
                         s.edge_normalise)
 
-    def extract(self, name, image, encoding):
+    def extract(self, name, image, encoding, reduction=1):
         """Silhouette and edge maps of one frame.
 
         Parameters
@@ -383,8 +437,10 @@ class EvidenceExtractor:
         name : str
             Camera name.
         image : numpy.ndarray
-            The frame at the camera's full resolution.
+            The frame at the camera's full resolution, or shrunk by ``reduction``.
         encoding : {'rgb8', 'bgr8', 'mono8'}
+        reduction : int, optional
+            The frame is ``width / reduction x height / reduction`` (default 1: full size).
 
         Returns
         -------
@@ -394,9 +450,10 @@ class EvidenceExtractor:
         Raises
         ------
         EvidenceError
-            On an unknown camera, a bad frame, or no learned background.
+            On an unknown camera, a bad frame (or one not of the size ``reduction`` says), or
+            no learned background.
         """
         state = self._state(name)
-        model_input, gray = self._prepare(state, image, encoding)
+        model_input, gray = self._prepare(state, image, encoding, reduction)
         return CameraEvidence(state.scaled, self._silhouette(state, model_input),
                               self._edges(gray))

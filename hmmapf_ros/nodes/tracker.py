@@ -74,6 +74,9 @@ PARAMETERS = {
     'background_frames': (30, 'Frames per camera that train its background model before '
                           'tracking', (1, 100000), True),
     'evidence_threads': (2, 'Worker threads for per-camera evidence', (1, 32), True),
+    'decode_reduced': (True, 'Decode compressed frames at the reduced size the evidence maps '
+                       'allow (a power of 2 dividing the image, e.g. 1/2 for evidence_scale '
+                       '0.5): cheaper than decoding in full and resizing', None, True),
     'init_mode': ('auto', "'auto' (from silhouettes), 'ground_truth' (from "
                   "/ground_truth/joint_states), 'pose' (from initial_pose)", INIT_MODES, True),
     'initial_pose': ([0.0] * 31, 'The 31-DOF start pose for init_mode pose (radians, metres)',
@@ -269,6 +272,7 @@ def _make_node_class():
                 auto_reinitialise=p['init_mode'] != 'ground_truth')
             settings = LiveSettings(background_frames=p['background_frames'],
                                     evidence_threads=p['evidence_threads'],
+                                    decode_reduced=p['decode_reduced'],
                                     evidence=EvidenceSettings(scale=p['evidence_scale']),
                                     tracker=tracker_settings)
             self.live = LiveTracker(model, shape, settings, np.random.default_rng(p['seed']))
@@ -504,9 +508,12 @@ def _make_node_class():
 
         @staticmethod
         def _decoder(msg):
+            # A compressed frame is decoded at the reduced size the evidence allows; a raw one
+            # comes whole (the extractor resizes it).
             if isinstance(msg, CompressedImage):
-                return lambda: (conversions.compressed_to_image(msg, 'rgb8'), 'rgb8')
-            return lambda: (conversions.msg_to_image(msg), msg.encoding)
+                return lambda reduction: (
+                    conversions.compressed_to_image(msg, 'rgb8', reduction), 'rgb8', reduction)
+            return lambda reduction: (conversions.msg_to_image(msg), msg.encoding, 1)
 
         def _prepare(self, item):
             """Build the set's camera frames and start their evidence; None if none usable."""
@@ -609,7 +616,7 @@ def _make_node_class():
                     if cam not in result.cameras_used or \
                             self.pub_debug[cam].get_subscription_count() == 0:
                         continue
-                    image, encoding = self._decoder(message)()
+                    image, encoding, _ = self._decoder(message)(1)    # full size
                     rgb = image if image.ndim == 3 else np.repeat(image[:, :, None], 3, axis=2)
                     if encoding == 'bgr8':
                         rgb = rgb[:, :, ::-1]

@@ -154,7 +154,11 @@ def _compressed_kind(fmt):
     raise EvidenceError(f'compressed image format must be png or jpeg, got {fmt!r}')
 
 
-def compressed_to_image(msg, desired_encoding='rgb8'):
+DECODE_REDUCTIONS = (1, 2, 4, 8)
+"""The factors by which :func:`compressed_to_image` can shrink an image while decoding it."""
+
+
+def compressed_to_image(msg, desired_encoding='rgb8', reduction=1):
     """Decode a ``sensor_msgs/CompressedImage`` (png or jpeg).
 
     Parameters
@@ -164,6 +168,12 @@ def compressed_to_image(msg, desired_encoding='rgb8'):
         style.
     desired_encoding : str
         ``'rgb8'`` (default), ``'bgr8'`` or ``'mono8'``.
+    reduction : {1, 2, 4, 8}
+        Deliver the image at 1/reduction of its size in each axis. A JPEG is decoded by the
+        reduced inverse DCT (OpenCV's ``IMREAD_REDUCED_*``), which costs less than decoding it
+        whole; a PNG is decoded whole and shrunk by area averaging (``cv2.INTER_AREA``). An
+        image whose sides do not divide by the factor comes out ``ceil(side / reduction)``
+        pixels wide or high.
 
     Returns
     -------
@@ -173,20 +183,37 @@ def compressed_to_image(msg, desired_encoding='rgb8'):
     Raises
     ------
     EvidenceError
-        For another format, or data that does not decode.
+        For another format, data that does not decode, or a reduction not in
+        :data:`DECODE_REDUCTIONS`.
     """
     import cv2
-    _compressed_kind(msg.format)
+    kind = _compressed_kind(msg.format)
     data = np.frombuffer(msg.data, dtype=np.uint8)
     if desired_encoding not in ENCODINGS:
         raise EvidenceError(f'desired encoding must be one of {", ".join(ENCODINGS)}, '
                             f'got {desired_encoding!r}')
-    flag = cv2.IMREAD_GRAYSCALE if desired_encoding == 'mono8' else cv2.IMREAD_COLOR
+    if isinstance(reduction, bool) or reduction not in DECODE_REDUCTIONS:
+        raise EvidenceError(f'decode reduction must be one of {DECODE_REDUCTIONS}, '
+                            f'got {reduction!r}')
+    # (OpenCV shrinks a reduced PNG by bilinear sampling, which aliases at 1/4 and 1/8.)
+    flag = _reduced_flags(cv2)[desired_encoding == 'mono8'][
+        reduction if kind == 'jpeg' else 1]
     image = cv2.imdecode(data, flag) if data.size else None
     if image is None:
         raise EvidenceError(f'compressed image ({msg.format}, {data.size} bytes) does not '
                             f'decode: corrupt or truncated data')
+    if kind != 'jpeg' and reduction > 1:
+        size = (-(-image.shape[1] // reduction), -(-image.shape[0] // reduction))
+        image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
     return _convert(image, 'mono8' if image.ndim == 2 else 'bgr8', desired_encoding)
+
+
+def _reduced_flags(cv2):
+    """{is_mono: {reduction: imdecode flag}}."""
+    return {False: {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2,
+                    4: cv2.IMREAD_REDUCED_COLOR_4, 8: cv2.IMREAD_REDUCED_COLOR_8},
+            True: {1: cv2.IMREAD_GRAYSCALE, 2: cv2.IMREAD_REDUCED_GRAYSCALE_2,
+                   4: cv2.IMREAD_REDUCED_GRAYSCALE_4, 8: cv2.IMREAD_REDUCED_GRAYSCALE_8}}
 
 
 def image_to_compressed(image, fmt='png', encoding=None, stamp_ns=0, frame_id='',
