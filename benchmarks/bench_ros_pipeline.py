@@ -100,6 +100,8 @@ def main(argv=None):
     parser.add_argument('--evidence-scale', type=float, default=0.5)
     parser.add_argument('--evidence-threads', type=int, default=None,
                         help='the tracker\'s evidence_threads parameter (default: its default)')
+    parser.add_argument('--max-wait', type=float, default=None,
+                        help='the tracker\'s max_wait_s parameter (default: its default)')
     args = parser.parse_args(argv)
     import json
     import numpy as np
@@ -117,7 +119,8 @@ def main(argv=None):
         [str(exe / 'tracker'), '--ros-args', '-p', f'cameras:={cameras}',
          '-p', f'n_particles:={args.particles}', '-p', 'background_frames:=30',
          '-p', f'evidence_scale:={args.evidence_scale}', '-p', 'diagnostics_period_s:=0.5']
-        + (['-p', f'evidence_threads:={args.evidence_threads}'] if args.evidence_threads else []),
+        + (['-p', f'evidence_threads:={args.evidence_threads}'] if args.evidence_threads else [])
+        + (['-p', f'max_wait_s:={args.max_wait}'] if args.max_wait is not None else []),
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     duration = (args.frames + 40) / 60.0
     listener = subprocess.Popen([sys.executable, '-P', '-c', LISTENER, str(duration + 12)],

@@ -105,6 +105,7 @@ def test_calibration_from_a_rig_file_and_the_visual_outputs(tmp_path):
     ('initial_pose:=[0.0, 1.0]', 'initial_pose must be 31'),
     ('model_file:=/no/such/model.npz', 'no such file'),
     ('temperature:=1.5', 'temperature'),
+    ('max_wait_s:=-0.5', 'max_wait_s'),
 ])
 def test_bad_parameters_are_refused_with_a_reason(override, reason):
     require_built_package()
@@ -130,6 +131,8 @@ def test_parameters_change_at_run_time_only_when_allowed(tmp_path):
     outcome = json.loads(result.stdout)
     assert outcome['sync_slop_s=0.02']['successful']
     assert not outcome['sync_slop_s=5.0']['successful']          # out of range
+    assert outcome['max_wait_s=0.0']['successful']
+    assert not outcome['max_wait_s=2.0']['successful']
     assert not outcome['n_particles=100']['successful']          # read-only
     assert 'read-only' in outcome['n_particles=100']['reason'].lower() or \
         'read only' in outcome['n_particles=100']['reason'].lower()

@@ -6,8 +6,9 @@ calibration file). Images and camera_info are synchronised by header stamp
 (:class:`hmmapf_ros.ros.sync.ApproximateTimeSynchronizer`); each complete set is handed to a
 worker thread, which runs :class:`hmmapf_ros.live.LiveTracker` (background learning, evidence
 in threads, one filter step) and publishes the outputs. The executor only takes messages in:
-when the worker falls behind, it always takes the newest complete set and counts the others as
-dropped, so no stale frame is ever queued.
+when the worker falls behind, it takes the newest complete set and counts the others as
+dropped, so no stale frame is ever queued (parameter ``max_wait_s`` lets an overtaken set wait
+that long before it counts as stale).
 
 Outputs: ``/hmmapf/joint_states``, ``/hmmapf/markers``, ``/hmmapf/estimate``,
 ``/hmmapf/visualization``, ``/hmmapf/debug/<cam>/image`` (when enabled), ``/diagnostics``.
@@ -40,6 +41,10 @@ TRANSPORTS = ('auto', 'raw', 'compressed')
 # marker index pairs of the stick figure (hmmapf_ros.body.MARKER_NAMES order)
 STICK_EDGES = ((0, 1), (0, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (1, 8), (8, 9),
                (9, 10), (1, 11), (11, 12), (12, 13), (0, 14))
+
+# A queue of sets in which every set the worker took within this window had waited more than a
+# quarter of max_wait_s is a standing queue (hmmapf_ros.ros.set_queue).
+STANDING_WINDOW_S = 0.2
 
 # name: (default, description, range (low, high) or choices, read_only)
 PARAMETERS = {
@@ -81,6 +86,11 @@ PARAMETERS = {
                   "/ground_truth/joint_states), 'pose' (from initial_pose)", INIT_MODES, True),
     'initial_pose': ([0.0] * 31, 'The 31-DOF start pose for init_mode pose (radians, metres)',
                      None, True),
+    'max_wait_s': (0.04, 'How long a complete set may wait for the filter once a newer set '
+                   'has arrived, before it is dropped (s), so that a burst of sets after a '
+                   'stall is caught up; a queue that stands (every set waited more than a '
+                   'quarter of this for 0.2 s) is dropped to the newest set at once. 0: always '
+                   'go on with the newest set', (0.0, 1.0), False),
     'sync_slop_s': (0.005, 'Largest stamp spread within one synchronised set (s)', (0.0, 1.0),
                     False),
     'camera_timeout_s': (1.0, 'A camera silent for this long is left out until it returns (s)',
@@ -203,6 +213,7 @@ def _make_node_class():
     from hmmapf_ros.render.cone_raster import draw_cone_outlines
     from hmmapf_ros.ros import conversions
     from hmmapf_ros.ros.qos import latched_qos, output_qos, sensor_qos
+    from hmmapf_ros.ros.set_queue import SetQueue
     from hmmapf_ros.ros.sync import ApproximateTimeSynchronizer, SyncSettings, Throttle
     from hmmapf_ros.tracking import TrackerSettings
 
@@ -248,6 +259,9 @@ def _make_node_class():
             for parameter in parameters:
                 if hasattr(self, 'p') and parameter.name in self.p:
                     self.p[parameter.name] = parameter.value
+                    if parameter.name == 'max_wait_s' and hasattr(self, '_queue'):
+                        with self._condition:
+                            self._queue.max_wait_s = float(parameter.value)
                     if parameter.name == 'sync_slop_s':
                         self._sync_dirty = True
             return SetParametersResult(successful=True)
@@ -295,7 +309,7 @@ def _make_node_class():
             self._sync_dirty = True
             self.ground_truth = deque(maxlen=600)   # (stamp_ns, pose)
             self.throttle = Throttle(5.0)
-            self.stats = {'sets': 0, 'processed': 0, 'dropped': 0, 'errors': 0}
+            self.stats = {'sets': 0, 'processed': 0, 'errors': 0}
             self.in_times = deque(maxlen=300)
             self.out_times = deque(maxlen=300)
             self.latency_s = deque(maxlen=300)
@@ -331,7 +345,8 @@ def _make_node_class():
             self.create_timer(p['diagnostics_period_s'], self._publish_diagnostics)
             self.create_timer(0.25, self._update_active_cameras)
 
-            self._mailbox = None         # a set waiting for the evidence stage
+            # complete sets waiting for the evidence stage, and the drop rule
+            self._queue = SetQueue(p['max_wait_s'], STANDING_WINDOW_S)
             self._prepared = None        # a set whose evidence runs or waits for the filter
             self._condition = threading.Condition()
             self._running = True
@@ -407,15 +422,18 @@ def _make_node_class():
             self.in_times.append(time.monotonic())
             item = (synced, time.monotonic())
             with self._condition:
-                if self._prepared is None:
-                    # The evidence stage is free: start this set's evidence now, in the
-                    # evidence threads, while the worker may still be filtering the last set.
-                    self._prepared = self._guarded(self._prepare, item, synced.stamp_ns)
-                else:
-                    if self._mailbox is not None:
-                        self.stats['dropped'] += 1     # behind: keep the newest set only
-                    self._mailbox = item
+                self._queue.add(item, item[1], item[1])
+                # If the evidence stage is free, start this set's evidence now, in the
+                # evidence threads, while the worker may still be filtering the last set.
+                self._start_next_evidence()
                 self._condition.notify()
+
+        def _start_next_evidence(self):
+            # Called with the condition held: if no set's evidence is running or waiting for
+            # the filter, start the oldest pending set's.
+            while self._prepared is None and len(self._queue):
+                item = self._queue.pop()
+                self._prepared = self._guarded(self._prepare, item, item[0].stamp_ns)
 
         def _rebuild_sync(self):
             self._sync_dirty = False
@@ -456,11 +474,12 @@ def _make_node_class():
         def _work(self):
             # Two-stage pipeline: a set's evidence (evidence threads) starts as soon as it
             # arrives if no other set's evidence is waiting to be filtered; the worker filters
-            # and publishes. So the filter step of set n overlaps the evidence of set n + 1,
-            # and at most one more set waits (in the mailbox; a newer one replaces it). If a
-            # set is waiting when the worker takes the prepared one, the worker is more than a
-            # set behind: it drops the prepared set and goes on with the newest (measured: a
-            # policy that filtered the prepared set anyway doubled the median latency).
+            # and publishes. So the filter step of set n overlaps the evidence of set n + 1.
+            # Sets that arrive meanwhile wait in the SetQueue, which drops those that a newer
+            # set has overtaken once they are stale (max_wait_s, or at once while the queue
+            # stands). If the prepared set is stale when the worker takes it and a newer one
+            # waits, the worker is behind: it drops it and goes on with the oldest waiting set
+            # (measured: filtering stale sets anyway doubled the median latency).
             while True:
                 with self._condition:
                     while self._running and self._prepared is None:
@@ -468,10 +487,14 @@ def _make_node_class():
                     if not self._running:
                         return
                     current, self._prepared = self._prepared, None
-                    if self._mailbox is not None:
-                        self.stats['dropped'] += 1
-                        newest, self._mailbox = self._mailbox, None
-                        current = self._guarded(self._prepare, newest, newest[0].stamp_ns)
+                    now = time.monotonic()
+                    while current is not None and self._queue.take_over(current[2], now):
+                        item = self._queue.pop()
+                        current = self._guarded(self._prepare, item, item[0].stamp_ns)
+                    if current is not None:
+                        self._queue.taken(current[2], now)
+                    # The next set's evidence overlaps this set's filter step.
+                    self._start_next_evidence()
                 if current is not None:
                     self._guarded(self._finish, current, current[1].stamp_ns)
 
@@ -687,7 +710,7 @@ def _make_node_class():
                       'latency_ms': f'{latency * 1000:.1f}',
                       'processing_latency_ms': f'{processing * 1000:.1f}',
                       'sets': str(self.stats['sets']), 'processed': str(self.stats['processed']),
-                      'dropped_sets': str(self.stats['dropped']),
+                      'dropped_sets': str(self._queue.dropped),
                       'errors': str(self.stats['errors']),
                       'effective_sample_size': f'{self.last_ess:.2f}',
                       'track_status': self.last_status,

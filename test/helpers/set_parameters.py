@@ -20,6 +20,10 @@ def main(node_name):
                                             double_value=0.02)),
              ('sync_slop_s', ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
                                             double_value=5.0)),
+             ('max_wait_s', ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                           double_value=0.0)),
+             ('max_wait_s', ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                           double_value=2.0)),
              ('n_particles', ParameterValue(type=ParameterType.PARAMETER_INTEGER,
                                             integer_value=100))]
     outcome = {}

@@ -1,0 +1,123 @@
+"""hmmapf_ros.ros.set_queue: the tracker's drop rule, with known inputs and a simulated pipeline."""
+
+import numpy as np
+import pytest
+
+from hmmapf_ros.errors import ConfigError
+from hmmapf_ros.ros.set_queue import SetQueue
+
+MS = 1e-3
+PERIOD = 1.0 / 60.0
+
+
+def test_max_wait_zero_keeps_only_the_newest_set():
+    queue = SetQueue(0.0)
+    for i in range(3):
+        queue.add(i, received=i * MS, now=i * MS)
+    assert len(queue) == 1 and queue.dropped == 2
+    assert queue.pop() == 2 and queue.pop() is None
+
+
+def test_a_burst_waits_and_a_set_that_waited_too_long_is_dropped():
+    queue = SetQueue(0.04)
+    for i in range(3):
+        queue.add(i, received=i * MS, now=i * MS)
+    assert len(queue) == 3 and queue.dropped == 0
+    queue.drop_stale(now=0.0405)            # set 0 waited 40.5 ms, set 1 39.5 ms
+    assert queue.dropped == 1 and queue.pop() == 1
+    queue.drop_stale(now=1.0)               # the newest set always stays
+    assert queue.pop() == 2 and queue.dropped == 1
+
+
+def test_take_over_drops_a_stale_prepared_set_only_for_a_waiting_one():
+    queue = SetQueue(0.04)
+    assert not queue.take_over(received=0.0, now=0.1)      # nothing newer waits: keep it
+    queue.add('newer', received=0.09, now=0.09)
+    assert not queue.take_over(received=0.07, now=0.1)     # waited 30 ms: still fresh
+    assert queue.take_over(received=0.0, now=0.1)           # waited 100 ms: stale
+    assert queue.dropped == 1 and queue.pop() == 'newer'
+
+
+def test_a_standing_queue_drops_at_once():
+    queue = SetQueue(0.04, standing_window_s=0.2)
+    # every set taken in the last 0.2 s had waited 15 ms (> 40 ms / 4): the queue stands
+    for t in np.arange(0.0, 0.25, PERIOD):
+        queue.taken(received=t - 0.015, now=t)
+    now = 0.25
+    assert queue.standing(now)
+    assert queue.stale(received=now - 0.005, now=now)
+    # one set taken without waiting ends it
+    queue.taken(received=now, now=now)
+    assert not queue.standing(now) and not queue.stale(received=now - 0.005, now=now)
+    # ... until it leaves the window
+    later = now + 0.21
+    queue.taken(received=later - 0.02, now=later)
+    assert queue.standing(later)
+
+
+@pytest.mark.parametrize('kwargs', [dict(max_wait_s=-0.1), dict(max_wait_s=float('nan')),
+                                    dict(max_wait_s=True), dict(max_wait_s='1'),
+                                    dict(max_wait_s=0.1, standing_window_s=0.0)])
+def test_bad_settings_are_refused(kwargs):
+    with pytest.raises(ConfigError):
+        SetQueue(**kwargs)
+
+
+def simulate(arrivals, service_s, max_wait_s):
+    """The node's pipeline, event by event: one prepared slot, one worker of fixed service time.
+
+    Returns (the arrival indices processed, their latencies (s), sets dropped).
+    """
+    queue = SetQueue(max_wait_s)
+    prepared = None
+    free_at = 0.0
+    done, latency = [], []
+    i = 0
+    while True:
+        # the worker takes the prepared set when it is free; arrivals before that come first
+        if prepared is not None and (i == len(arrivals) or free_at <= arrivals[i]):
+            now = max(free_at, prepared[1])
+            current, prepared = prepared, None
+            while queue.take_over(current[1], now):
+                current = queue.pop()
+            queue.taken(current[1], now)
+            if len(queue):
+                prepared = queue.pop()
+            free_at = now + service_s
+            done.append(current[0])
+            latency.append(free_at - arrivals[current[0]])
+            continue
+        if i == len(arrivals):
+            return done, np.array(latency), queue.dropped
+        queue.add((i, arrivals[i]), arrivals[i], arrivals[i])
+        if prepared is None:
+            prepared = queue.pop()
+        i += 1
+
+
+def _arrivals_with_a_stall(n=120, stall_at=60, stall_s=0.06):
+    """60 fps arrivals; a stall delivers the sets due during it at its end, all at once."""
+    due = np.arange(n) * PERIOD
+    end = due[stall_at] + stall_s
+    return np.where((due >= due[stall_at]) & (due < end), end, due)
+
+
+def test_a_burst_after_a_stall_is_caught_up_without_drops():
+    arrivals = _arrivals_with_a_stall()
+    kept, latency, dropped = simulate(arrivals, 0.009, 0.04)
+    assert dropped == 0 and kept == list(range(len(arrivals)))
+    assert latency.max() < 0.04 + 0.009 * 4
+    # newest-only drops the burst
+    kept0, _, dropped0 = simulate(arrivals, 0.009, 0.0)
+    assert dropped0 >= 2 and len(kept0) == len(arrivals) - dropped0
+
+
+def test_a_standing_queue_does_not_raise_the_latency():
+    # Service barely slower than the input: sets pile up. The standing rule must keep the
+    # median latency near newest-only's, well under max_wait_s + service.
+    arrivals = np.arange(300) * PERIOD
+    _, latency, dropped = simulate(arrivals, 0.018, 0.04)
+    _, latency0, dropped0 = simulate(arrivals, 0.018, 0.0)
+    assert dropped > 0 and dropped0 > 0
+    assert np.median(latency) < np.median(latency0) + 0.01
+    assert np.median(latency) < 0.04
