@@ -13,10 +13,11 @@ those during initialisation and those while tracking.
 This machine stalls now and then under load (its 2 virtual cores are shared with the host): an
 idle probe process pinned to each CPU, which only sleeps 10 ms at a time, runs beside the
 pipeline and reports every wake-up more than 20 ms late (a 1 ms probe was seen to slow the
-pipeline itself). Each set
-missing from the estimate stream while tracking is counted as explained by such a stall when a
-probe stall overlaps the time from the last estimate before it to the first after it; the
-remaining ones are the tracker's own.
+pipeline itself). The listener also takes cam0's camera_info, so it knows every input set
+and when the player published it (stamp_mode now): each set without an estimate is reported
+as near a stall of the player (it published more than 20 ms late within 3 sets of it: the
+whole machine stalled, not only the tracker) or of a probe, or near neither (the tracker's
+own).
 Run from the repository after scripts/build.sh, with scripts/env.sh sourced.
 """
 
@@ -63,8 +64,9 @@ print(json.dumps(stalls))
 
 LISTENER = r'''
 import json, sys, time, rclpy
-from rclpy.qos import QoSProfile
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import CameraInfo
 from hmmapf_ros.msg import PoseEstimate
 rclpy.init()
 node = rclpy.create_node('bench_listener')
@@ -82,13 +84,19 @@ def on_diag(m):
             diag.update({kv.key: kv.value for kv in s.values})
             if 'dropped_sets' in diag:
                 drops.append((time.time(), int(diag['dropped_sets'])))
+inputs = []
+def on_input(m):
+    inputs.append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, time.time()))
 node.create_subscription(PoseEstimate, '/hmmapf/estimate', on_estimate, QoSProfile(depth=100))
+node.create_subscription(CameraInfo, '/cam0/camera_info', on_input,
+                         QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
 node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, QoSProfile(depth=10))
 end = time.time() + float(sys.argv[1])
 while time.time() < end:
     rclpy.spin_once(node, timeout_sec=0.05)
 print(json.dumps({'latencies': latencies, 'statuses': statuses, 'received': received,
-                  'diag': diag, 'timing': timing, 'drops': drops, 'stamps': stamps}))
+                  'diag': diag, 'timing': timing, 'drops': drops, 'stamps': stamps,
+                  'inputs': inputs}))
 '''
 
 
@@ -187,21 +195,30 @@ def main(argv=None):
               f'{after - before}')
     per_cpu = [json.loads(probe.communicate(timeout=60)[0]) for probe in probes]
     stalls = [stall for found in per_cpu for stall in found]
-    tracked = [(stamp, now) for stamp, now, st in zip(result['stamps'], result['received'],
-                                                      result['statuses'])
-               if first is not None and now >= first and st == 3]
-    missing = explained = 0
-    for (s0, r0), (s1, r1) in zip(tracked, tracked[1:]):
-        gap = int(round((s1 - s0) * 60.0)) - 1        # sets between two estimates
-        if gap > 0:
-            missing += gap
-            if any(a < r1 and b > s0 for a, b in stalls):
-                explained += gap
     worst = max((b - a for a, b in stalls), default=0.0)
     print(f'machine stalls seen by idle probe processes pinned to CPUs {cpus} (> 20 ms late): '
-          f'{[len(found) for found in per_cpu]}, longest {1000 * worst:.0f} ms; sets missing '
-          f'while tracking: {missing}, of which {explained} overlap a probe stall, '
-          f'{missing - explained} do not')
+          f'{[len(found) for found in per_cpu]}, longest {1000 * worst:.0f} ms')
+    # Every input set, from the player's camera_info of cam0 (stamped when published): the
+    # sets without an estimate, and how late the player itself published (its lateness
+    # against the bag's 60 fps schedule, relative to its least late message).
+    inputs = result['inputs']
+    if first is not None and inputs:
+        period = 1.0 / 60.0
+        stamps = np.array([stamp for stamp, _ in inputs])
+        late = stamps - stamps[0] - period * np.arange(len(stamps))
+        late -= late.min()
+        estimated = {round(stamp, 6) for stamp in result['stamps']}
+        missing = [i for i, (stamp, received) in enumerate(inputs)
+                   if received > first and round(stamp, 6) not in estimated]
+        near_player = [i for i in missing if late[max(0, i - 3):i + 4].max() > 0.02]
+        near_probe = [i for i in missing if any(a < inputs[i][1] + 0.05 and
+                                                b > inputs[i][0] - 0.05 for a, b in stalls)]
+        either = sorted(set(near_player) | set(near_probe))
+        print(f'input sets while tracking without an estimate: {len(missing)}; of which '
+              f'{len(near_player)} within 3 sets of the player publishing > 20 ms late '
+              f'(it was, {int((late > 0.02).sum())} times, at most '
+              f'{1000 * late.max():.0f} ms), {len(near_probe)} near a probe stall, '
+              f'{len(missing) - len(either)} near neither')
     slow = sorted(((1000 * e.get('tracking', 0.0), i) for i, e in enumerate(result['timing'])),
                   reverse=True)[:5]
     print('slowest filter steps (ms, estimate index): ' + ', '.join(
