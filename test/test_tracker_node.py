@@ -69,6 +69,39 @@ def test_bad_input_is_logged_and_the_node_carries_on(tmp_path):
     assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
 
 
+@pytest.mark.parametrize('max_wait_s', [1.0, 0.0])
+def test_a_burst_of_sets_is_caught_up_or_dropped_to_the_newest(max_wait_s):
+    # Bursts of 5 sets arrive at once. With a generous max_wait_s every set gets its
+    # estimate (the node catches up); with 0 only the newest may wait, so some are dropped.
+    require_built_package()
+    env = isolated_ros_env()
+    args = [_tracker_exe(), '--ros-args', '-p', 'background_frames:=5',
+            '-p', 'n_particles:=20', '-p', 'init_mode:=auto', '-p', f'max_wait_s:={max_wait_s}']
+    tracker = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL)
+    try:
+        feeder = subprocess.run([PYTHON, str(HERE / 'helpers' / 'tracker_feeder.py'),
+                                 'bursts'], env=env, capture_output=True, text=True,
+                                timeout=180)
+    finally:
+        assert _stop(tracker) == 0
+    assert feeder.returncode == 0, feeder.stderr
+    estimates = [json.loads(line) for line in feeder.stdout.splitlines()][:-1]
+    stamps = [e['stamp'] for e in estimates]
+    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+    # the feeder's sets are 50 ms apart in stamp: 6 background, 6 person, 5 burst, 3, 5, 3
+    first = 1_000_000_000_000 + 50_000_000
+    set_stamps = [first + 50_000_000 * i for i in range(28)]
+    bursts = set_stamps[12:17] + set_stamps[20:25]
+    answered = [s for s in bursts if s in stamps]
+    if max_wait_s > 0:
+        assert answered == bursts
+        assert estimates[-1]['status'] == 3
+    else:
+        assert len(answered) < len(bursts)
+        assert set_stamps[16] in stamps and set_stamps[24] in stamps    # each burst's newest
+
+
 def test_calibration_from_a_rig_file_and_the_visual_outputs(tmp_path):
     require_built_package()
     import yaml

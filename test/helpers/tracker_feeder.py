@@ -81,11 +81,14 @@ def main(script):
     stamp = 1_000_000_000_000
     frame = 0
     for what, n_frames in spec['steps']:
+        # Render the step's sets first, so that a burst goes out back to back.
+        sets = []
         for _ in range(n_frames):
             stamp += 50_000_000
             person = what not in ('background', 'empty')
             pose = scene.poses[min(frame, len(scene.poses) - 1)]
             frame += person
+            messages = []
             for n in names:
                 if what == 'cam1_stopped' and n == 'cam1':
                     continue
@@ -95,6 +98,7 @@ def main(script):
                 picture = noisy(rng, picture)
                 info, _ = conversions.camera_to_messages(camera, stamp)
                 img = conversions.image_to_msg(picture, 'bgr8', stamp, f'{n}_optical')
+                publisher = images[n]
                 if n == 'cam1':
                     if what == 'wrong_encoding':
                         img.encoding = 'yuv422'
@@ -106,14 +110,16 @@ def main(script):
                     elif what == 'nan_k':
                         info.k = [float('nan')] + list(info.k)[1:]
                     elif what == 'corrupt_compressed':
-                        bad = CompressedImage(format='jpeg', data=bytes(range(256)) * 20)
-                        bad.header = img.header
-                        compressed[n].publish(bad)
-                        infos[n].publish(info)
-                        continue
-                images[n].publish(img)
-                infos[n].publish(info)
-            end = time.monotonic() + PERIOD_S
+                        img = CompressedImage(format='jpeg', data=bytes(range(256)) * 20)
+                        img.header = info.header
+                        publisher = compressed[n]
+                messages += [(publisher, img), (infos[n], info)]
+            sets.append(messages)
+        burst = what == 'burst'        # published back to back, no pause between sets
+        for messages in sets:
+            for publisher, msg in messages:
+                publisher.publish(msg)
+            end = time.monotonic() + (0.0 if burst else PERIOD_S)
             while time.monotonic() < end:
                 rclpy.spin_once(node, timeout_sec=0.005)
     end = time.monotonic() + 3.0
@@ -138,6 +144,11 @@ SCRIPTS = {
             ('empty', 3), ('person', 4),
             ('cam1_stopped', 25), ('person', 6),
         ]},
+    # after tracking starts, bursts of 5 sets published back to back (as after a stall)
+    'bursts': {
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'],
+        'steps': [('background', 6), ('person', 6), ('burst', 5), ('person', 3),
+                  ('burst', 5), ('person', 3)]},
     # calibration from a rig file: no camera_pose topic at all
     'calibration_file': {
         'cameras': ['cam0', 'cam1'], 'posed': [],
