@@ -33,8 +33,10 @@ DEFAULT_TRIAL = '07_01'
 DEFAULT_RIG = 'config/rig_2cam.yaml'
 DEFAULT_FRAMES = 120
 DEFAULT_BACKGROUND_FRAMES = 30
-# Replay rate by default: 0.25 for 2 cameras (15 sets/s; the tracker manages ~15-25 sets/s
-# here with 2 cameras and the machine shared), proportionally slower for more cameras.
+# Replay rate by default: 0.25 for 2 cameras (15 sets/s), proportionally slower for more
+# cameras: slow enough that a busy shared 2-core machine processes every set. The tracker keeps
+# up with 2 cameras at 60 sets/s on a quiet one (--rate 1 --background-frames 60: 175 of 180
+# sets, median latency 12 ms, measured 2026-12-12).
 DEFAULT_RATE_TIMES_CAMERAS = 0.5
 DEFAULT_INIT = 'ground_truth'
 DEFAULT_OUT = 'artifacts/demo'
