@@ -29,6 +29,20 @@ def _stop(process, timeout=20):
         return None
 
 
+def _feed(tracker_args, script):
+    """Run the tracker, feed it a tracker_feeder.py script, stop it (exit 0); the JSON lines."""
+    env = isolated_ros_env()
+    tracker = subprocess.Popen(tracker_args, env=env, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL)
+    try:
+        feeder = subprocess.run([PYTHON, str(HERE / 'helpers' / 'tracker_feeder.py'), script],
+                                env=env, capture_output=True, text=True, timeout=180)
+    finally:
+        assert _stop(tracker) == 0
+    assert feeder.returncode == 0, feeder.stderr
+    return [json.loads(line) for line in feeder.stdout.splitlines()]
+
+
 def test_bad_input_is_logged_and_the_node_carries_on(tmp_path):
     require_built_package()
     env = isolated_ros_env()
@@ -74,19 +88,9 @@ def test_a_burst_of_sets_is_caught_up_or_dropped_to_the_newest(max_wait_s):
     # Bursts of 5 sets arrive at once. With a generous max_wait_s every set gets its
     # estimate (the node catches up); with 0 only the newest may wait, so some are dropped.
     require_built_package()
-    env = isolated_ros_env()
     args = [_tracker_exe(), '--ros-args', '-p', 'background_frames:=5',
             '-p', 'n_particles:=20', '-p', 'init_mode:=auto', '-p', f'max_wait_s:={max_wait_s}']
-    tracker = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL,
-                               stderr=subprocess.DEVNULL)
-    try:
-        feeder = subprocess.run([PYTHON, str(HERE / 'helpers' / 'tracker_feeder.py'),
-                                 'bursts'], env=env, capture_output=True, text=True,
-                                timeout=180)
-    finally:
-        assert _stop(tracker) == 0
-    assert feeder.returncode == 0, feeder.stderr
-    estimates = [json.loads(line) for line in feeder.stdout.splitlines()][:-1]
+    estimates = _feed(args, 'bursts')[:-1]
     stamps = [e['stamp'] for e in estimates]
     assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
     # the feeder's sets are 50 ms apart in stamp: 6 background, 6 person, 5 burst, 3, 5, 3
@@ -109,20 +113,10 @@ def test_calibration_from_a_rig_file_and_the_visual_outputs(tmp_path):
     from hmmapf_ros.render.rig import CameraRig, rig_to_dict
     rig = tmp_path / 'rig.yaml'
     rig.write_text(yaml.safe_dump(rig_to_dict(CameraRig(ConeScene('07_01', n_frames=30).cameras))))
-    env = isolated_ros_env()
     args = [_tracker_exe(), '--ros-args', '-p', f'calibration_file:={rig}',
             '-p', 'background_frames:=5', '-p', 'n_particles:=20', '-p', 'evidence_scale:=1.0',
             '-p', 'publish_debug_images:=true', '-p', 'init_mode:=auto']
-    tracker = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL,
-                               stderr=subprocess.DEVNULL)
-    try:
-        feeder = subprocess.run([PYTHON, str(HERE / 'helpers' / 'tracker_feeder.py'),
-                                 'calibration_file'], env=env, capture_output=True, text=True,
-                                timeout=180)
-    finally:
-        assert _stop(tracker) == 0
-    assert feeder.returncode == 0, feeder.stderr
-    lines = [json.loads(line) for line in feeder.stdout.splitlines()]
+    lines = _feed(args, 'calibration_file')
     estimates, summary = lines[:-1], lines[-1]['summary']
     tracked = [e for e in estimates if e['status'] == 3]
     assert len(tracked) >= 5 and all(e['n_cameras'] == 2 for e in tracked)
