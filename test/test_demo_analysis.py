@@ -90,14 +90,21 @@ def _write_bags(tmp_path, rng, n_gt_missed):
                             truth[k] + OFFSET_M if person else None)
             bag.write('/hmmapf/estimate', new_stamp[k] + latency_ns[k],
                       store.serialize_cdr(msg, 'hmmapf_ros/msg/PoseEstimate'))
-        status = types['diagnostic_msgs/msg/DiagnosticStatus'](
-            level=0, name='hmmapf_tracker: tracking', message='tracking', hardware_id='x',
-            values=[types['diagnostic_msgs/msg/KeyValue'](key='dropped_sets', value='0')])
-        array = types['diagnostic_msgs/msg/DiagnosticArray'](
-            header=types['std_msgs/msg/Header'](stamp=_time(types, T0_NS), frame_id=''),
-            status=[status])
-        bag.write('/diagnostics', T0_NS + 10**10, store.serialize_cdr(
-            array, 'diagnostic_msgs/msg/DiagnosticArray'))
+        # Diagnostics while the sets arrive (before the last estimate), and after the end.
+        last_estimate_ns = new_stamp[-1] + latency_ns[N_BACKGROUND + N_PERSON - 1]
+        for log_ns, level, rate in ((last_estimate_ns - PERIOD_NS, 1, '14.90'),
+                                    (last_estimate_ns, 0, '15.10'),
+                                    (T0_NS + 10**10, 0, '0.00')):
+            values = [types['diagnostic_msgs/msg/KeyValue'](key=key, value=value)
+                      for key, value in (('dropped_sets', '0'), ('processing_rate_hz', rate))]
+            status = types['diagnostic_msgs/msg/DiagnosticStatus'](
+                level=level, name='hmmapf_tracker: tracking', message='tracking',
+                hardware_id='x', values=values)
+            array = types['diagnostic_msgs/msg/DiagnosticArray'](
+                header=types['std_msgs/msg/Header'](stamp=_time(types, log_ns), frame_id=''),
+                status=[status])
+            bag.write('/diagnostics', log_ns, store.serialize_cdr(
+                array, 'diagnostic_msgs/msg/DiagnosticArray'))
     return dataset, recorded, latency_ns
 
 
@@ -120,8 +127,11 @@ def test_frames_errors_latencies_and_rate(bags):
     assert analysis.processing_rate_hz() == pytest.approx(FPS * RATE, rel=0.1)
     assert analysis.status_counts() == {'waiting_for_background': N_BACKGROUND - 1,
                                         'tracking': N_PERSON}
-    assert analysis.diagnostics == {'dropped_sets': '0'}
+    # The last status, and the last one recorded by the time the last estimate was.
+    assert analysis.diagnostics == {'dropped_sets': '0', 'processing_rate_hz': '0.00'}
     assert analysis.diagnostics_level == 0
+    assert analysis.diagnostics_while_running == {'dropped_sets': '0',
+                                                  'processing_rate_hz': '15.10'}
 
 
 def test_frames_from_the_playback_schedule_without_ground_truth(tmp_path, rng):

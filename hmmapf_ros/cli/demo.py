@@ -452,9 +452,11 @@ def summary_lines(analysis, args, play_s, init_label):
         'track status       ' + ', '.join(f'{k} {v}' for k, v in counts.items()),
     ]
     rate = analysis.processing_rate_hz()
+    running = analysis.diagnostics_while_running
     lines.append(f'processing rate    {rate:.1f} sets/s over the person frames'
-                 + (f' (tracker: {diag["processing_rate_hz"]} Hz in its last 5 s)'
-                    if 'processing_rate_hz' in diag else ''))
+                 + (f' (tracker diagnostics before its last estimate: '
+                    f'{running["processing_rate_hz"]} Hz)'
+                    if 'processing_rate_hz' in running else ''))
     if lat.size:
         lines.append(f'latency            median {np.median(lat):.0f} ms, 95th percentile '
                      f'{np.percentile(lat, 95):.0f} ms (set published -> estimate received, '

@@ -15,7 +15,7 @@ paper (mean Euclidean distance over the 15 virtual markers, mm;
 :func:`hmmapf_ros.evaluation.errors.absolute_error_mm`).
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -79,6 +79,10 @@ class RunAnalysis:
         In receive order.
     diagnostics : dict of str to str
         The key-values of the tracker's last diagnostic status ({} if none arrived).
+    diagnostics_while_running : dict of str to str
+        Those of its last status recorded before its last estimate was: its rates and
+        latencies while sets still arrived (the last status, sent after the playback ended,
+        reports no sets in its window). {} if none was recorded by then.
     diagnostics_level : int or None
         Its level (0 OK, 1 WARN, 2 ERROR).
     cameras : list of str
@@ -101,6 +105,7 @@ class RunAnalysis:
     fps: float
     gt_matched: int = 0
     n_frames_by_time: int = 0
+    diagnostics_while_running: dict = field(default_factory=dict)
 
     @property
     def tracked(self):
@@ -289,19 +294,24 @@ def analyse_run(dataset_bag, recorded_bag, playback_start_ns=None, rate=None):
                         record.markers.shape == truth.shape:
                     record.error_mm = float(absolute_error_mm(record.markers, truth))
             estimates.append(record)
-        diagnostics, level = {}, None
+        diagnostics, level, while_running = {}, None, {}
+        last_estimate_ns = max((e.receive_ns for e in estimates), default=None)
         if DIAGNOSTICS_TOPIC in topics:
             for message in reader.messages(topics=[DIAGNOSTICS_TOPIC]):
                 for status in reader.deserialize(message).status:
                     if status.name == TRACKER_DIAGNOSTIC:
                         diagnostics = {kv.key: kv.value for kv in status.values}
                         level = int(status.level)
+                        if last_estimate_ns is not None and \
+                                message.log_time_ns <= last_estimate_ns:
+                            while_running = diagnostics
     estimates.sort(key=lambda e: e.receive_ns)
     return RunAnalysis(n_sets_played=len(stamps), n_person_frames=len(dataset['truth']),
                        n_background_frames=dataset['n_background'], estimates=estimates,
                        diagnostics=diagnostics, diagnostics_level=level,
                        cameras=dataset['cameras'], fps=dataset['fps'],
-                       gt_matched=len(gt_frame), n_frames_by_time=n_by_time)
+                       gt_matched=len(gt_frame), n_frames_by_time=n_by_time,
+                       diagnostics_while_running=while_running)
 
 
 def _cameras_from_bag(reader, names):
