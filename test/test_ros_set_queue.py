@@ -40,7 +40,7 @@ def test_take_over_drops_a_stale_prepared_set_only_for_a_waiting_one():
 
 def test_a_standing_queue_drops_at_once():
     queue = SetQueue(0.04, standing_window_s=0.2)
-    # every set taken in the last 0.2 s had waited 15 ms (> 40 ms / 4): the queue stands
+    # every set taken in the last 0.2 s had waited 15 ms (> 10 ms): the queue stands
     for t in np.arange(0.0, 0.25, PERIOD):
         queue.taken(received=t - 0.015, now=t)
     now = 0.25
@@ -57,7 +57,8 @@ def test_a_standing_queue_drops_at_once():
 
 @pytest.mark.parametrize('kwargs', [dict(max_wait_s=-0.1), dict(max_wait_s=float('nan')),
                                     dict(max_wait_s=True), dict(max_wait_s='1'),
-                                    dict(max_wait_s=0.1, standing_window_s=0.0)])
+                                    dict(max_wait_s=0.1, standing_window_s=0.0),
+                                    dict(max_wait_s=0.1, standing_wait_s=0.0)])
 def test_bad_settings_are_refused(kwargs):
     with pytest.raises(ConfigError):
         SetQueue(**kwargs)
@@ -102,21 +103,34 @@ def _arrivals_with_a_stall(n=120, stall_at=60, stall_s=0.06):
     return np.where((due >= due[stall_at]) & (due < end), end, due)
 
 
-def test_a_burst_after_a_stall_is_caught_up_without_drops():
-    arrivals = _arrivals_with_a_stall()
-    kept, latency, dropped = simulate(arrivals, 0.009, 0.04)
+@pytest.mark.parametrize('max_wait_s, stall_s', [(0.04, 0.06), (0.1, 0.13)])
+def test_a_burst_after_a_stall_is_caught_up_without_drops(max_wait_s, stall_s):
+    # 0.1 s is the node's default; stalls of 40-130 ms are what the 2-core machine shows.
+    arrivals = _arrivals_with_a_stall(stall_s=stall_s)
+    kept, latency, dropped = simulate(arrivals, 0.009, max_wait_s)
     assert dropped == 0 and kept == list(range(len(arrivals)))
-    assert latency.max() < 0.04 + 0.009 * 4
+    assert latency.max() < max_wait_s + 0.009 * 4
     # newest-only drops the burst
     kept0, _, dropped0 = simulate(arrivals, 0.009, 0.0)
     assert dropped0 >= 2 and len(kept0) == len(arrivals) - dropped0
 
 
-def test_a_standing_queue_does_not_raise_the_latency():
+def test_a_burst_longer_than_max_wait_drops_what_waited_too_long():
+    # The 8 sets of a 130 ms stall take 72 ms to catch up: with max_wait_s 40 ms the
+    # last ones have waited too long when their turn comes and are dropped.
+    arrivals = _arrivals_with_a_stall(stall_s=0.13)
+    kept, latency, dropped = simulate(arrivals, 0.009, 0.04)
+    assert dropped > 0 and len(kept) == len(arrivals) - dropped
+    assert latency.max() < 0.04 + 0.009 * 2
+
+
+@pytest.mark.parametrize('max_wait_s', [0.04, 0.1])
+def test_a_standing_queue_does_not_raise_the_latency(max_wait_s):
     # Service barely slower than the input: sets pile up. The standing rule must keep the
-    # median latency near newest-only's, well under max_wait_s + service.
+    # median latency near newest-only's, well under max_wait_s + service, whatever max_wait_s
+    # (with a standing target of max_wait_s / 4 instead of 10 ms, 0.1 s fails: 41 ms vs 26).
     arrivals = np.arange(300) * PERIOD
-    _, latency, dropped = simulate(arrivals, 0.018, 0.04)
+    _, latency, dropped = simulate(arrivals, 0.018, max_wait_s)
     _, latency0, dropped0 = simulate(arrivals, 0.018, 0.0)
     assert dropped > 0 and dropped0 > 0
     assert np.median(latency) < np.median(latency0) + 0.01
