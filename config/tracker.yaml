@@ -59,9 +59,9 @@
     initial_pose: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     # How long a complete set may wait for the filter once a newer set has arrived, before it is
     # dropped (s), so that a burst of sets after a stall is caught up; a queue that stands (every
-    # set waited more than 10 ms for 0.2 s) is dropped to the newest set at once. 0: always go on
-    # with the newest set. Range [0.0, 1.0]. 0.1 s rode out every stall of the 2-core test
-    # machine in 8 of 8 runs at 60 fps (0.04 s dropped sets in 4 of 8; docs/tracking.md).
+    # set waited more than a quarter of this for 0.2 s) is dropped to the newest set at once. 0:
+    # always go on with the newest set. Range [0.0, 1.0]. At 60 fps on the 2-core test machine,
+    # 0.1 s answered every set in 8 of 8 quiet runs, 0.04 s in 4 of 8 (docs/tracking.md).
     max_wait_s: 0.1
     # Largest stamp spread within one synchronised set (s). Range [0.0, 1.0].
     sync_slop_s: 0.005

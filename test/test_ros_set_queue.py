@@ -40,7 +40,7 @@ def test_take_over_drops_a_stale_prepared_set_only_for_a_waiting_one():
 
 def test_a_standing_queue_drops_at_once():
     queue = SetQueue(0.04, standing_window_s=0.2)
-    # every set taken in the last 0.2 s had waited 15 ms (> 10 ms): the queue stands
+    # every set taken in the last 0.2 s had waited 15 ms (> 40 ms / 4): the queue stands
     for t in np.arange(0.0, 0.25, PERIOD):
         queue.taken(received=t - 0.015, now=t)
     now = 0.25
@@ -57,8 +57,7 @@ def test_a_standing_queue_drops_at_once():
 
 @pytest.mark.parametrize('kwargs', [dict(max_wait_s=-0.1), dict(max_wait_s=float('nan')),
                                     dict(max_wait_s=True), dict(max_wait_s='1'),
-                                    dict(max_wait_s=0.1, standing_window_s=0.0),
-                                    dict(max_wait_s=0.1, standing_wait_s=0.0)])
+                                    dict(max_wait_s=0.1, standing_window_s=0.0)])
 def test_bad_settings_are_refused(kwargs):
     with pytest.raises(ConfigError):
         SetQueue(**kwargs)
@@ -124,14 +123,23 @@ def test_a_burst_longer_than_max_wait_drops_what_waited_too_long():
     assert latency.max() < 0.04 + 0.009 * 2
 
 
-@pytest.mark.parametrize('max_wait_s', [0.04, 0.1])
-def test_a_standing_queue_does_not_raise_the_latency(max_wait_s):
+def test_a_standing_queue_does_not_raise_the_latency():
     # Service barely slower than the input: sets pile up. The standing rule must keep the
-    # median latency near newest-only's, well under max_wait_s + service, whatever max_wait_s
-    # (with a standing target of max_wait_s / 4 instead of 10 ms, 0.1 s fails: 41 ms vs 26).
+    # median latency near newest-only's, well under max_wait_s + service.
     arrivals = np.arange(300) * PERIOD
-    _, latency, dropped = simulate(arrivals, 0.018, max_wait_s)
+    _, latency, dropped = simulate(arrivals, 0.018, 0.04)
     _, latency0, dropped0 = simulate(arrivals, 0.018, 0.0)
     assert dropped > 0 and dropped0 > 0
     assert np.median(latency) < np.median(latency0) + 0.01
     assert np.median(latency) < 0.04
+
+
+def test_a_standing_queue_at_the_default_wait_stays_far_below_it():
+    # At the node's default 0.1 s the standing target is 25 ms: sets that pile up wait about
+    # that long (median latency 41 ms, longest 57 ms here), not max_wait_s (without the rule:
+    # 107 ms and 118 ms).
+    arrivals = np.arange(300) * PERIOD
+    _, latency, dropped = simulate(arrivals, 0.018, 0.1)
+    assert dropped > 0
+    assert np.median(latency) < 0.1 / 4 + 0.018 + PERIOD
+    assert latency.max() < 0.07

@@ -42,11 +42,9 @@ TRANSPORTS = ('auto', 'raw', 'compressed')
 STICK_EDGES = ((0, 1), (0, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (1, 8), (8, 9),
                (9, 10), (1, 11), (11, 12), (12, 13), (0, 14))
 
-# A queue of sets in which every set the worker took within STANDING_WINDOW_S had waited more
-# than STANDING_WAIT_S is a standing queue: overtaken sets are dropped at once
-# (hmmapf_ros.ros.set_queue).
+# A queue of sets in which every set the worker took within this window had waited more than a
+# quarter of max_wait_s is a standing queue (hmmapf_ros.ros.set_queue).
 STANDING_WINDOW_S = 0.2
-STANDING_WAIT_S = 0.01
 
 # name: (default, description, range (low, high) or choices, read_only)
 PARAMETERS = {
@@ -90,9 +88,9 @@ PARAMETERS = {
                      None, True),
     'max_wait_s': (0.1, 'How long a complete set may wait for the filter once a newer set '
                    'has arrived, before it is dropped (s), so that a burst of sets after a '
-                   'stall is caught up; a queue that stands (every set waited more than '
-                   '10 ms for 0.2 s) is dropped to the newest set at once. 0: always go on '
-                   'with the newest set', (0.0, 1.0), False),
+                   'stall is caught up; a queue that stands (every set waited more than a '
+                   'quarter of this for 0.2 s) is dropped to the newest set at once. 0: always '
+                   'go on with the newest set', (0.0, 1.0), False),
     'sync_slop_s': (0.005, 'Largest stamp spread within one synchronised set (s)', (0.0, 1.0),
                     False),
     'camera_timeout_s': (1.0, 'A camera silent for this long is left out until it returns (s)',
@@ -348,7 +346,7 @@ def _make_node_class():
             self.create_timer(0.25, self._update_active_cameras)
 
             # complete sets waiting for the evidence stage, and the drop rule
-            self._queue = SetQueue(p['max_wait_s'], STANDING_WINDOW_S, STANDING_WAIT_S)
+            self._queue = SetQueue(p['max_wait_s'], STANDING_WINDOW_S)
             self._prepared = None        # a set whose evidence runs or waits for the filter
             self._condition = threading.Condition()
             self._running = True

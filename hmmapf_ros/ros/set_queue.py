@@ -8,21 +8,26 @@ overtaken by a newer one throws away a burst that a tracker with spare capacity 
 up on in a few frames: on the 2-core machine, a stall of 30-130 ms (which the machine shows
 now and then, in every process at once) delivers 2-8 sets at once.
 
-The rule, with one user parameter ``max_wait_s``:
+The rule, with one parameter ``max_wait_s``:
 
 - a set that a newer one has overtaken is **stale** once it has waited longer than
   ``max_wait_s`` since it completed (with ``max_wait_s`` 0, at once: newest only);
 - and at once while the queue **stands**: when every set the worker took within the last
-  ``standing_window_s`` (0.2 s) had waited more than ``standing_wait_s`` (10 ms), the
-  tracker is not catching up after a burst but falling behind, and letting sets wait would
-  only add that wait to the latency of every output. This is the idea of CoDel (Nichols and
-  Jacobson, "Controlling queue delay", ACM Queue 10(5), 2012): judge a queue by the smallest
-  delay it has had lately, which a burst does not raise for long and a standing queue does.
-  The target wait is fixed rather than a fraction of ``max_wait_s``, so that a generous
-  ``max_wait_s`` (to ride out long stalls) does not let a standing queue grow: in the
-  simulated pipeline of ``test/test_ros_set_queue.py``, with a service of 20-25 ms per set at
-  60 fps, a target of ``max_wait_s / 4`` gave a median latency of 50-75 ms at ``max_wait_s``
-  0.1 s, and the fixed 10 ms 40-58 ms.
+  ``standing_window_s`` had waited more than ``max_wait_s / 4``, the tracker is not catching
+  up after a burst but falling behind, and letting sets wait would only add that wait to the
+  latency of every output. This is the idea of CoDel (Nichols and Jacobson, "Controlling queue
+  delay", ACM Queue 10(5), 2012): judge a queue by the smallest delay it has had lately, which
+  a burst does not raise for long and a standing queue does.
+
+The target is a quarter of ``max_wait_s`` (25 ms at the node's default 0.1 s), not a fixed
+10 ms as CoDel's would be: in 6 interleaved pairs of runs through ROS at 60 fps
+(``benchmarks/bench_ros_pipeline.py``, 2 cameras, 40 x 5, a busy host), a fixed 10 ms dropped
+0-36 sets per run (124 in 11 runs with an earlier batch) and a quarter 0-2 (44 in 11). When the
+host is busy, waits of 10-20 ms are normal there, so a 10 ms target judged the queue standing
+and dropped sets whose evidence had been computed, which cost throughput. In a simulated
+pipeline with no evidence stage (``test/test_ros_set_queue.py``) the quarter lets a queue that
+really stands reach a higher median latency (41 ms against newest-only's 26 ms, with 18 ms of
+service per set at 60 fps), still bounded well below ``max_wait_s``.
 
 Stale sets are dropped from the front of the queue (the newest set always stays), and the
 worker drops a prepared set that is stale when it takes it, if a newer one waits.
@@ -43,9 +48,6 @@ class SetQueue:
         How long an overtaken set may wait (s, >= 0; 0 keeps only the newest set).
     standing_window_s : float
         The window over which the queue is judged to stand (s, > 0).
-    standing_wait_s : float
-        The queue stands when every set taken within the window waited longer than this
-        (s, > 0).
 
     Attributes
     ----------
@@ -61,17 +63,15 @@ class SetQueue:
     'set 1'
     """
 
-    def __init__(self, max_wait_s, standing_window_s=0.2, standing_wait_s=0.01):
+    def __init__(self, max_wait_s, standing_window_s=0.2):
         for name, value, low_open in (('max_wait_s', max_wait_s, False),
-                                      ('standing_window_s', standing_window_s, True),
-                                      ('standing_wait_s', standing_wait_s, True)):
+                                      ('standing_window_s', standing_window_s, True)):
             if isinstance(value, bool) or not isinstance(value, (int, float)) or \
                     not math.isfinite(value) or value < 0 or (low_open and value == 0):
                 raise ConfigError(f'{name} must be a finite number {">" if low_open else ">="}'
                                   f' 0, got {value!r}')
         self.max_wait_s = float(max_wait_s)
         self.standing_window_s = float(standing_window_s)
-        self.standing_wait_s = float(standing_wait_s)
         self.dropped = 0
         self._pending = deque()          # (item, received)
         self._taken = deque()            # (when, how long the set had waited) per set taken
@@ -80,10 +80,10 @@ class SetQueue:
         return len(self._pending)
 
     def standing(self, now):
-        """bool: whether every set taken within the window waited more than standing_wait_s."""
+        """bool: whether every set taken within the window waited more than max_wait_s / 4."""
         while self._taken and self._taken[0][0] < now - self.standing_window_s:
             self._taken.popleft()
-        return bool(self._taken) and min(w for _, w in self._taken) > self.standing_wait_s
+        return bool(self._taken) and min(w for _, w in self._taken) > self.max_wait_s / 4.0
 
     def stale(self, received, now):
         """bool: whether a set completed at ``received``, once overtaken, is stale at ``now``."""
