@@ -47,6 +47,20 @@ def cpu_seconds(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
+def thread_cpu_seconds(pid):
+    """CPU seconds of a process's threads, summed by thread name (dict; {} once it is gone)."""
+    per_name = {}
+    for task in Path(f'/proc/{pid}/task').glob('*'):
+        try:
+            name = (task / 'comm').read_text().strip()
+            fields = (task / 'stat').read_text().rsplit(')', 1)[1].split()
+        except OSError:                  # the thread ended meanwhile
+            continue
+        seconds = (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+        per_name[name] = per_name.get(name, 0.0) + seconds
+    return per_name
+
+
 PROBE = r'''
 import json, os, sys, time
 if len(sys.argv) > 2:
@@ -110,6 +124,9 @@ def main(argv=None):
                         help='the tracker\'s evidence_threads parameter (default: its default)')
     parser.add_argument('--max-wait', type=float, default=None,
                         help='the tracker\'s max_wait_s parameter (default: its default)')
+    parser.add_argument('--param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='another tracker parameter (repeatable), e.g. '
+                             'image_transport:=compressed')
     args = parser.parse_args(argv)
     import json
     import numpy as np
@@ -128,7 +145,8 @@ def main(argv=None):
          '-p', f'n_particles:={args.particles}', '-p', 'background_frames:=30',
          '-p', f'evidence_scale:={args.evidence_scale}', '-p', 'diagnostics_period_s:=0.5']
         + (['-p', f'evidence_threads:={args.evidence_threads}'] if args.evidence_threads else [])
-        + (['-p', f'max_wait_s:={args.max_wait}'] if args.max_wait is not None else []),
+        + (['-p', f'max_wait_s:={args.max_wait}'] if args.max_wait is not None else [])
+        + [arg for param in args.param for arg in ('-p', param)],
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     duration = (args.frames + 40) / 60.0
     listener = subprocess.Popen([sys.executable, '-P', '-c', LISTENER, str(duration + 12)],
@@ -142,10 +160,11 @@ def main(argv=None):
                                '-p', 'stamp_mode:=now', '-p', 'wait_for_subscribers_s:=10.0'],
                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     steal_before = steal_seconds()
-    samples = []                         # (wall clock, tracker CPU seconds)
+    samples = []                         # (wall clock, tracker CPU seconds, per thread name)
     player_cpu = listener_cpu = 0.0
     while player.poll() is None:
-        samples.append((time.time(), cpu_seconds(tracker.pid)))
+        samples.append((time.time(), cpu_seconds(tracker.pid),
+                        thread_cpu_seconds(tracker.pid)))
         try:
             player_cpu = cpu_seconds(player.pid)
             listener_cpu = cpu_seconds(listener.pid)
@@ -153,7 +172,7 @@ def main(argv=None):
             pass
         time.sleep(0.1)
     time.sleep(1.0)
-    samples.append((time.time(), cpu_seconds(tracker.pid)))
+    samples.append((time.time(), cpu_seconds(tracker.pid), thread_cpu_seconds(tracker.pid)))
     out, _ = listener.communicate(timeout=60)
     tracker.send_signal(signal.SIGINT)
     tracker.wait(timeout=20)
@@ -166,13 +185,21 @@ def main(argv=None):
           f'played; dropped sets (tracker diagnostics): {result["diag"].get("dropped_sets")}')
     received = np.array(result['received'])
     tracked = received[40:] if len(received) > 41 else received
-    window = [(t, c) for t, c in samples if tracked[0] <= t <= tracked[-1]]
+    window = [sample for sample in samples if tracked[0] <= sample[0] <= tracked[-1]]
     cpu_use = ((window[-1][1] - window[0][1]) / (window[-1][0] - window[0][0])
                if len(window) > 1 else float('nan'))
     rate = (len(received) - 1) / (received[-1] - received[0]) if len(received) > 1 else 0.0
     print(f'processing rate {rate:.1f} Hz (estimates over their span); latency median '
           f'{np.median(latency):.1f} ms, 95th percentile {np.percentile(latency, 95):.1f} ms; '
           f'tracker CPU {cpu_use:.2f} cores (while tracking)')
+    if len(window) > 1:
+        span = window[-1][0] - window[0][0]
+        first_threads, last_threads = window[0][2], window[-1][2]
+        threads = sorted(((last_threads[name] - first_threads.get(name, 0.0)) / span, name)
+                         for name in last_threads)
+        print('tracker CPU by thread while tracking (cores; threads of one name summed): '
+              + ', '.join(f'{name} {cores:.2f}' for cores, name in reversed(threads)
+                          if cores >= 0.005))
     played_s = samples[-1][0] - samples[0][0]
     steal = steal_seconds() - steal_before
     print(f'on the same machine meanwhile: player CPU {player_cpu / played_s:.2f} cores, '

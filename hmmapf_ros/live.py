@@ -29,6 +29,7 @@ from hmmapf_ros.errors import ConfigError, HmmapfError
 from hmmapf_ros.evidence import (CameraEvidence, decode_reduction, EvidenceExtractor,
                                  EvidenceSettings)
 from hmmapf_ros.likelihood import prepare_evidence, resolve_backend
+from hmmapf_ros.threads import name_native_thread
 from hmmapf_ros.tracking import Tracker, TrackerSettings
 
 LIVE_STATUSES = ('waiting_for_background',)
@@ -149,7 +150,8 @@ class LiveTracker:
         self._extractors = {}        # camera name -> (EvidenceExtractor, camera it was made for)
         self._locks = {}             # camera name -> lock around its extractor
         self._pool = ThreadPoolExecutor(max_workers=settings.evidence_threads,
-                                        thread_name_prefix='evidence')
+                                        thread_name_prefix='evidence',
+                                        initializer=name_native_thread)
         resolve_backend('auto')         # load the C library now, not on the first frame
 
     def close(self):

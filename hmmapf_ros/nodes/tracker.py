@@ -215,6 +215,7 @@ def _make_node_class():
     from hmmapf_ros.ros.qos import latched_qos, output_qos, sensor_qos
     from hmmapf_ros.ros.set_queue import SetQueue
     from hmmapf_ros.ros.sync import ApproximateTimeSynchronizer, SyncSettings, Throttle
+    from hmmapf_ros.threads import name_native_thread
     from hmmapf_ros.tracking import TrackerSettings
 
     class TrackerNode(Node):
@@ -480,6 +481,7 @@ def _make_node_class():
             # stands). If the prepared set is stale when the worker takes it and a newer one
             # waits, the worker is behind: it drops it and goes on with the oldest waiting set
             # (measured: filtering stale sets anyway doubled the median latency).
+            name_native_thread()             # 'tracker-worker' in top -H and /proc
             while True:
                 with self._condition:
                     while self._running and self._prepared is None:
