@@ -87,10 +87,10 @@ PARAMETERS = {
     'initial_pose': ([0.0] * 31, 'The 31-DOF start pose for init_mode pose (radians, metres)',
                      None, True),
     'max_wait_s': (0.1, 'How long a complete set may wait for the filter once a newer set '
-                   'has arrived, before it is dropped (s), so that a burst of sets after a '
-                   'stall is caught up; a queue that stands (every set waited more than a '
-                   'quarter of this for 0.2 s) is dropped to the newest set at once. 0: always '
-                   'go on with the newest set', (0.0, 1.0), False),
+                  'has arrived, before it is dropped (s), so that a burst of sets after a '
+                  'stall is caught up; a queue that stands (every set waited more than a '
+                  'quarter of this for 0.2 s) is dropped to the newest set at once. 0: always '
+                  'go on with the newest set', (0.0, 1.0), False),
     'sync_slop_s': (0.005, 'Largest stamp spread within one synchronised set (s)', (0.0, 1.0),
                     False),
     'camera_timeout_s': (1.0, 'A camera silent for this long is left out until it returns (s)',
