@@ -42,9 +42,14 @@ def steal_seconds():
     return int(fields[8]) / os.sysconf('SC_CLK_TCK')
 
 
-def cpu_seconds(pid):
-    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+def _stat_cpu_seconds(stat_path):
+    """User + system CPU seconds from a /proc .../stat file (a process's or a thread's)."""
+    fields = Path(stat_path).read_text().rsplit(')', 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def cpu_seconds(pid):
+    return _stat_cpu_seconds(f'/proc/{pid}/stat')
 
 
 def thread_cpu_seconds(pid):
@@ -53,10 +58,9 @@ def thread_cpu_seconds(pid):
     for task in Path(f'/proc/{pid}/task').glob('*'):
         try:
             name = (task / 'comm').read_text().strip()
-            fields = (task / 'stat').read_text().rsplit(')', 1)[1].split()
+            seconds = _stat_cpu_seconds(task / 'stat')
         except OSError:                  # the thread ended meanwhile
             continue
-        seconds = (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
         per_name[name] = per_name.get(name, 0.0) + seconds
     return per_name
 
