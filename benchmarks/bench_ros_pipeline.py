@@ -18,6 +18,11 @@ and when the player published it (stamp_mode now): each set without an estimate 
 as near a stall of the player (it published more than 20 ms late within 3 sets of it: the
 whole machine stalled, not only the tracker) or of a probe, or near neither (the tracker's
 own).
+
+``--stall MS`` makes such stalls on purpose, the same every run: every ``--stall-period``
+seconds while the person is tracked, the tracker process is stopped (SIGSTOP) for MS ms and
+continued (SIGCONT), as a busy host stops a virtual CPU. The sets that arrive meanwhile wait in
+DDS and reach the tracker as one burst; the figures then say whether it caught up.
 Run from the repository after scripts/build.sh, with scripts/env.sh sourced.
 """
 
@@ -28,6 +33,7 @@ import random
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 REPO = Path(__file__).resolve().parents[1]
@@ -63,6 +69,43 @@ def thread_cpu_seconds(pid):
             continue
         per_name[name] = per_name.get(name, 0.0) + seconds
     return per_name
+
+
+def stall_process(pid, stall_s, period_s, start_s, stop, done):
+    """Stop process ``pid`` for ``stall_s`` every ``period_s`` from ``start_s`` (wall clock, s)
+    until the event ``stop`` is set; appends each stall's (start, end) to ``done``."""
+    next_stall = start_s
+    while not stop.wait(max(0.0, next_stall - time.time())):
+        began = time.time()
+        os.kill(pid, signal.SIGSTOP)
+        try:
+            time.sleep(stall_s)
+        finally:
+            os.kill(pid, signal.SIGCONT)
+        done.append((began, time.time()))
+        next_stall += period_s
+
+
+def catch_up(injected, first, result, caught_up_s):
+    """Per injected stall after the first tracked estimate: (how long after the stall's end the
+    latency of an estimate was first back under ``caught_up_s`` (ms), estimates per second
+    until then, input sets stamped from the stall's start to that estimate without one)."""
+    received, latencies, stamps = (result[key] for key in ('received', 'latencies', 'stamps'))
+    estimated = {round(stamp, 6) for stamp in stamps}
+    rows = []
+    for began, ended in injected:
+        if began <= first:
+            continue
+        after = [i for i, t in enumerate(received) if t > ended]
+        done = next((i for i in after if latencies[i] < caught_up_s), None)
+        if done is None:
+            continue
+        span = received[done] - ended
+        count = done - after[0] + 1
+        lost = sum(1 for stamp, _ in result['inputs']
+                   if began - 0.02 <= stamp <= stamps[done] and round(stamp, 6) not in estimated)
+        rows.append((1000 * span, count / span if span > 0 else float('nan'), lost))
+    return rows
 
 
 PROBE = r'''
@@ -131,7 +174,13 @@ def main(argv=None):
     parser.add_argument('--param', action='append', default=[], metavar='NAME:=VALUE',
                         help='another tracker parameter (repeatable), e.g. '
                              'image_transport:=compressed')
+    parser.add_argument('--stall', type=float, default=0.0, metavar='MS',
+                        help='stop the tracker process for MS ms every --stall-period s while '
+                             'the person is tracked (default: no stalls)')
+    parser.add_argument('--stall-period', type=float, default=1.0, metavar='S')
     args = parser.parse_args(argv)
+    if args.stall < 0 or args.stall_period <= args.stall / 1000.0:
+        parser.error('--stall must be >= 0 ms and shorter than --stall-period')
     import json
     import numpy as np
     from hmmapf_ros.evaluation.experiments import cpu_model
@@ -164,6 +213,13 @@ def main(argv=None):
                                '-p', 'stamp_mode:=now', '-p', 'wait_for_subscribers_s:=10.0'],
                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     steal_before = steal_seconds()
+    injected, stop_stalls = [], threading.Event()
+    if args.stall > 0:
+        # From 3 s on (the player's start-up and the 40 empty frames take about 2.5 s) until
+        # the playback ends; only the stalls after the first tracked estimate are counted.
+        threading.Thread(target=stall_process, daemon=True,
+                         args=(tracker.pid, args.stall / 1000.0, args.stall_period,
+                               time.time() + 3.0, stop_stalls, injected)).start()
     samples = []                         # (wall clock, tracker CPU seconds, per thread name)
     player_cpu = listener_cpu = 0.0
     while player.poll() is None:
@@ -175,6 +231,7 @@ def main(argv=None):
         except OSError:
             pass
         time.sleep(0.1)
+    stop_stalls.set()
     time.sleep(1.0)
     samples.append((time.time(), cpu_seconds(tracker.pid), thread_cpu_seconds(tracker.pid)))
     out, _ = listener.communicate(timeout=60)
@@ -224,6 +281,15 @@ def main(argv=None):
         after = result['drops'][-1][1]
         print(f'dropped sets while tracking (after the first tracked estimate): '
               f'{after - before}')
+    if args.stall > 0 and first is not None:
+        tracked_stalls = [b - a for a, b in injected if a > first]
+        print(f'stalls injected while tracking: {len(tracked_stalls)} of {args.stall:.0f} ms '
+              f'(SIGSTOP of the tracker), one every {args.stall_period:g} s (longest '
+              f'{1000 * max(tracked_stalls, default=0.0):.0f} ms); {len(injected)} in all')
+        print('catch-up after each (ms until the latency is back under the median + 10 ms; '
+              'estimates per second meanwhile; input sets lost): ' + '; '.join(
+                  f'{ms:.0f} ms, {rate:.0f}/s, {lost}' for ms, rate, lost in
+                  catch_up(injected, first, result, np.median(latency) / 1000 + 0.01)))
     per_cpu = [json.loads(probe.communicate(timeout=60)[0]) for probe in probes]
     stalls = [stall for found in per_cpu for stall in found]
     worst = max((b - a for a, b in stalls), default=0.0)
