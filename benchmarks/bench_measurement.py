@@ -4,8 +4,10 @@ Prints, on one core (BLAS and OpenCV limited to one thread):
 * one call of ``hmmapf_ros.likelihood.log_weights`` for 200 and 1000 particles with 1, 2 and 4
   cameras of 640x480 (default settings: edges + silhouette, nearest lookup, self-intersection
   check on), with a breakdown of its parts;
-* evidence extraction (MOG2 silhouette + edge map) per camera for 640x480 frames at full
-  resolution and at scale 0.5 (320x240 maps), for rgb8 and mono8.
+* evidence extraction (background-model silhouette + edge map) per camera for 640x480 frames
+  at full resolution and at scale 0.5 (320x240 maps), for rgb8 and mono8, with OpenCV's MOG2
+  and with the C background model (when the library is found: run from an install, or with
+  ``HMMAPF_NATIVE_LIBRARY`` naming it), and the background model's own call alone.
 
 Run: ``/work/main/.venv/bin/python benchmarks/bench_measurement.py [--repeats N]``.
 """
@@ -16,6 +18,7 @@ for _var in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
     os.environ.setdefault(_var, '1')
 
 import argparse  # noqa: E402
+import itertools  # noqa: E402
 import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -25,6 +28,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
+from hmmapf_ros import native  # noqa: E402
 from hmmapf_ros.body import default_body_shape, forward_kinematics, self_intersecting  # noqa
 from hmmapf_ros.camera import Camera  # noqa: E402
 from hmmapf_ros.evaluation.experiments import cpu_model  # noqa: E402
@@ -109,33 +113,40 @@ def bench_weighting(repeats, rng):
 
 
 def bench_evidence(repeats, rng):
-    print('evidence per camera (MOG2 silhouette + clean-up + edge map), 640x480 input frames;')
+    print('evidence per camera (background-model silhouette + clean-up + edge map), 640x480 '
+          'input frames;')
     print('  "+cost" adds the two padded (1 - V)^2 maps the weighting function builds once per '
-          'frame')
-    print(f'  {"encoding":>8} {"maps":>9} {"median ms":>10} {"min ms":>8} {"+cost med":>10} '
-          f'{"+cost min":>10}')
+          'frame; "model" is the background model\'s call alone (learning rate 0)')
+    print(f'  {"model":>7} {"encoding":>8} {"maps":>9} {"median ms":>10} {"min ms":>8} '
+          f'{"+cost med":>10} {"+cost min":>10} {"model med":>10}')
+    backends = ['opencv'] + (['native'] if native.available() else [])
     cam = cameras(1)[0]
     background = cv2.resize(rng.uniform(40, 215, (30, 40, 3)), (640, 480),
                             interpolation=cv2.INTER_CUBIC)
     frame = render_cone_image(POSE, default_body_shape(), cam, background.astype(np.uint8))
-    for encoding in ('rgb8', 'mono8'):
-        for scale in (1.0, 0.5):
-            extractor = EvidenceExtractor([cam], EvidenceSettings(scale=scale))
-            bg = background if encoding == 'rgb8' else background.mean(axis=2)
-            img = frame if encoding == 'rgb8' else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-            for _ in range(20):
-                noisy = np.clip(bg + rng.normal(scale=3.0, size=bg.shape), 0, 255)
-                extractor.add_background_frame(cam.name, noisy.astype(np.uint8), encoding)
-            med, best = timed(lambda: extractor.extract(cam.name, img, encoding), repeats)
+    for backend, encoding, scale in itertools.product(backends, ('rgb8', 'mono8'), (1.0, 0.5)):
+        extractor = EvidenceExtractor([cam], EvidenceSettings(scale=scale,
+                                                              background_backend=backend))
+        bg = background if encoding == 'rgb8' else background.mean(axis=2)
+        img = frame if encoding == 'rgb8' else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        for _ in range(20):
+            noisy = np.clip(bg + rng.normal(scale=3.0, size=bg.shape), 0, 255)
+            extractor.add_background_frame(cam.name, noisy.astype(np.uint8), encoding)
+        med, best = timed(lambda: extractor.extract(cam.name, img, encoding), repeats)
 
-            def with_cost():
-                ev = extractor.extract(cam.name, img, encoding)
-                ev.padded_cost('silhouette')
-                ev.padded_cost('edges')
+        def with_cost():
+            ev = extractor.extract(cam.name, img, encoding)
+            ev.padded_cost('silhouette')
+            ev.padded_cost('edges')
 
-            med_c, best_c = timed(with_cost, repeats)
-            size = f'{int(640 * scale)}x{int(480 * scale)}'
-            print(f'  {encoding:>8} {size:>9} {med:10.2f} {best:8.2f} {med_c:10.2f} {best_c:10.2f}')
+        med_c, best_c = timed(with_cost, repeats)
+        model = extractor._states[cam.name].model
+        small = cv2.resize(img, (int(640 * scale), int(480 * scale)),
+                           interpolation=cv2.INTER_AREA)
+        med_m, _ = timed(lambda: model.apply(small, 0.0), repeats)
+        size = f'{int(640 * scale)}x{int(480 * scale)}'
+        print(f'  {backend:>7} {encoding:>8} {size:>9} {med:10.2f} {best:8.2f} {med_c:10.2f} '
+              f'{best_c:10.2f} {med_m:10.2f}')
 
 
 def main(argv=None):

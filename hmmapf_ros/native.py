@@ -12,6 +12,10 @@ The library is built by CMake (colcon) or by ``setup.py`` (pip) and installed ne
 module. Without it everything still works on numpy: :func:`available` says which one runs and
 :func:`unavailable_reason` why. ``HMMAPF_NATIVE=0`` in the environment disables the C port;
 ``HMMAPF_NATIVE_LIBRARY`` names a library file to load instead of the installed one.
+
+The same library holds the per-pixel Gaussian mixture background model
+(``src/hmmapf_background.c``: :func:`background_update`, :func:`background_classify`), which
+:mod:`hmmapf_ros.evidence.background` runs in place of OpenCV's MOG2 when it is built.
 """
 
 import ctypes
@@ -25,7 +29,7 @@ import numpy as np
 from hmmapf_ros.body import N_CONES, N_DOF
 
 #: The ABI version this module speaks (``HMMAPF_NATIVE_ABI`` in the C file).
-ABI_VERSION = 3
+ABI_VERSION = 4
 _LIBRARY_GLOBS = ('libhmmapf_native.so', '_hmmapf_native*.so', 'libhmmapf_native.dylib',
                   '_hmmapf_native*.pyd')
 
@@ -65,6 +69,13 @@ class _Settings(ctypes.Structure):
                 ('edge_weights', ctypes.c_void_p),
                 ('lower', ctypes.c_double * N_DOF),
                 ('upper', ctypes.c_double * N_DOF)]
+
+
+class _BackgroundParams(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_float) for name in (
+        'var_threshold', 'var_threshold_gen', 'background_ratio', 'var_init', 'var_min',
+        'var_max', 'complexity', 'shadow_threshold')] + [('detect_shadows', ctypes.c_int32),
+                                                         ('shadow_value', ctypes.c_int32)]
 
 
 def _candidates():
@@ -124,6 +135,15 @@ def _load_once():
         lib.hmmapf_cone_quads.restype = None
         lib.hmmapf_cone_quads.argtypes = [ctypes.c_int64, pointer, ctypes.POINTER(_Body),
                                           ctypes.POINTER(_Camera), pointer, pointer]
+        model = [pointer] * 4                # weights, variances, means, n_modes
+        lib.hmmapf_background_update.restype = ctypes.c_int
+        lib.hmmapf_background_update.argtypes = [
+            ctypes.c_int64, ctypes.c_int32, ctypes.c_int32, pointer, ctypes.c_float,
+            ctypes.POINTER(_BackgroundParams)] + model + [pointer]
+        lib.hmmapf_background_classify.restype = ctypes.c_int
+        lib.hmmapf_background_classify.argtypes = [
+            ctypes.c_int64, ctypes.c_int32, ctypes.c_int32, pointer,
+            ctypes.POINTER(_BackgroundParams)] + model + [pointer]
         return lib, ''
     return None, '; '.join(errors)
 
@@ -147,8 +167,59 @@ def library_path():
 def _library():
     lib, reason = _load()
     if lib is None:
-        raise RuntimeError(f'the native weighting function is not available: {reason}')
+        raise RuntimeError(f'the native library is not available: {reason}')
     return lib
+
+
+def background_params(var_threshold, var_threshold_gen, background_ratio, var_init, var_min,
+                      var_max, complexity, shadow_threshold, detect_shadows, shadow_value):
+    """The settings of the C background model (see ``src/hmmapf_background.c``)."""
+    return _BackgroundParams(var_threshold, var_threshold_gen, background_ratio, var_init,
+                             var_min, var_max, complexity, shadow_threshold,
+                             int(bool(detect_shadows)), int(shadow_value))
+
+
+def _background_arrays(image, weights, variances, means, n_modes, mask):
+    """(n pixels, channels, K) after checking the arrays' types, shapes and layout."""
+    n = image.shape[0] * image.shape[1]
+    channels = 1 if image.ndim == 2 else image.shape[2]
+    k = weights.shape[-1]
+    expected = ((image, np.uint8, image.shape), (weights, np.float32, (n, k)),
+                (variances, np.float32, (n, k)), (means, np.float32, (n, k, channels)),
+                (n_modes, np.uint8, (n,)), (mask, np.uint8, image.shape[:2]))
+    for array, dtype, shape in expected:
+        if array is not None and (array.dtype != dtype or array.shape != shape or
+                                  not array.flags.c_contiguous):
+            raise ValueError(f'background model array {array.dtype}{array.shape} does not '
+                             f'match {np.dtype(dtype)}{shape} (C-contiguous)')
+    return n, channels, k
+
+
+def background_update(image, alpha, params, weights, variances, means, n_modes, mask=None):
+    """Learn one frame into the model arrays, in place (learning rate ``alpha`` in (0, 1]).
+
+    ``image`` is (H, W) or (H, W, C) uint8; the model holds K modes per pixel: ``weights`` and
+    ``variances`` (H*W, K) float32, ``means`` (H*W, K, C) float32, ``n_modes`` (H*W,) uint8.
+    ``mask`` (H, W) uint8, if given, receives the frame's mask (0, shadow value or 255).
+    """
+    n, channels, k = _background_arrays(image, weights, variances, means, n_modes, mask)
+    status = _library().hmmapf_background_update(
+        n, channels, k, _address(image), alpha, ctypes.byref(params), _address(weights),
+        _address(variances), _address(means), _address(n_modes),
+        None if mask is None else _address(mask))
+    if status != 0:
+        raise ValueError(f'hmmapf_background_update refused its input (status {status}, '
+                         f'alpha {alpha}, {channels} channels, {k} modes)')
+
+
+def background_classify(image, params, weights, variances, means, n_modes, mask):
+    """The mask of a frame under the model, which stays as it is (learning rate 0)."""
+    n, channels, k = _background_arrays(image, weights, variances, means, n_modes, mask)
+    status = _library().hmmapf_background_classify(
+        n, channels, k, _address(image), ctypes.byref(params), _address(weights),
+        _address(variances), _address(means), _address(n_modes), _address(mask))
+    if status != 0:
+        raise ValueError(f'hmmapf_background_classify refused its input (status {status})')
 
 
 def _body(shape):

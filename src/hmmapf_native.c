@@ -30,7 +30,7 @@
 #define N_AXIS_SAMPLES 11
 
 /* Keep in step with hmmapf_ros/native.py. */
-#define HMMAPF_NATIVE_ABI 3
+#define HMMAPF_NATIVE_ABI 4
 
 typedef struct {
     double lengths_m[N_LENGTHS];

@@ -1,6 +1,7 @@
 """Per-camera image evidence for the weighting function (paper section 6.1).
 
-:class:`EvidenceExtractor` holds one background model per camera (OpenCV MOG2, learned from
+:class:`EvidenceExtractor` holds one background model per camera (a Gaussian mixture per pixel,
+:mod:`hmmapf_ros.evidence.background`: the C port or OpenCV's MOG2, learned from
 background-only frames as in the paper's "Gaussian mixture model of the background distribution
 ... learned for each pixel over 1000 background images") and turns each camera frame into a
 :class:`CameraEvidence`: a silhouette map and an edge map (:mod:`hmmapf_ros.evidence.maps`) at
@@ -26,6 +27,8 @@ import numpy as np
 
 from hmmapf_ros.camera import Camera
 from hmmapf_ros.errors import ConfigError, EvidenceError
+from hmmapf_ros.evidence.background import BACKENDS as BACKGROUND_BACKENDS, \
+    make_background_model
 from hmmapf_ros.evidence.maps import check_image, clean_foreground, edge_map, to_gray
 
 
@@ -185,15 +188,15 @@ class EvidenceSettings:
         Resize factor applied to every frame before the maps are computed (0 < scale <= 1);
         the evidence's camera is ``camera.scaled(scale)``.
     history : int
-        MOG2 history length (frames). The paper learns over 1000 background frames.
+        Background model history length (frames). The paper learns over 1000 background frames.
     var_threshold : float
-        MOG2 squared Mahalanobis distance above which a pixel is foreground.
+        Background model: squared Mahalanobis distance above which a pixel is foreground.
     n_mixtures : int
         Gaussians per pixel.
     detect_shadows : bool
-        Let MOG2 label shadows (which are then counted as background).
+        Let the background model label shadows (which are then counted as background).
     shadow_threshold : float
-        MOG2 shadow threshold in (0, 1): how much darker than the background a shadow may be.
+        Shadow threshold in (0, 1): how much darker than the background a shadow may be.
     learning_rate : float
         Background adaptation rate while tracking, in [0, 1] (0 = frozen model).
     use_colour : bool
@@ -210,6 +213,9 @@ class EvidenceSettings:
         Its sigma in pixels (reference: 4).
     edge_normalise : bool
         Rescale the edge map so a step edge gives 1 (see :func:`~.maps.edge_map`).
+    background_backend : {'auto', 'native', 'opencv'}
+        Which implementation of the background model runs (both give the same masks; see
+        :func:`~.background.resolve_background_backend`).
     """
 
     scale: float = 1.0
@@ -227,6 +233,7 @@ class EvidenceSettings:
     edge_blur_taps: int = 7
     edge_blur_sigma_px: float = 4.0
     edge_normalise: bool = True
+    background_backend: str = 'auto'
 
     def __post_init__(self):
         _check_float('scale', self.scale, lo=0.0, hi=1.0, lo_open=True)
@@ -243,6 +250,9 @@ class EvidenceSettings:
         if self.edge_blur_taps % 2 == 0:
             raise ConfigError(f'edge_blur_taps must be odd, got {self.edge_blur_taps}')
         _check_float('edge_blur_sigma_px', self.edge_blur_sigma_px, lo=0.0, lo_open=True)
+        if self.background_backend not in BACKGROUND_BACKENDS:
+            raise ConfigError(f'background_backend must be one of {BACKGROUND_BACKENDS}, got '
+                              f'{self.background_backend!r}')
         for name in ('detect_shadows', 'use_colour', 'edge_normalise'):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f'{name} must be a bool, got {getattr(self, name)!r}')
@@ -292,10 +302,13 @@ class EvidenceExtractor:
 
     def _new_model(self):
         s = self.settings
-        model = cv2.createBackgroundSubtractorMOG2(s.history, s.var_threshold, s.detect_shadows)
-        model.setNMixtures(s.n_mixtures)
-        model.setShadowThreshold(s.shadow_threshold)
-        return model
+        return make_background_model(s.n_mixtures, s.history, s.var_threshold, s.detect_shadows,
+                                     s.shadow_threshold, s.background_backend)
+
+    @property
+    def background_backend(self):
+        """str: the background model's implementation in use ('native' or 'opencv')."""
+        return next(iter(self._states.values())).model.backend
 
     @property
     def camera_names(self):
@@ -347,7 +360,7 @@ class EvidenceExtractor:
             image = cv2.resize(image, (state.scaled.width, state.scaled.height),
                                interpolation=cv2.INTER_AREA)
         gray = to_gray(image, encoding)
-        # MOG2 treats the channels alike, so colour frames go in as they come (the encoding of
+        # The model treats the channels alike, so colour frames go in as they come (the encoding of
         # a camera's frames is fixed when it learns its first background frame).
         model_input = gray if not self.settings.use_colour else image
         return model_input, gray
@@ -368,8 +381,8 @@ class EvidenceExtractor:
         """
         state = self._state(name)
         model_input, _ = self._prepare(state, image, encoding, reduction)
-        # A negative rate lets MOG2 average the first frames equally (1 / n).
-        state.model.apply(model_input, learningRate=-1.0)
+        # A negative rate averages the first frames (the n-th at 1 / min(2 n, history)).
+        state.model.apply(model_input, -1.0)
         state.n_background_frames += 1
         state.encoding = state.encoding or encoding
 
@@ -410,7 +423,7 @@ class EvidenceExtractor:
                 f'camera {state.camera.name!r} has no background model yet: call '
                 'learn_background() with background-only frames first')
         s = self.settings
-        mask = state.model.apply(model_input, learningRate=s.learning_rate)
+        mask = state.model.apply(model_input, s.learning_rate)
         return clean_foreground(mask, s.open_px, s.close_px, s.min_blob_area_px)
 
     def edges(self, name, image, encoding):
