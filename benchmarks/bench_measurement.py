@@ -127,7 +127,10 @@ def bench_evidence(repeats, rng):
     for backend, encoding, scale in itertools.product(backends, ('rgb8', 'mono8'), (1.0, 0.5)):
         extractor = EvidenceExtractor([cam], EvidenceSettings(scale=scale,
                                                               background_backend=backend))
-        bg = background if encoding == 'rgb8' else background.mean(axis=2)
+        # The grey background as the grey frame is made (not the channels' mean, which left
+        # every pixel of the mono8 frames foreground).
+        bg = background if encoding == 'rgb8' else cv2.cvtColor(
+            background.astype(np.uint8), cv2.COLOR_BGR2GRAY).astype(np.float64)
         img = frame if encoding == 'rgb8' else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
         for _ in range(20):
             noisy = np.clip(bg + rng.normal(scale=3.0, size=bg.shape), 0, 255)

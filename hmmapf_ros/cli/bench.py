@@ -61,6 +61,7 @@ def main(argv=None):
         from hmmapf_ros.evaluation.benchmark import (
             BenchmarkSettings, markdown_report, run_benchmark)
         from hmmapf_ros.evaluation.experiments import machine_metadata
+        from hmmapf_ros.evidence.background import resolve_background_backend
         from hmmapf_ros.likelihood import resolve_backend
         try:
             sizes = tuple(tuple(int(v) for v in r.lower().split('x')) for r in args.resolutions)
@@ -80,6 +81,7 @@ def main(argv=None):
         metadata = machine_metadata()
         metadata['openblas_coretype'] = os.environ.get('OPENBLAS_CORETYPE', 'unset')
         metadata['weighting_backend'] = resolve_backend('auto')
+        metadata['background_backend'] = resolve_background_backend('auto')
         metadata['command'] = 'python -m hmmapf_ros.cli.bench ' + ' '.join(
             shlex.quote(a) for a in argv)
         print(f'CPU: {metadata["cpu"]}, {metadata["cores"]} cores; numpy/BLAS and OpenCV on 1 '

@@ -6,7 +6,8 @@ tracked by :class:`hmmapf_ros.live.LiveTracker` exactly as the node does (backgr
 from empty-room frames, evidence in worker threads, then the filter), started from the ground
 truth. Per frame it records:
 
-* evidence per camera (MOG2 silhouette, clean-up, edge map, cost maps) and for the whole set,
+* evidence per camera (background-model silhouette, clean-up, edge map, cost maps) and for the
+  whole set,
 * the filter step's stages (``Estimate.timing_s``): propagation (HMM walk or diffusion),
   weighting (Eq. 8: kinematics, projection, map lookups, limits, self-intersection), resampling
   (resampling, crossover, the beta bisection), estimate,
@@ -324,7 +325,8 @@ def markdown_report(results, metadata):
              f'with other engineers\' work: every figure is a **median** over frames, so a '
              f'busy neighbour shifts it less than a mean), from commit `{metadata["commit"]}`, '
              f'Python {metadata["python"]}, numpy {metadata["numpy"]}, weighting backend '
-             f'{metadata.get("weighting_backend", "numpy")} (see hmmapf_ros/native.py). '
+             f'{metadata.get("weighting_backend", "numpy")}, background model '
+             f'{metadata.get("background_backend", "opencv")} (see hmmapf_ros/native.py). '
              f'numpy/BLAS and OpenCV '
              f'pinned to **1 thread** (OMP/OPENBLAS/MKL_NUM_THREADS=1, cv2.setNumThreads(1); '
              f'OPENBLAS_CORETYPE={metadata.get("openblas_coretype", "unset")}): per-core figures. '
