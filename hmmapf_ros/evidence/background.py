@@ -9,7 +9,7 @@ tests compare them frame by frame on rendered sequences):
 - ``'native'``: the C port in ``src/hmmapf_background.c`` (loaded by :mod:`hmmapf_ros.native`).
   With the learning rate at 0 (the tracker's default once the background is learned) the model
   stays fixed and a frame costs one short pass per pixel that stops at the first mode
-  explaining it: ~0.2 ms for 320x240 colour, against ~1 ms for OpenCV's ``apply`` at rate 0
+  explaining it: ~0.2 ms for 320x240 colour, against ~0.8 ms for OpenCV's ``apply`` at rate 0
   (``benchmarks/bench_measurement.py``).
 - ``'opencv'``: ``cv2.BackgroundSubtractorMOG2``.
 
