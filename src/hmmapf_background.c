@@ -163,10 +163,10 @@ int hmmapf_background_update(int64_t n, int32_t channels, int32_t n_mixtures,
 
 /* The mask of a frame under the fixed model: the decisions of the update at learning rate 0,
  * which changes no mode. Most pixels are explained by their first mode. */
-static ALWAYS_INLINE void classify(int64_t n, const int channels, int K, const uint8_t *image,
-                            const hm_background_params *p, const float *weights,
-                            const float *variances, const float *means,
-                            const uint8_t *n_modes, uint8_t *mask)
+static ALWAYS_INLINE void classify(int64_t n, const int channels, int K,
+                                   const uint8_t *image, const hm_background_params *p,
+                                   const float *weights, const float *variances,
+                                   const float *means, const uint8_t *n_modes, uint8_t *mask)
 {
     const float Tb = p->var_threshold, Tg = p->var_threshold_gen, TB = p->background_ratio;
     for (int64_t i = 0; i < n; i++) {
@@ -202,8 +202,7 @@ static ALWAYS_INLINE void classify(int64_t n, const int channels, int K, const u
             total += w[k];
         }
         mask[i] = background ? 0 : (p->detect_shadows &&
-                                     is_shadow(x, channels, n_modes[i], w, var, means +
-                                               i * K * channels, p))
+                                     is_shadow(x, channels, n_modes[i], w, var, mean, p))
                                         ? (uint8_t)p->shadow_value : 255;
     }
 }
