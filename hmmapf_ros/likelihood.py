@@ -474,15 +474,7 @@ def resolve_backend(backend):
     ConfigError
         For an unknown choice, or 'native' when the library is not available.
     """
-    if backend not in BACKENDS:
-        raise ConfigError(f'backend must be one of {BACKENDS}, got {backend!r}')
-    if backend == 'numpy':
-        return 'numpy'
-    if native.available():
-        return 'native'
-    if backend == 'native':
-        raise ConfigError(f'backend native: {native.unavailable_reason()}')
-    return 'numpy'
+    return native.choose(backend, 'numpy')
 
 
 def prepare_evidence(evidence, backend='auto'):

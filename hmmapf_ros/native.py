@@ -27,6 +27,7 @@ import threading
 import numpy as np
 
 from hmmapf_ros.body import N_CONES, N_DOF
+from hmmapf_ros.errors import ConfigError
 
 #: The ABI version this module speaks (``HMMAPF_NATIVE_ABI`` in the C file).
 ABI_VERSION = 4
@@ -156,6 +157,29 @@ def available():
 def unavailable_reason():
     """str: why :func:`available` is False ('' when it is True)."""
     return _load()[1]
+
+
+def choose(backend, fallback, name='backend'):
+    """The implementation a choice among ('auto', 'native', ``fallback``) runs.
+
+    'auto' is 'native' when the library loads and ``fallback`` otherwise; 'native' insists on
+    it. ``name`` is the setting's name in the errors.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown choice, or 'native' when the library is not available (with why).
+    """
+    choices = ('auto', 'native', fallback)
+    if backend not in choices:
+        raise ConfigError(f'{name} must be one of {choices}, got {backend!r}')
+    if backend == fallback:
+        return fallback
+    if available():
+        return 'native'
+    if backend == 'native':
+        raise ConfigError(f'{name} native: {unavailable_reason()}')
+    return fallback
 
 
 def library_path():

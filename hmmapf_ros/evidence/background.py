@@ -42,15 +42,7 @@ def resolve_background_backend(backend):
     ConfigError
         For an unknown choice, or 'native' when the C library is not available (with why).
     """
-    if backend not in BACKENDS:
-        raise ConfigError(f'background_backend must be one of {BACKENDS}, got {backend!r}')
-    if backend == 'opencv':
-        return 'opencv'
-    if native.available():
-        return 'native'
-    if backend == 'native':
-        raise ConfigError(f'background_backend native: {native.unavailable_reason()}')
-    return 'opencv'
+    return native.choose(backend, 'opencv', 'background_backend')
 
 
 def make_background_model(n_mixtures, history, var_threshold, detect_shadows,
