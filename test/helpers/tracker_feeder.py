@@ -116,10 +116,16 @@ def main(script):
                 messages += [(publisher, img), (infos[n], info)]
             sets.append(messages)
         burst = what == 'burst'        # published back to back, no pause between sets
-        for messages in sets:
+        for i, messages in enumerate(sets):
             for publisher, msg in messages:
                 publisher.publish(msg)
-            end = time.monotonic() + (0.0 if burst else PERIOD_S)
+            pause = PERIOD_S
+            if burst:
+                # Back to back; after the last one a quiet second, as when input resumes after
+                # a stall, so that no later set overtakes the burst's newest before the node
+                # gets to it (on a busy host that took longer than rendering the next sets).
+                pause = 1.0 if i == len(sets) - 1 else 0.0
+            end = time.monotonic() + pause
             while time.monotonic() < end:
                 rclpy.spin_once(node, timeout_sec=0.005)
     end = time.monotonic() + 3.0
