@@ -17,7 +17,8 @@ pipeline itself). The listener also takes cam0's camera_info, so it knows every 
 and when the player published it (stamp_mode now): each set without an estimate is reported
 as near a stall of the player (it published more than 20 ms late within 3 sets of it: the
 whole machine stalled, not only the tracker) or of a probe, or near neither (the tracker's
-own).
+own). A stall's burst takes 150-250 ms to drain (``--stall``), so for each lost set it also
+prints how long before the set was published the last machine stall of 40 ms or more ended.
 
 ``--stall MS`` makes such stalls on purpose, the same every run: every ``--stall-period``
 seconds while the person is tracked, the tracker process is stopped (SIGSTOP) for MS ms and
@@ -316,10 +317,48 @@ def main(argv=None):
               f'(it was, {int((late > 0.02).sum())} times, at most '
               f'{1000 * late.max():.0f} ms), {len(near_probe)} near a probe stall, '
               f'{len(missing) - len(either)} near neither')
+        if missing:
+            # A stall's burst takes 150-250 ms to drain (--stall), and sets are lost during
+            # the drain, not only next to the stall: how long before each lost set was
+            # published did the last machine stall (probe or player) of >= 40 ms end?
+            machine = sorted([(a, b) for a, b in stalls if b - a >= 0.04] + [
+                (inputs[i][1] - late[i], inputs[i][1]) for i in range(len(inputs))
+                if late[i] >= 0.04])
+            gaps = []
+            for i in missing:
+                ends = [b for a, b in machine if a <= inputs[i][1] + 0.02]
+                gaps.append(1000 * (inputs[i][1] - max(ends)) if ends else float('inf'))
+            print('lost sets, ms since the end of the last machine stall of >= 40 ms (probe '
+                  'or player) when each was published: ' + ', '.join(
+                      'none before' if g == float('inf') else 'during' if g <= 0 else
+                      f'{g:.0f}' for g in gaps)
+                  + f'; {sum(g <= 300 for g in gaps)} of {len(gaps)} within 300 ms')
+            # A filter step whose wall time far exceeds its thread's CPU time waited: for the
+            # GIL, or for a CPU the machine did not give it (the probes, which sleep and wake
+            # with priority, need not see that).
+            slowest = []
+            for i in missing:
+                near = [k for k, t in enumerate(result['received'])
+                        if inputs[i][1] - 0.3 <= t <= inputs[i][1] + 0.05]
+                k = max(near, key=lambda k: result['timing'][k].get('tracking', 0.0),
+                        default=None)
+                slowest.append('none' if k is None else '{:.0f} / {:.0f}'.format(
+                    *(1000 * result['timing'][k].get(key, float('nan'))
+                      for key in ('tracking', 'tracking_cpu'))))
+            print('lost sets, the slowest filter step received from 300 ms before to 50 ms '
+                  'after each was published (ms of wall / CPU time of its thread): '
+                  + ', '.join(slowest))
     slow = sorted(((1000 * e.get('tracking', 0.0), i) for i, e in enumerate(result['timing'])),
                   reverse=True)[:5]
-    print('slowest filter steps (ms, estimate index): ' + ', '.join(
-        f'{ms:.0f} (#{i}, {result["statuses"][i]})' for ms, i in slow))
+    print('slowest filter steps (ms of wall / CPU time, estimate index, status): ' + ', '.join(
+        f'{ms:.0f} / {1000 * result["timing"][i].get("tracking_cpu", float("nan")):.0f} '
+        f'(#{i}, {result["statuses"][i]})' for ms, i in slow))
+    waited = [1000 * (e['tracking'] - e['tracking_cpu']) for e in result['timing'][40:]
+              if 'tracking_cpu' in e]
+    if waited:
+        print(f'filter steps while tracking whose thread waited (wall - CPU time) more than '
+              f'10 ms: {sum(w > 10 for w in waited)} of {len(waited)}; more than 30 ms: '
+              f'{sum(w > 30 for w in waited)}; median wait {np.median(waited):.1f} ms')
     for ms, i in slow[:2]:
         print('   ', {k: round(1000 * v, 1) for k, v in result['timing'][i].items()})
     print('tracker stages, ms per set (median / 95th percentile): ' + ', '.join(

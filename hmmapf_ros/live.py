@@ -115,7 +115,9 @@ class LiveResult:
     problems : tuple of (str, str)
         (camera, what was wrong) for every frame that was skipped.
     timing_s : dict of str to float
-        ``evidence/<camera>`` per camera, ``evidence`` (wall, all cameras), ``tracking``.
+        ``evidence/<camera>`` per camera, ``evidence`` (wall, all cameras), ``tracking`` (wall)
+        and ``tracking_cpu`` (the CPU time of the calling thread meanwhile; much less than
+        ``tracking`` when the thread waited for the GIL or for a CPU).
     """
 
     status: str
@@ -251,8 +253,9 @@ class LiveTracker:
         if not evidence:
             status = 'waiting_for_background' if learning else 'no_person'
             return LiveResult(status, None, stamp, (), tuple(problems), timing)
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.thread_time()
         result = self.tracker.process([e for _, e in evidence], initial_pose)
         timing['tracking'] = time.perf_counter() - t0
+        timing['tracking_cpu'] = time.thread_time() - cpu0
         return LiveResult(result.status, result, stamp, tuple(n for n, _ in evidence),
                           tuple(problems), timing)

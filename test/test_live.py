@@ -50,7 +50,10 @@ def test_background_then_no_person_then_tracking(model, scene, rng):
                                   initial_pose=pose if i == 0 else None)
             assert result.status == 'tracking' and result.stamp_ns == 100 + i
             assert result.cameras_used == ('cam0', 'cam1') and not result.problems
-            assert {'evidence/cam0', 'evidence/cam1', 'tracking'} <= set(result.timing_s)
+            assert {'evidence/cam0', 'evidence/cam1', 'tracking', 'tracking_cpu'} <= \
+                set(result.timing_s)
+            # The filter step runs in this thread, so its CPU time cannot exceed its wall time.
+            assert 0.0 < result.timing_s['tracking_cpu'] <= result.timing_s['tracking'] + 1e-3
             errors.append(marker_error_mm(result.frame.estimate.mean_markers,
                                           scene.true_markers[i]))
         assert np.mean(errors) < 80.0       # MOG2 silhouettes of rendered cones
