@@ -339,14 +339,14 @@ def main(argv=None):
             slowest = []
             for i in missing:
                 near = [k for k, t in enumerate(result['received'])
-                        if inputs[i][1] - 0.3 <= t <= inputs[i][1] + 0.05]
+                        if abs(t - inputs[i][1]) <= 0.3]
                 k = max(near, key=lambda k: result['timing'][k].get('tracking', 0.0),
                         default=None)
                 slowest.append('none' if k is None else '{:.0f} / {:.0f}'.format(
                     *(1000 * result['timing'][k].get(key, float('nan'))
                       for key in ('tracking', 'tracking_cpu'))))
-            print('lost sets, the slowest filter step received from 300 ms before to 50 ms '
-                  'after each was published (ms of wall / CPU time of its thread): '
+            print('lost sets, the slowest filter step received within 300 ms of when each '
+                  'was published (ms of wall / CPU time of its thread): '
                   + ', '.join(slowest))
     slow = sorted(((1000 * e.get('tracking', 0.0), i) for i, e in enumerate(result['timing'])),
                   reverse=True)[:5]
