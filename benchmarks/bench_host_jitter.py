@@ -51,8 +51,8 @@ def main(argv=None):
     parser.add_argument('--cameras', type=int, choices=(1, 2, 4), default=2)
     parser.add_argument('--seed', type=int, default=0)
     args = parser.parse_args(argv)
-    if args.runs < 1 or args.frames < 2:
-        parser.error('--runs must be >= 1 and --frames >= 2')
+    if args.runs < 2 or args.frames < 2:
+        parser.error('--runs and --frames must be >= 2 (the runs are compared)')
     import cv2
     import numpy as np
     from hmmapf_ros.activity.model_file import ActivityModel
