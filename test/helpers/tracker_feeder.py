@@ -78,10 +78,15 @@ def main(script):
         rclpy.spin_once(node, timeout_sec=0.1)
     time.sleep(1.0)
 
+    # Render every step's sets before publishing any: a burst then goes out back to back, and
+    # no pause for rendering falls between steps. Rendering the 25 sets of 'cam1_stopped'
+    # takes 0.27 s on a quiet host with nothing else running, against the bad-input test's
+    # camera_timeout_s of 0.5 s; on a busy host the pause was once long enough for every
+    # camera to look stopped.
     stamp = 1_000_000_000_000
     frame = 0
+    steps = []
     for what, n_frames in spec['steps']:
-        # Render the step's sets first, so that a burst goes out back to back.
         sets = []
         for _ in range(n_frames):
             stamp += 50_000_000
@@ -115,6 +120,8 @@ def main(script):
                         publisher = compressed[n]
                 messages += [(publisher, img), (infos[n], info)]
             sets.append(messages)
+        steps.append((what, sets))
+    for what, sets in steps:
         burst = what == 'burst'        # published back to back, no pause between sets
         for i, messages in enumerate(sets):
             for publisher, msg in messages:
