@@ -81,8 +81,8 @@ def main(script):
     # Render every step's sets before publishing any: a burst then goes out back to back, and
     # no pause for rendering falls between steps. Rendering the 25 sets of 'cam1_stopped'
     # takes 0.27 s on a quiet host with nothing else running, against the bad-input test's
-    # camera_timeout_s of 0.5 s; on a busy host the pause was once long enough for every
-    # camera to look stopped.
+    # camera_timeout_s of 0.5 s; on a busy host such a pause is the likely cause of the one
+    # failure seen, where every camera looked stopped.
     stamp = 1_000_000_000_000
     frame = 0
     steps = []
