@@ -137,7 +137,7 @@ def test_foreign_and_future_files_are_rejected(saved, tmp_path):
     arrays['format_version'] = np.array(FORMAT_VERSION + 1, dtype=np.int64)
     arrays['checksum'] = np.array(_checksum(arrays))
     np.savez_compressed(future, **arrays)
-    with pytest.raises(ModelFileError, match='version 2'):
+    with pytest.raises(ModelFileError, match=f'version {FORMAT_VERSION + 1}.*retrain'):
         ActivityModel.load(future)
 
     missing = tmp_path / 'missing_key.npz'
@@ -171,3 +171,36 @@ def test_limits_convert_to_the_body_joint_limits(model):
     np.testing.assert_array_equal(limits.upper, model.joint_upper)
     assert model.noise_covariance.shape == (31, 31)
     np.testing.assert_array_equal(np.diag(model.noise_covariance), model.noise_std ** 2)
+
+
+def test_a_version_1_file_is_converted_to_heading_frame_noise(saved, tmp_path):
+    # Version 1 stored the translation noise per world axis. Its training walks went along
+    # the mean heading h: with h = -90 degrees (the shipped walks: along -y) the world's y
+    # noise is the forward noise and x the sideways one.
+    arrays = _arrays(saved)
+    arrays['format_version'] = np.array(1, dtype=np.int64)
+    mean_pose = arrays['subspace_mean_pose'].copy()
+    mean_pose[2] = -np.pi / 2
+    arrays['subspace_mean_pose'] = mean_pose
+    world = arrays['noise_std'].copy()
+    world[3:6] = [0.007, 0.020, 0.005]
+    arrays['noise_std'] = world
+    arrays['checksum'] = np.array(_checksum(arrays))
+    old = tmp_path / 'version1.npz'
+    np.savez_compressed(old, **arrays)
+    model = ActivityModel.load(old)
+    assert model.format_version_read == 1
+    np.testing.assert_allclose(model.noise_std[3:6], [0.020, 0.007, 0.005], rtol=1e-12)
+    np.testing.assert_array_equal(model.noise_std[:3], world[:3])
+    # at a heading of 30 degrees the variances mix as the diagonal of the turned covariance
+    mean_pose[2] = np.deg2rad(30.0)
+    arrays['subspace_mean_pose'] = mean_pose
+    arrays['checksum'] = np.array(_checksum(arrays))
+    np.savez_compressed(old, **arrays)
+    forward, left = ActivityModel.load(old).noise_std[3:5]
+    assert forward == pytest.approx(np.sqrt(0.75 * 0.007 ** 2 + 0.25 * 0.020 ** 2), rel=1e-12)
+    assert left == pytest.approx(np.sqrt(0.25 * 0.007 ** 2 + 0.75 * 0.020 ** 2), rel=1e-12)
+    # saving writes the current version
+    model.save(tmp_path / 'again.npz')
+    assert int(_arrays(tmp_path / 'again.npz')['format_version']) == FORMAT_VERSION
+    assert ActivityModel.load(tmp_path / 'again.npz').format_version_read == FORMAT_VERSION

@@ -111,3 +111,21 @@ def test_training_input_is_validated(rng):
                 dict(limit_margin_rad=float('nan')), dict(seed=-1), dict(max_iter=2.0)):
         with pytest.raises(ConfigError):
             TrainingSettings(**bad)
+
+
+def test_the_learned_noise_does_not_depend_on_the_walks_direction(rng):
+    from hmmapf_ros.activity.training import learn_noise_std
+    from hmmapf_ros.body.ground_plane import move_poses
+    trials = synth_trials(rng, subjects=('07',), trials_per_subject=2, n_frames=120)
+    poses = [np.asarray(t.poses) for t in trials]
+    for p in poses:   # walk forward along the heading at 1.2 m/s (60 Hz)
+        heading = p[:, 2]
+        steps = 0.02 * np.stack([np.cos(heading), np.sin(heading)], axis=1)
+        p[:, 3:5] = np.cumsum(steps, axis=0)
+    noise = learn_noise_std(poses)
+    for yaw in (np.pi / 2, -2.0, 0.3):
+        turned = learn_noise_std([move_poses(p, yaw, (4.0, -1.0)) for p in poses])
+        np.testing.assert_allclose(turned, noise, rtol=1e-9, atol=1e-12)
+    # forward is the 20 mm step; sideways only what the heading's wobble makes of it
+    assert noise[3] == pytest.approx(0.01, rel=1e-3)
+    assert noise[4] < 0.5 * noise[3]

@@ -133,12 +133,42 @@ def test_transitions_required_matches_eq_12():
 
 
 def test_diffusion_variance_scales_with_the_layer(rng):
-    std = np.array([0.1, 2.0, 0.01])
+    std = np.linspace(0.01, 0.3, 31)
     propagator = DiffusionPropagator(std)
     for layer in (5, 3, 1):
         scale = layer_scale(layer, 5, 0.5)
-        out, _ = propagator.propagate(np.zeros((200_000, 3)), scale, rng)
-        np.testing.assert_allclose(out.var(axis=0), scale * std ** 2, rtol=0.02)
+        # heading 0: the heading frame is the world's, so P's diagonal is the world's
+        out, _ = propagator.propagate(np.zeros((100_000, 31)), scale, rng)
+        np.testing.assert_allclose(out.var(axis=0), scale * std ** 2, rtol=0.03)
+
+
+@pytest.mark.parametrize('heading_deg', [90.0, -35.0, 180.0])
+def test_translation_noise_is_drawn_in_the_heading_frame(rng, heading_deg):
+    # forward 20 mm, left 5 mm, up 2 mm: along the particle's heading, whatever it is
+    std = np.zeros(31)
+    std[3:6] = [0.02, 0.005, 0.002]
+    states = np.zeros((100_000, 31))
+    states[:, 2] = np.deg2rad(heading_deg)
+    out, _ = DiffusionPropagator(std).propagate(states, 1.0, rng)
+    step = out[:, 3:6]
+    h = np.deg2rad(heading_deg)
+    forward = step[:, :2] @ [np.cos(h), np.sin(h)]
+    left = step[:, :2] @ [-np.sin(h), np.cos(h)]
+    np.testing.assert_allclose([forward.std(), left.std(), step[:, 2].std()],
+                               std[3:6], rtol=0.02)
+    assert abs(np.corrcoef(forward, left)[0, 1]) < 0.02
+    np.testing.assert_array_equal(out[:, 2], states[:, 2])   # this std is 0: heading kept
+
+
+def test_hmm_free_noise_turns_with_the_particle(rng):
+    hmm = _hmm([[1.0]], [[0.0, 0.0]], [np.eye(2) * 1e-4])
+    std = np.zeros(9)
+    std[3:6] = [0.02, 0.005, 0.0]
+    propagator = HmmPropagator(hmm, std, temperature=0.0)
+    states = np.zeros((50_000, 11))
+    states[:, 2] = np.pi / 2                      # facing +y: forward is +y
+    out, _ = propagator.propagate(states, 1.0, rng)
+    np.testing.assert_allclose(out[:, 3:5].std(axis=0), [0.005, 0.02], rtol=0.03)
 
 
 def _hmm(transmat, means, covars):

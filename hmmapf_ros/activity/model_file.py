@@ -5,7 +5,7 @@ Darby, Li & Costen 2008): the PCA subspace (Eqs. 1-3), the Gaussian HMM (Sec. 5)
 limits learned from the training data (Sec. 6.1), the standard APF's diagonal noise P
 (Sec. 6.2; stored as one standard deviation per DOF) and the provenance of the training run.
 
-File format, version 1
+File format, version 2
 ----------------------
 A zip archive written by ``numpy.savez_compressed`` whose members are plain (non-object) numpy
 arrays, so ``numpy.load(path, allow_pickle=False)`` reads it. Keys (shapes; N states, d = eta
@@ -13,7 +13,7 @@ features, S subjects, T training trials):
 
 ====================================  ===========================================================
 ``format``                            str, always ``'hmmapf_ros.activity_model'``
-``format_version``                    int64, ``1``
+``format_version``                    int64, ``2``
 ``mode``                              str, ``'known'`` or ``'unknown'``
 ``subject``                           str, the subject id of a known-subject model, else ``''``
 ``subspace_subject_ids``              (S,) str
@@ -27,7 +27,8 @@ features, S subjects, T training trials):
 ``hmm_transmat``                      (N, N) float64, A_ij
 ``hmm_startprob``                     (N,) float64, A_i
 ``limits_lower``, ``limits_upper``    (31,) float64, joint-angle limits (+-inf = none)
-``noise_std``                         (31,) float64, sqrt of the diagonal of P (rad, metres)
+``noise_std``                         (31,) float64, sqrt of the diagonal of P (rad, metres);
+                                      entries 3-5 in the heading frame: forward, left, up
 ``noise_fps``                         float64, the frame rate `noise_std` refers to (Hz)
 ``provenance_training_trials``        (T,) str, trial names
 ``provenance_training_frames``        int64, frames used
@@ -47,6 +48,19 @@ features, S subjects, T training trials):
 
 Loading checks the format tag, the version, the presence, dtype kind and shape of every member,
 and the checksum; any failure raises :class:`hmmapf_ros.errors.ModelFileError`.
+
+Version 1 (read and converted)
+------------------------------
+Version 1 has the same members, but its ``noise_std[3:6]`` is the translation noise along the
+world's x, y and z axes, learned from training walks that all went one way. Loading converts it
+to the heading frame: with h the training walks' mean heading (``subspace_mean_pose[2]``), the
+forward and left variances are the diagonal of the world covariance turned by -h::
+
+    forward^2 = cos(h)^2 sx^2 + sin(h)^2 sy^2,    left^2 = sin(h)^2 sx^2 + cos(h)^2 sy^2
+
+(up = sz). This is exact for walks along one direction, as the shipped version 1 models' were.
+:meth:`ActivityModel.save` always writes version 2; ``format_version_read`` says which version
+a loaded model came from. Other versions are refused.
 """
 
 from dataclasses import dataclass
@@ -67,7 +81,9 @@ from hmmapf_ros.activity.subspace import N_DOF, PcaSubspace
 from hmmapf_ros.errors import ConfigError, HmmapfError, ModelFileError
 
 FORMAT_TAG = 'hmmapf_ros.activity_model'
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Older versions :meth:`ActivityModel.load` converts (see the module docstring).
+CONVERTED_VERSIONS = (1,)
 MODES = ('known', 'unknown')
 
 _STR_KEYS = ('format', 'mode', 'subject', 'subspace_subject_ids', 'provenance_training_trials',
@@ -184,10 +200,15 @@ class ActivityModel:
     noise_std : numpy.ndarray, shape (31,)
         The standard APF's diagonal noise P as one standard deviation per DOF (radians,
         metres for 3-5) at `noise_fps`: half the largest inter-frame change of that DOF in the
-        training trials (Sec. 6.2), so ``P = diag(noise_std**2)``.
+        training trials (Sec. 6.2), so ``P = diag(noise_std**2)``. Entries 3-5 are the
+        translation's (forward, left, up) in the pose's heading frame
+        (:func:`hmmapf_ros.activity.training.learn_noise_std`).
     noise_fps : float
         Frame rate of the training trials that `noise_std` refers to (Hz).
     provenance : Provenance
+    format_version_read : int
+        The file format version the model was loaded from (converted when older than
+        :data:`FORMAT_VERSION`); :data:`FORMAT_VERSION` for a model made in memory.
     """
 
     mode: str
@@ -199,6 +220,7 @@ class ActivityModel:
     noise_std: np.ndarray
     noise_fps: float
     provenance: Provenance
+    format_version_read: int = FORMAT_VERSION
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -288,7 +310,7 @@ class ActivityModel:
         }
 
     def save(self, path):
-        """Write the model to `path` (format version 1), atomically.
+        """Write the model to `path` (format version 2), atomically.
 
         Parameters
         ----------
@@ -379,9 +401,11 @@ def _from_arrays(data, path):
             data['format_version'].shape != ():
         raise ModelFileError(f'{where}: missing or malformed format_version')
     version = int(data['format_version'])
-    if version != FORMAT_VERSION:
+    if version != FORMAT_VERSION and version not in CONVERTED_VERSIONS:
         raise ModelFileError(f'{where} has activity-model format version {version}; this '
-                             f'library reads version {FORMAT_VERSION}')
+                             f'library reads version {FORMAT_VERSION} and converts '
+                             f'{", ".join(map(str, CONVERTED_VERSIONS))} (retrain it with '
+                             'train_model)')
     missing = [k for k in _ALL_KEYS if k not in data]
     if missing:
         raise ModelFileError(f'{where} lacks the members {missing}')
@@ -423,10 +447,23 @@ def _from_arrays(data, path):
             n_iter=int(data['provenance_n_iter']),
             converged=bool(data['provenance_converged']),
             training_time_s=float(data['provenance_training_time_s']))
+        noise_std = np.array(data['noise_std'], dtype=np.float64)
+        if version == 1 and noise_std.shape == (N_DOF,):
+            noise_std = _world_noise_to_heading_frame(noise_std, subspace.mean_pose[2])
         return ActivityModel(
             mode=str(data['mode']), subject=str(data['subject']) or None, subspace=subspace,
             hmm=hmm, joint_lower=data['limits_lower'], joint_upper=data['limits_upper'],
-            noise_std=data['noise_std'], noise_fps=float(data['noise_fps']),
-            provenance=provenance)
+            noise_std=noise_std, noise_fps=float(data['noise_fps']),
+            provenance=provenance, format_version_read=version)
     except (HmmapfError, TypeError, ValueError) as e:
         raise ModelFileError(f'{where} holds an inconsistent activity model: {e}') from None
+
+
+def _world_noise_to_heading_frame(noise_std, heading_rad):
+    """Version 1's world-axis translation noise as (forward, left, up) (module docstring)."""
+    out = np.array(noise_std, dtype=np.float64, copy=True)
+    c2, s2 = np.cos(heading_rad) ** 2, np.sin(heading_rad) ** 2
+    var_x, var_y = out[3] ** 2, out[4] ** 2
+    out[3] = np.sqrt(c2 * var_x + s2 * var_y)
+    out[4] = np.sqrt(s2 * var_x + c2 * var_y)
+    return out

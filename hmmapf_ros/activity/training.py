@@ -31,6 +31,14 @@ the trials' own frame rate (60 Hz for the shipped data)::
 standard deviation of the diagonal Gaussian, P = diag(noise_std**2): taken literally as a
 variance, half a change in radians (or mm) has the wrong units and would give a
 unit-dependent spread.
+
+The translation's change is measured in the heading frame of the earlier frame, as
+(forward, left, up) (:func:`hmmapf_ros.body.ground_plane.world_to_heading_frame`), and the
+trackers draw its noise in each particle's heading frame: the paper learns P per world axis
+from walks that all go one way (the HumanEva subjects walk a circle; the shipped CMU walks all
+go along the world's -y), which would let a tracker follow a walk only in the training walks'
+direction. The rotations need no such care: a2 is the heading itself and the tilts a0, a1 are
+about the heading frame's axes.
 """
 
 from collections.abc import Sequence
@@ -45,6 +53,7 @@ from hmmapf_ros.activity.model_file import ActivityModel, package_version, Prove
     utc_now_iso
 from hmmapf_ros.activity.subspace import fit_subspace, HEADING_DOF_INDEX, N_DOF, N_LEARNED, \
     pose_difference, TRANSLATION_DOF_INDICES
+from hmmapf_ros.body.ground_plane import TRANSLATION_SLICE, world_to_heading_frame
 from hmmapf_ros.errors import ConfigError
 
 _UNLIMITED = (HEADING_DOF_INDEX,) + TRANSLATION_DOF_INDICES
@@ -179,16 +188,19 @@ def learn_noise_std(trial_poses):
     Returns
     -------
     numpy.ndarray, shape (31,)
-        0.5 * the largest absolute inter-frame change of each DOF within any trial (radians,
-        metres for 3-5); wrapped for the angles.
+        0.5 * the largest absolute inter-frame change of each DOF within any trial (radians;
+        wrapped for the angles); for 3-5 the (forward, left, up) change of the translation in
+        the earlier frame's heading frame, metres.
     """
     max_step = np.zeros(N_DOF)
     for poses in trial_poses:
         poses = np.asarray(poses, dtype=np.float64)
         if poses.shape[0] < 2:
             continue
-        step = np.abs(pose_difference(poses[1:], poses[:-1]))
-        max_step = np.maximum(max_step, step.max(axis=0))
+        step = pose_difference(poses[1:], poses[:-1])
+        step[:, TRANSLATION_SLICE] = world_to_heading_frame(step[:, TRANSLATION_SLICE],
+                                                            poses[:-1, HEADING_DOF_INDEX])
+        max_step = np.maximum(max_step, np.abs(step).max(axis=0))
     return 0.5 * max_step
 
 

@@ -10,6 +10,9 @@ Initialisation from silhouettes alone:
 2. Search heading and walking phase. Candidates combine ``n_headings`` headings (the global z
    rotation) with every HMM state mean as the walking phase (features f = mu_k, Eq. 1), at the
    located position: ``n_headings * N`` poses, all weighed in one call of the weighting function.
+   The headings are evenly spaced over the full turn, starting from the direction from the
+   person to the first camera, so that they turn with the scene: nothing here depends on
+   where the world frame's axes point.
 3. Hand the best hypotheses to the filter as a weighted starting distribution, then refine with
    a few filter steps on the same frame.
 
@@ -107,7 +110,22 @@ def locate_person(evidence, min_foreground_px=50):
     return (origin + s * direction)[:2]
 
 
-def candidate_poses(model, position_xy, n_headings, mean_pose=None):
+def first_heading(evidence, position_xy):
+    """float: the heading (rad) from the person towards the first camera, the search's start.
+
+    Parameters
+    ----------
+    evidence : sequence of hmmapf_ros.evidence.CameraEvidence
+    position_xy : array_like, shape (2,)
+        The located person, world metres.
+    """
+    towards = evidence[0].camera.t_world_cam[:2] - np.asarray(position_xy, dtype=np.float64)
+    if not np.all(np.isfinite(towards)) or np.hypot(*towards) < 1e-9:
+        return 0.0
+    return float(np.arctan2(towards[1], towards[0]))
+
+
+def candidate_poses(model, position_xy, n_headings, mean_pose=None, heading_offset_rad=0.0):
     """Poses for every (heading, HMM state) pair at a position (step 2 of the module doc).
 
     Parameters
@@ -117,13 +135,15 @@ def candidate_poses(model, position_xy, n_headings, mean_pose=None):
     n_headings : int
     mean_pose : array_like, shape (31,), optional
         Reconstruction mean (default the model's).
+    heading_offset_rad : float
+        The first heading; the others follow every 2 pi / n_headings.
 
     Returns
     -------
     numpy.ndarray, shape (n_headings * N, 31)
     """
     mean = np.asarray(model.subspace.mean_pose if mean_pose is None else mean_pose, float)
-    headings = np.arange(n_headings) * (2 * np.pi / n_headings)
+    headings = heading_offset_rad + np.arange(n_headings) * (2 * np.pi / n_headings)
     n_states = model.hmm.n_states
     free = np.tile(mean[list(FREE_DOF_INDICES)], (n_headings * n_states, 1))
     free[:, 2] = np.repeat(headings, n_states)
@@ -156,7 +176,8 @@ def initialise_from_silhouettes(tracker, model, evidence, log_likelihood, settin
     if position is None:
         return None
     mean_pose = getattr(tracker.space, 'mean_pose', None)
-    candidates = candidate_poses(model, position, settings.n_headings, mean_pose)
+    candidates = candidate_poses(model, position, settings.n_headings, mean_pose,
+                                 first_heading(evidence, position))
     log_w = np.asarray(log_likelihood(candidates), dtype=np.float64)
     if not np.isfinite(log_w).any():
         return None

@@ -30,12 +30,21 @@ HMM-APF propagation of one particle at layer r (the four steps at the end of Sec
 4. the new state is x = omega' || f (Eq. 3).
 
 The standard APF diffuses every parameter with N(x, P_r).
+
+P is diagonal in the particle's own heading frame, not in the world's (:func:`diffuse`): the
+global translation's noise is drawn as (forward, left, up) components and turned into the
+world by the particle's heading a2, so that a walk in any direction meets the same spread, and
+moving the whole scene by a ground-plane motion moves every propagated particle the same way
+(:mod:`hmmapf_ros.body.ground_plane`). The rotations' noise is isotropic already: a2 is the
+heading and the tilts a0, a1 are about the heading frame's axes.
 """
 
 from dataclasses import dataclass
 
 import numpy as np
 
+from hmmapf_ros.body.ground_plane import heading_to_world_frame, HEADING_INDEX, \
+    TRANSLATION_SLICE
 from hmmapf_ros.errors import ConfigError
 
 #: Longest HMM walk per particle and layer: A_ii close to 1 would otherwise ask for very many.
@@ -163,22 +172,48 @@ def draw_states(cdf_rows, rng):
     return np.minimum(nxt, cdf_rows.shape[1] - 1)
 
 
+def diffuse(states, noise_std, scale, rng):
+    """Return states + N(0, scale * P) with P diagonal in the heading frame (Eq. 10).
+
+    Parameters
+    ----------
+    states : numpy.ndarray, shape (n, d), d >= 6
+        Columns 0-5 are the global rotation (a0, a1, heading a2) and translation (metres),
+        as in the 31-DOF pose and in omega' of Eq. 3.
+    noise_std : numpy.ndarray, shape (d,)
+        sqrt of P's diagonal; entries 3-5 are the (forward, left, up) translation noise.
+    scale : float
+        tau ** (R - r).
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, d)
+    """
+    noise = rng.standard_normal(states.shape) * (np.sqrt(scale) * noise_std)
+    noise[:, TRANSLATION_SLICE] = heading_to_world_frame(noise[:, TRANSLATION_SLICE],
+                                                         states[:, HEADING_INDEX])
+    return states + noise
+
+
 @dataclass(frozen=True)
 class DiffusionPropagator:
     """Gaussian diffusion x' ~ N(x, P_r) with a diagonal P (standard APF, Sec. 6.2, Eq. 10).
 
     Attributes
     ----------
-    noise_std : numpy.ndarray, shape (d,)
-        sqrt of P's diagonal at the first layer (r = R), in the state's units.
+    noise_std : numpy.ndarray, shape (31,)
+        sqrt of P's diagonal at the first layer (r = R), in the state's units; the
+        translation's (3-5) in the heading frame (:func:`diffuse`).
     """
 
     noise_std: np.ndarray
 
     def __post_init__(self):
         std = np.asarray(self.noise_std, dtype=np.float64)
-        if std.ndim != 1 or not np.all(np.isfinite(std)) or np.any(std < 0):
-            raise ConfigError(f'noise_std must be a finite, non-negative vector, got {std!r}')
+        if std.ndim != 1 or std.size < 6 or not np.all(np.isfinite(std)) or np.any(std < 0):
+            raise ConfigError(f'noise_std must be a finite, non-negative vector of >= 6 values '
+                              f'(rotation, translation first), got {std!r}')
         object.__setattr__(self, 'noise_std', std)
 
     def propagate(self, states, scale, rng):
@@ -189,8 +224,7 @@ class DiffusionPropagator:
         states : numpy.ndarray, shape (n, d)
         hmm_states : None
         """
-        noise = rng.standard_normal(states.shape) * (np.sqrt(scale) * self.noise_std)
-        return states + noise, None
+        return diffuse(states, self.noise_std, scale, rng), None
 
 
 @dataclass(frozen=True)
@@ -202,7 +236,8 @@ class HmmPropagator:
     hmm : hmmapf_ros.activity.hmm.GaussianHMM
         The fitted activity HMM over the eta PCA features.
     free_noise_std : numpy.ndarray, shape (9,)
-        sqrt of P's diagonal for the 9 free parameters at the first layer.
+        sqrt of P's diagonal for the 9 free parameters at the first layer; the translation's
+        (3-5) in the heading frame (:func:`diffuse`).
     temperature : float
         rho_T in [0, 1).
     """
@@ -268,6 +303,5 @@ class HmmPropagator:
         # Sigma_j^r = scale * Sigma_j (Eq. 10): its Cholesky factor is sqrt(scale) * L_j.
         new_features = centre + np.sqrt(scale) * np.einsum(
             'nij,nj->ni', self._covariance_cholesky[final], z)
-        new_free = free + rng.standard_normal(free.shape) * (
-            np.sqrt(scale) * self.free_noise_std)                             # step 3
+        new_free = diffuse(free, self.free_noise_std, scale, rng)             # step 3
         return np.concatenate([new_free, new_features], axis=1), final        # step 4

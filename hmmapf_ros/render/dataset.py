@@ -9,6 +9,7 @@ from hmmapf_ros.bags.dataset_writer import (
     bag_size_bytes, DATASET_EPOCH_NS, DatasetBagSettings, DatasetBagWriter,
 )
 from hmmapf_ros.errors import ConfigError
+from hmmapf_ros.render.placement import place_trial, scaled_body_shape, varied_appearance
 from hmmapf_ros.render.rig import rig_to_dict
 from hmmapf_ros.render.sequence import centre_trial, SequenceRenderer
 
@@ -45,7 +46,7 @@ class DatasetSummary:
 
 
 def dataset_description(sequence, rig, *, seed, compression, body_shape=None, rig_file=None,
-                        acknowledgement=CMU_ACKNOWLEDGEMENT):
+                        acknowledgement=CMU_ACKNOWLEDGEMENT, placement=None):
     """The YAML mapping written on ``/dataset/description``.
 
     Parameters
@@ -58,6 +59,8 @@ def dataset_description(sequence, rig, *, seed, compression, body_shape=None, ri
         The subject's body shape (limb lengths of the subject).
     rig_file : str, optional
     acknowledgement : str
+    placement : hmmapf_ros.render.placement.WalkPlacement, optional
+        How the recorded walk was placed (recorded as ``placement``).
 
     Returns
     -------
@@ -87,12 +90,15 @@ def dataset_description(sequence, rig, *, seed, compression, body_shape=None, ri
     }
     if body_shape is not None:
         description['body_shape'] = body_shape.to_dict()
+    if placement is not None:
+        description['placement'] = placement.to_dict()
     return description
 
 
 def render_dataset_bag(trial, rig, path, *, seed, n_frames=None, n_background_frames=60,
                        first_frame=0, bag_settings=None, scene_settings=None, body_shape=None,
-                       rig_file=None, progress=None):
+                       rig_file=None, progress=None, placement=None, build=1.0,
+                       colour_seed=None):
     """Render a trial for a rig and write it as a dataset bag.
 
     Parameters
@@ -119,6 +125,15 @@ def render_dataset_bag(trial, rig, path, *, seed, n_frames=None, n_background_fr
         Recorded in the description.
     progress : callable, optional
         Called as ``progress(done, total)`` after each frame.
+    placement : hmmapf_ros.render.placement.WalkPlacement, optional
+        Where, which way, how fast and how large the walk is
+        (:func:`hmmapf_ros.render.placement.place_trial`); default the centred recording.
+        ``body_shape`` is scaled with ``placement.body_scale``.
+    build : float
+        Girth of the rendered person relative to the subject's (the recorded body shape's
+        radii scale with it).
+    colour_seed : int, optional
+        Other clothing colours (default the subject's own).
 
     Returns
     -------
@@ -132,13 +147,22 @@ def render_dataset_bag(trial, rig, path, *, seed, n_frames=None, n_background_fr
         body_shape = default_body_shape()
     bag_settings = DatasetBagSettings() if bag_settings is None else bag_settings
     rng = np.random.default_rng(seed)
-    centred = centre_trial(trial, n_frames, first_frame)
+    appearance = None
+    if placement is None:
+        centred = centre_trial(trial, n_frames, first_frame)
+    else:
+        centred = place_trial(trial, placement, n_frames, first_frame)
+        body_shape = scaled_body_shape(body_shape, placement.body_scale)
+    if build != 1.0 or colour_seed is not None:
+        appearance = varied_appearance(centred, build, colour_seed)
+        body_shape = scaled_body_shape(body_shape, 1.0, build)
     sequence = SequenceRenderer(centred, rig.cameras, rng=rng,
                                 n_background_frames=n_background_frames,
-                                scene_settings=scene_settings)
+                                scene_settings=scene_settings, appearance=appearance)
     description = dataset_description(sequence, rig, seed=seed,
                                       compression=bag_settings.compression,
-                                      body_shape=body_shape, rig_file=rig_file)
+                                      body_shape=body_shape, rig_file=rig_file,
+                                      placement=placement)
     render_s = 0.0
     with DatasetBagWriter(path, rig.cameras, rig.fps, description, bag_settings) as writer:
         for index in range(sequence.n_frames):

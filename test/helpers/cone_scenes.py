@@ -15,6 +15,7 @@ from hmmapf_ros.camera import Camera
 from hmmapf_ros.evidence import CameraEvidence, edge_map
 from hmmapf_ros.mocap.dataset import load_motion_dataset
 from hmmapf_ros.render.cone_raster import rasterise_silhouette, render_cone_image
+from hmmapf_ros.render.placement import place_trial
 
 DATA = Path(__file__).resolve().parents[2] / 'hmmapf_ros' / 'data'
 WIDTH, HEIGHT = 320, 240
@@ -26,12 +27,19 @@ def shipped_model(name='walk_unknown.npz'):
 
 
 class ConeScene:
-    """A held-out trial's first frames seen by cameras around the walk, as cone renderings."""
+    """A held-out trial's first frames seen by cameras around the walk, as cone renderings.
 
-    def __init__(self, trial_name='07_01', n_frames=60, n_cameras=2):
+    ``placement`` (a :class:`hmmapf_ros.render.placement.WalkPlacement`) turns, bends or
+    re-times the walk first; the cameras stay where they are relative to the world's axes.
+    """
+
+    def __init__(self, trial_name='07_01', n_frames=60, n_cameras=2, placement=None):
         dataset = load_motion_dataset()
         trial = dataset.trials[trial_name]
-        self.poses = trial.poses[:n_frames]
+        if placement is None:
+            self.poses = trial.poses[:n_frames]
+        else:
+            self.poses = place_trial(trial, placement, n_frames).poses
         self.shape = default_body_shape().with_lengths(dataset.limb_lengths_m(trial.subject))
         centre = self.poses[:, 3:6].mean(axis=0)
         centre[2] = 0.9
