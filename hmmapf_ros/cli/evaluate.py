@@ -5,10 +5,13 @@ One configuration on one bag (10 seeds, results in ``--out``)::
     python -m hmmapf_ros.cli.evaluate --bag /tmp/bags/07_01_2cam --filter hmm_apf \\
         --particles 40 --model known --seeds 10 --out /tmp/eval_07
 
-The paper's experiments (renders the held-out trials' bags if missing, writes
-``docs/results.md`` and ``docs/figures/``)::
+The paper's experiments and the robustness experiment (renders the held-out trials' bags if
+missing, writes ``docs/results.md`` and ``docs/figures/``)::
 
     python -m hmmapf_ros.cli.evaluate --all --bags-dir /tmp/hmmapf_eval/bags
+
+``--only e_robust`` runs the robustness experiment alone
+(:mod:`hmmapf_ros.evaluation.robustness`).
 """
 
 import os
@@ -70,7 +73,9 @@ def _parser():
                         help='--all: held-out trials to use (default all three)')
     parser.add_argument('--only', nargs='*', default=None,
                         help='--all: only these experiment keys (a_known a_unknown b_mono '
-                             'c_rho c_particles d_auto)')
+                             'c_rho c_particles d_auto e_robust)')
+    parser.add_argument('--robustness-seeds', type=int, default=5,
+                        help='--all: runs per configuration of e_robust (5)')
     parser.add_argument('--quiet', action='store_true', help='no progress output')
     return parser
 
@@ -114,12 +119,20 @@ def _all(args, progress, argv):
     from hmmapf_ros.evaluation.experiments import (
         machine_metadata, paper_experiments, render_bags, run_experiments, write_report)
     from hmmapf_ros.evaluation.results import write_results_csv, write_results_json
+    from hmmapf_ros.evaluation.robustness import render_robustness_bags, robustness_experiment
     start = time.perf_counter()
-    render_bags(args.bags_dir, args.subjects, n_frames=args.frames,
-                progress=None if args.quiet else (lambda m: print(m, file=sys.stderr)))
-    experiments = paper_experiments(args.bags_dir, args.seeds, args.frames, args.subjects)
-    if args.only:
-        experiments = [e for e in experiments if e.key in args.only]
+    note = None if args.quiet else (lambda m: print(m, file=sys.stderr))
+    wanted = set(args.only or ('a_known', 'a_unknown', 'b_mono', 'c_rho', 'c_particles',
+                               'd_auto', 'e_robust'))
+    experiments = []
+    if wanted - {'e_robust'}:
+        render_bags(args.bags_dir, args.subjects, n_frames=args.frames, progress=note)
+        experiments += [e for e in paper_experiments(args.bags_dir, args.seeds, args.frames,
+                                                     args.subjects) if e.key in wanted]
+    if 'e_robust' in wanted:
+        render_robustness_bags(args.bags_dir, args.subjects, args.frames, progress=note)
+        experiments.append(robustness_experiment(args.bags_dir, args.robustness_seeds,
+                                                 args.frames, args.subjects))
     results, seconds = run_experiments(experiments, args.cache_dir, args.processes, progress)
     metadata = machine_metadata()
     metadata['experiments'] = {e.key: {'title': e.title, 'measures': list(e.measures)}

@@ -443,6 +443,10 @@ def write_report(path, results, metadata, figures_dir, wall_s=None, command=None
         if not runs:
             continue
         out += [f'## {info["title"]}', '']
+        if key == 'e_robust':
+            from hmmapf_ros.evaluation.robustness import robustness_section
+            out += robustness_section(runs, path, figures_dir)
+            continue
         summaries = _summaries(runs)
         for bag in dict.fromkeys(s.bag for s in summaries):
             rows = [s for s in summaries if s.bag == bag]

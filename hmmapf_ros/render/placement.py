@@ -27,7 +27,7 @@ Appearance variants (build, clothing colours) and random rigs laid out around th
 (:func:`random_rig`) complete the variations; all are reproducible from their seeds.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -313,17 +313,23 @@ class RigLayout:
         Smallest azimuth between two cameras, seen from the walk's midpoint.
     k1 : tuple of float
         (low, high) of the radial distortion k1 (k2 = -k1 / 4).
+    room_half_size_m : float
+        Cameras stay inside the rendered room, |x| and |y| below this
+        (:class:`hmmapf_ros.render.scene.SceneSettings` builds a room of +-4.5 m).
+    visibility_margin_px : float
+        Every marker of the walk projects at least this far inside the image.
     """
 
     size: tuple = (640, 480)
-    distance_m: tuple = (3.5, 6.0)
+    distance_m: tuple = (3.0, 4.4)
     height_m: tuple = (1.2, 2.8)
     focal_px: tuple = (400.0, 650.0)
     principal_offset_px: tuple = (0.0, 20.0)
     look_at_height_m: tuple = (0.7, 1.1)
     min_separation_deg: float = 50.0
     k1: tuple = (-0.15, 0.0)
-    visibility_margin_px: float = field(default=5.0)
+    room_half_size_m: float = 4.4
+    visibility_margin_px: float = 5.0
 
 
 def random_rig(rng, n_cameras, markers=None, layout=None, centre_xy=(0.0, 0.0), fps=60.0,
@@ -370,6 +376,7 @@ def random_rig(rng, n_cameras, markers=None, layout=None, centre_xy=(0.0, 0.0), 
             eye = np.array([centre[0] + distance * np.cos(azimuth),
                             centre[1] + distance * np.sin(azimuth),
                             rng.uniform(*layout.height_m)])
+            eye[:2] = np.clip(eye[:2], -layout.room_half_size_m, layout.room_half_size_m)
             target = np.array([centre[0], centre[1], rng.uniform(*layout.look_at_height_m)])
             fx = rng.uniform(*layout.focal_px)
             offset = rng.uniform(*layout.principal_offset_px, size=2) * rng.choice([-1, 1], 2)
