@@ -6,11 +6,20 @@ Example (the demo bag: 1 s of empty room, then the held-out trial 07_01, 4 camer
         --out demo_07_01 --contact-sheet demo_07_01.png
 
 ``--trial synthetic`` renders the built-in synthetic walker instead (no mocap data needed).
+
+A walk unlike the recording (turned towards +x, bent, 30 % faster, a taller and broader
+person in other clothes, three cameras laid out at random)::
+
+    python -m hmmapf_ros.cli.render_dataset --trial 35_01 --out walk_variant --heading-deg 0 \
+        --curvature-deg-per-m 20 --speed 1.3 --body-scale 1.08 --build 1.15 \
+        --clothes-seed 4 --random-rig 3 --rig-seed 7
 """
 
 import argparse
 import sys
 import time
+
+import numpy as np
 
 from hmmapf_ros.errors import HmmapfError
 
@@ -46,6 +55,31 @@ def _parser():
                         help='sequence frame of the contact sheet (default: mid-walk)')
     parser.add_argument('--sheet-scale', type=float, default=1.0,
                         help='resize factor of each contact-sheet tile (default 1)')
+    walk = parser.add_argument_group(
+        'placing the walk', 'turn, move, bend, re-time or resize the recorded walk '
+        '(hmmapf_ros/render/placement.py); the ground truth moves with it')
+    walk.add_argument('--heading-deg', type=float, default=None,
+                      help='direction of travel, degrees anticlockwise from world +x '
+                           '(default: the recording\'s)')
+    walk.add_argument('--offset', type=float, nargs=2, default=(0.0, 0.0), metavar=('X', 'Y'),
+                      help='where the walk\'s midpoint goes, metres (default 0 0)')
+    walk.add_argument('--curvature-deg-per-m', type=float, default=0.0,
+                      help='turn per metre walked, positive to the left (default 0)')
+    walk.add_argument('--speed', type=float, default=1.0,
+                      help='pace relative to the recording, e.g. 0.75 or 1.3 (default 1)')
+    walk.add_argument('--stop-s', type=float, default=0.0,
+                      help='a standstill of this many seconds mid-walk (default 0)')
+    walk.add_argument('--body-scale', type=float, default=1.0,
+                      help='size of the person (stature and stride) relative to the subject')
+    walk.add_argument('--build', type=float, default=1.0,
+                      help='girth of the rendered person (slimmer < 1 < broader)')
+    walk.add_argument('--clothes-seed', type=int, default=None,
+                      help='draw other clothing colours from this seed')
+    walk.add_argument('--random-rig', type=int, default=None, metavar='N',
+                      help='instead of --rig, lay out N cameras at random around the walk '
+                           '(distances, heights, focal lengths, principal points, distortion), '
+                           'each seeing the whole walk')
+    walk.add_argument('--rig-seed', type=int, default=0, help='seed of --random-rig (0)')
     parser.add_argument('--quiet', action='store_true', help='no progress output')
     return parser
 
@@ -98,12 +132,25 @@ def main(argv=None):
     try:
         from hmmapf_ros.bags.dataset_writer import DatasetBagSettings
         from hmmapf_ros.render.dataset import render_dataset_bag
+        from hmmapf_ros.render.placement import place_trial, random_rig, WalkPlacement
         from hmmapf_ros.render.rig import default_rig_path, load_rig
-        rig_path = default_rig_path() if args.rig is None else args.rig
-        rig = load_rig(rig_path)
+        trial, shape = _load_trial(args.trial, args.dataset)
+        placement = WalkPlacement(
+            heading_deg=args.heading_deg, offset_m=tuple(args.offset),
+            curvature_deg_per_m=args.curvature_deg_per_m, speed_factor=args.speed,
+            stop_s=args.stop_s, body_scale=args.body_scale)
+        if args.random_rig is not None:
+            if args.rig is not None:
+                raise HmmapfError('give either --rig or --random-rig, not both')
+            placed = place_trial(trial, placement, args.frames, args.first_frame)
+            rig_path = f'random rig of {args.random_rig} cameras, seed {args.rig_seed}'
+            rig = random_rig(np.random.default_rng(args.rig_seed), args.random_rig,
+                             placed.markers, centre_xy=placement.offset_m, fps=trial.fps)
+        else:
+            rig_path = default_rig_path() if args.rig is None else args.rig
+            rig = load_rig(rig_path)
         if args.scale != 1.0:
             rig = rig.scaled(args.scale)
-        trial, shape = _load_trial(args.trial, args.dataset)
         settings = DatasetBagSettings(compression=args.compression,
                                       jpeg_quality=args.jpeg_quality)
         progress = None if args.quiet else _Progress(sys.stderr)
@@ -111,28 +158,32 @@ def main(argv=None):
             trial, rig, args.out, seed=args.seed, n_frames=args.frames,
             n_background_frames=args.background_frames, first_frame=args.first_frame,
             bag_settings=settings, body_shape=shape, rig_file=str(rig_path),
-            progress=progress)
+            progress=progress, placement=None if placement.is_identity else placement,
+            build=args.build, colour_seed=args.clothes_seed)
         print(f'wrote {summary.path}: {summary.n_frames} frames ({summary.n_background_frames} '
               f'background) x {summary.n_cameras} cameras, '
               f'{summary.size_bytes / 2**20:.1f} MiB, {summary.total_s:.1f} s '
               f'(rendering {summary.render_s:.1f} s, '
               f'{1e3 * summary.render_s / (summary.n_frames * summary.n_cameras):.1f} ms/image)')
         if args.contact_sheet:
-            _write_sheet(args, trial, rig, summary)
+            _write_sheet(args, trial, rig, placement)
     except HmmapfError as exc:
         print(f'render_dataset: error: {exc}', file=sys.stderr)
         return 2
     return 0
 
 
-def _write_sheet(args, trial, rig, summary):
+def _write_sheet(args, trial, rig, placement):
     """Re-render one frame (same seed, same sequence) and write the contact sheet."""
-    import numpy as np
-    from hmmapf_ros.render.sequence import centre_trial, SequenceRenderer
+    from hmmapf_ros.render.placement import place_trial, varied_appearance
+    from hmmapf_ros.render.sequence import SequenceRenderer
     from hmmapf_ros.render.sheet import contact_sheet, write_png
-    centred = centre_trial(trial, args.frames, args.first_frame)
+    centred = place_trial(trial, placement, args.frames, args.first_frame)
+    appearance = (varied_appearance(centred, args.build, args.clothes_seed)
+                  if args.build != 1.0 or args.clothes_seed is not None else None)
     sequence = SequenceRenderer(centred, rig.cameras, rng=np.random.default_rng(args.seed),
-                                n_background_frames=args.background_frames)
+                                n_background_frames=args.background_frames,
+                                appearance=appearance)
     index = (args.sheet_frame if args.sheet_frame is not None
              else args.background_frames + centred.n_frames // 2)
     frame = sequence.render(index)

@@ -92,7 +92,7 @@ def _rig(variant, n_cameras, placed):
     from hmmapf_ros.render.rig import config_dir, load_rig
     if variant.rig_seed is not None:
         return random_rig(np.random.default_rng(variant.rig_seed), n_cameras, placed.markers,
-                          centre_xy=placed.offset_m[:2]), None
+                          centre_xy=variant.placement.offset_m), None
     path = config_dir() / ('rig_2cam.yaml' if n_cameras == 2 else 'rig_4cam.yaml')
     rig = load_rig(path)
     return rig.subset([c.name for c in rig.cameras[:n_cameras]]), path

@@ -177,7 +177,8 @@ def place_trial(trial, placement, n_frames=None, first_frame=0):
     Returns
     -------
     hmmapf_ros.render.sequence.CentredTrial
-        ``offset_m`` is the placed walk's midpoint (z = 0).
+        ``offset_m`` is how far the walk's midpoint moved (z = 0): the placed midpoint
+        (``placement.offset_m``) less the recorded one.
 
     Raises
     ------
@@ -243,7 +244,8 @@ def place_trial(trial, placement, n_frames=None, first_frame=0):
     return CentredTrial(
         name=str(trial.name), subject=str(trial.subject), fps=fps, poses=poses,
         markers=markers, bone_names=tuple(str(b) for b in trial.bone_names),
-        bone_starts=starts, bone_ends=ends, offset_m=np.array([shift[0], shift[1], 0.0]),
+        bone_starts=starts, bone_ends=ends,
+        offset_m=np.array([shift[0] - centre[0], shift[1] - centre[1], 0.0]),
         first_frame=int(first_frame))
 
 

@@ -37,7 +37,9 @@ class CentredTrial:
     bone_starts, bone_ends : numpy.ndarray, shape (n, b, 3), float64
         The CMU bones, shifted, metres.
     offset_m : numpy.ndarray, shape (3,), float64
-        The shift added to every position (z = 0).
+        The shift added to every position (z = 0); for a walk placed by
+        :func:`hmmapf_ros.render.placement.place_trial`, which may also turn it, the shift of
+        its midpoint.
     first_frame : int
         Index in the original trial of frame 0.
     """
