@@ -16,7 +16,8 @@
     calibration_file: ''
     # Activity model (.npz); empty: the shipped unknown-subject walking model. (read-only)
     model_file: ''
-    # Body shape YAML; empty: the shipped default shape. (read-only)
+    # Body shape YAML; empty: the shipped default shape, scaled to the person's size at
+    # automatic initialisation. (read-only)
     body_shape_file: ''
     # 'hmm_apf' (activity-guided) or 'apf' (standard APF). One of: hmm_apf, apf. (read-only)
     filter: 'hmm_apf'

@@ -21,7 +21,8 @@ import numpy as np
 from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.filters import FilterSettings, make_filter
 from hmmapf_ros.filters.initialisation import (
-    initialise_from_silhouettes, InitialisationSettings, MonitorSettings, TrackMonitor)
+    initialise_from_silhouettes, InitialisationSettings, MonitorSettings, refine_body_scale,
+    search_body_scale, TrackMonitor)
 from hmmapf_ros.likelihood import FrameWeighting, WeightingSettings
 
 STATUSES = ('no_person', 'initialising', 'tracking', 'lost')
@@ -31,16 +32,28 @@ LIMIT_MODES = ('auto', 'on', 'off')
 class FrameLikelihood:
     """The weighting function of one frame as a callable poses (n, 31) -> log w (n,).
 
+    Eq. 8 (or 9) of the frame's evidence, times the walking-direction prior when
+    ``travel_heading_rad`` is given (see :class:`TrackerSettings`)::
+
+        log w'(x) = log w(z, x) - kappa * (1 - cos(a2(x) - h_travel))
+
     It records the seconds spent per call in ``timing_s`` (the filter adds them up).
     """
 
-    def __init__(self, shape, evidence, settings, limits=None, backend='auto'):
+    def __init__(self, shape, evidence, settings, limits=None, backend='auto',
+                 travel_heading_rad=None, travel_weight=0.0):
         self.shape, self.evidence, self.settings, self.limits = shape, evidence, settings, limits
         self.weighting = FrameWeighting(shape, evidence, settings, limits, backend)
+        self.travel_heading_rad = travel_heading_rad
+        self.travel_weight = float(travel_weight)
         self.timing_s = {}
 
     def __call__(self, poses):
-        return self.weighting(poses)
+        log_w = self.weighting(poses)
+        if self.travel_heading_rad is None or self.travel_weight == 0.0:
+            return log_w
+        heading = np.asarray(poses, dtype=np.float64)[:, 2]
+        return log_w - self.travel_weight * (1.0 - np.cos(heading - self.travel_heading_rad))
 
 
 @dataclass(frozen=True)
@@ -63,6 +76,20 @@ class TrackerSettings:
         pose is given).
     use_limits : {'auto', 'on', 'off'}
         Joint limits in the weighting: 'auto' = for known-subject models only (Sec. 6.1).
+    travel_heading_weight : float
+        kappa of the walking-direction prior (beyond the paper; 0 turns it off): people walk
+        the way they face, so while the estimate moves faster than ``travel_min_speed_m_s``
+        (its mean velocity over the last ``travel_window`` tracked frames), a particle whose
+        heading a2 differs from the direction of that motion by d has its log-weight lowered
+        by kappa * (1 - cos d) (:class:`FrameLikelihood`). With two cameras, a walk seen from
+        the front by one and from the side by the other leaves the heading, and whether the
+        body faces or backs the way it goes, weakly observed; the prior keeps the body
+        turning with a curved path. It depends on the world frame only through the estimate,
+        so it turns with the scene.
+    travel_window : int
+        Tracked frames over which the velocity is measured (>= 2).
+    travel_min_speed_m_s : float
+        Below this speed (standing, turning on the spot) there is no prior.
     """
 
     filter: FilterSettings = field(default_factory=FilterSettings)
@@ -73,6 +100,9 @@ class TrackerSettings:
     auto_initialise: bool = True
     auto_reinitialise: bool = True
     use_limits: str = 'auto'
+    travel_heading_weight: float = 1.0
+    travel_window: int = 10
+    travel_min_speed_m_s: float = 0.3
 
     def __post_init__(self):
         if not 0.0 <= self.min_foreground_fraction < 1.0:
@@ -81,6 +111,14 @@ class TrackerSettings:
         if self.use_limits not in LIMIT_MODES:
             raise ConfigError(f'use_limits must be one of {LIMIT_MODES}, got '
                               f'{self.use_limits!r}')
+        for name in ('travel_heading_weight', 'travel_min_speed_m_s'):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                raise ConfigError(f'{name} must be finite and >= 0, got {value!r}')
+        if isinstance(self.travel_window, bool) or \
+                not isinstance(self.travel_window, (int, np.integer)) or self.travel_window < 2:
+            raise ConfigError(f'travel_window must be an integer >= 2, got '
+                              f'{self.travel_window!r}')
 
 
 @dataclass(frozen=True)
@@ -97,12 +135,16 @@ class FrameResult:
         Automatic re-initialisations since the pipeline started.
     processing_s : float
         Wall time of this frame's processing (excluding evidence extraction).
+    shape : hmmapf_ros.body.BodyShape or None
+        The body shape the estimate was made with (the tracker's, scaled when it estimates the
+        body's size).
     """
 
     status: str
     estimate: object
     reinitialisations: int
     processing_s: float
+    shape: object = None
 
 
 class Tracker:
@@ -120,6 +162,8 @@ class Tracker:
 
     def __init__(self, model, shape, settings, rng, mean_pose=None):
         self.model, self.shape, self.settings = model, shape, settings
+        self.base_shape = shape
+        self.body_scale = 1.0
         self.filter = make_filter(model, shape, settings.filter, rng, mean_pose)
         use = settings.use_limits == 'on' or (settings.use_limits == 'auto'
                                               and model.mode == 'known')
@@ -127,6 +171,7 @@ class Tracker:
         self.monitor = TrackMonitor(settings.monitor)
         self.reinitialisations = 0
         self._lost = False
+        self._travel = []          # the last travel_window estimated pelvis positions (x, y)
 
     def person_visible(self, evidence):
         """bool: whether any camera's foreground fraction reaches the threshold."""
@@ -138,6 +183,64 @@ class Tracker:
         self.filter = make_filter(self.model, self.shape, self.settings.filter,
                                   self.filter.rng, getattr(self.filter.space, 'mean_pose', None))
         self.monitor.reset()
+        self._travel = []
+
+    def travel_heading(self):
+        """float or None: the direction the estimate has moved in (rad), if fast enough.
+
+        The frames are taken to come at the model's rate (``model.noise_fps``), as the
+        diffusion noise P does.
+        """
+        s = self.settings
+        if s.travel_heading_weight == 0.0 or len(self._travel) < s.travel_window:
+            return None
+        step = (self._travel[-1] - self._travel[0]) / (len(self._travel) - 1)
+        if np.hypot(*step) * self.model.noise_fps < s.travel_min_speed_m_s:
+            return None
+        return float(np.arctan2(step[1], step[0]))
+
+    def _remember(self, estimate):
+        self._travel = (self._travel + [estimate.mean_pose[3:5].copy()])[
+            -self.settings.travel_window:]
+
+    def _use_body_scale(self, scale):
+        """Track with the base shape scaled by ``scale`` from now on (a new filter)."""
+        self.body_scale = float(scale)
+        self.shape = self.base_shape.scaled(self.body_scale)
+        self.filter = make_filter(self.model, self.shape, self.settings.filter,
+                                  self.filter.rng, getattr(self.filter.space, 'mean_pose', None))
+
+    def _likelihood_for_scale(self, evidence):
+        def make(scale):
+            return FrameLikelihood(self.base_shape.scaled(scale), evidence,
+                                   self.settings.weighting, self.limits)
+        return make
+
+    def _initialise(self, evidence, likelihood):
+        """Automatic initialisation, with the body's size when asked (filters.initialisation)."""
+        init = self.settings.initialisation
+        if not init.estimate_body_scale:
+            return initialise_from_silhouettes(self.filter, self.model, evidence, likelihood,
+                                               init, self.settings.filter.survival_rate)
+        for_scale = self._likelihood_for_scale(evidence)
+        mean_pose = getattr(self.filter.space, 'mean_pose', None)
+        scale = search_body_scale(self.model, evidence, self.base_shape, for_scale, init,
+                                  mean_pose)
+        if scale is None:
+            return None
+        self._use_body_scale(scale)
+        estimate = initialise_from_silhouettes(
+            self.filter, self.model, evidence, for_scale(scale), init,
+            self.settings.filter.survival_rate)
+        if estimate is None:
+            return None
+        refined, poses = refine_body_scale(estimate.particle_poses, estimate.weights, scale,
+                                           for_scale, init)
+        if refined != scale:
+            self._use_body_scale(refined)
+            self.filter.initialise(poses=poses, weights=estimate.weights)
+            estimate = self.filter.step(for_scale(refined))
+        return estimate
 
     def process(self, evidence, initial_pose=None):
         """Process one synchronised set of camera evidence.
@@ -160,6 +263,7 @@ class Tracker:
         if initial_pose is not None:
             self.filter.initialise(np.asarray(initial_pose, dtype=np.float64))
             self.monitor.reset()
+            self._travel = []
             if self._lost:
                 self.reinitialisations += 1
             self._lost = False
@@ -175,18 +279,23 @@ class Tracker:
             if not self._lost and not self.settings.auto_initialise:
                 return FrameResult('initialising', None, self.reinitialisations,
                                    time.perf_counter() - start)
-            estimate = initialise_from_silhouettes(
-                self.filter, self.model, evidence, likelihood, self.settings.initialisation,
-                self.settings.filter.survival_rate)
+            estimate = self._initialise(evidence, likelihood)
             if self._lost and estimate is not None:
                 self.reinitialisations += 1
             self._lost = False
             self.monitor.reset()
+            self._travel = []
+            if estimate is not None:
+                self._remember(estimate)
             return FrameResult('initialising', estimate, self.reinitialisations,
-                               time.perf_counter() - start)
+                               time.perf_counter() - start, self.shape)
+        likelihood.travel_heading_rad = self.travel_heading()
+        likelihood.travel_weight = self.settings.travel_heading_weight
         estimate = self.filter.step(likelihood)
+        self._remember(estimate)
         if self.monitor.update(estimate.best_log_weight):
             status = 'lost'
             self._lost = True
             self.reset()
-        return FrameResult(status, estimate, self.reinitialisations, time.perf_counter() - start)
+        return FrameResult(status, estimate, self.reinitialisations, time.perf_counter() - start,
+                           self.shape)

@@ -131,6 +131,27 @@ class BodyShape:
         """
         return BodyShape(lengths_m=lengths_m, radii_m=self.radii_m, scales=self.scales)
 
+    def scaled(self, length_factor, radius_factor=None):
+        """Return the shape of a person scaled in size.
+
+        Parameters
+        ----------
+        length_factor : float
+            Multiplies every limb length, > 0.
+        radius_factor : float, optional
+            Multiplies every radius (default ``length_factor``: the same person, larger).
+
+        Returns
+        -------
+        BodyShape
+        """
+        radius_factor = length_factor if radius_factor is None else radius_factor
+        for name, value in (('length_factor', length_factor), ('radius_factor', radius_factor)):
+            if not np.isfinite(value) or value <= 0:
+                raise ConfigError(f'{name} must be finite and > 0, got {value!r}')
+        return BodyShape(lengths_m=self.lengths_m * float(length_factor),
+                         radii_m=self.radii_m * float(radius_factor), scales=self.scales)
+
     def to_dict(self):
         """Return the YAML mapping (plain Python types, SI units)."""
         lengths = {}

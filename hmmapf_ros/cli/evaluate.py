@@ -73,9 +73,9 @@ def _parser():
                         help='--all: held-out trials to use (default all three)')
     parser.add_argument('--only', nargs='*', default=None,
                         help='--all: only these experiment keys (a_known a_unknown b_mono '
-                             'c_rho c_particles d_auto e_robust)')
+                             'c_rho c_particles d_auto e_robust f_body_size)')
     parser.add_argument('--robustness-seeds', type=int, default=5,
-                        help='--all: runs per configuration of e_robust (5)')
+                        help='--all: runs per configuration of e_robust and f_body_size (5)')
     parser.add_argument('--quiet', action='store_true', help='no progress output')
     return parser
 
@@ -119,13 +119,14 @@ def _all(args, progress, argv):
     from hmmapf_ros.evaluation.experiments import (
         machine_metadata, paper_experiments, render_bags, run_experiments, write_report)
     from hmmapf_ros.evaluation.results import write_results_csv, write_results_json
+    from hmmapf_ros.evaluation.body_size import body_size_experiment, render_body_size_bags
     from hmmapf_ros.evaluation.robustness import render_robustness_bags, robustness_experiment
     start = time.perf_counter()
     note = None if args.quiet else (lambda m: print(m, file=sys.stderr))
     wanted = set(args.only or ('a_known', 'a_unknown', 'b_mono', 'c_rho', 'c_particles',
-                               'd_auto', 'e_robust'))
+                               'd_auto', 'e_robust', 'f_body_size'))
     experiments = []
-    if wanted - {'e_robust'}:
+    if wanted - {'e_robust', 'f_body_size'}:
         render_bags(args.bags_dir, args.subjects, n_frames=args.frames, progress=note)
         experiments += [e for e in paper_experiments(args.bags_dir, args.seeds, args.frames,
                                                      args.subjects) if e.key in wanted]
@@ -133,6 +134,10 @@ def _all(args, progress, argv):
         render_robustness_bags(args.bags_dir, args.subjects, args.frames, progress=note)
         experiments.append(robustness_experiment(args.bags_dir, args.robustness_seeds,
                                                  args.frames, args.subjects))
+    if 'f_body_size' in wanted:
+        render_body_size_bags(args.bags_dir, args.subjects, args.frames, progress=note)
+        experiments.append(body_size_experiment(args.bags_dir, args.robustness_seeds,
+                                                args.frames, args.subjects))
     results, seconds = run_experiments(experiments, args.cache_dir, args.processes, progress)
     metadata = machine_metadata()
     metadata['experiments'] = {e.key: {'title': e.title, 'measures': list(e.measures)}

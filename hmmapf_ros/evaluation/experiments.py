@@ -447,6 +447,10 @@ def write_report(path, results, metadata, figures_dir, wall_s=None, command=None
             from hmmapf_ros.evaluation.robustness import robustness_section
             out += robustness_section(runs, path, figures_dir)
             continue
+        if key == 'f_body_size':
+            from hmmapf_ros.evaluation.body_size import body_size_section
+            out += body_size_section(runs)
+            continue
         summaries = _summaries(runs)
         for bag in dict.fromkeys(s.bag for s in summaries):
             rows = [s for s in summaries if s.bag == bag]

@@ -292,6 +292,12 @@ class RunResult:
     mean_markers : numpy.ndarray, (F, 15, 3)
         The weighted-mean estimate's markers (NaN where none).
     reinitialisations : int
+    body_scale : float
+        The tracker's body scale at the end of the run (1 unless it estimates it).
+    height_error_mm : float
+        With an estimated body scale: the body's height in the model
+        (:func:`hmmapf_ros.filters.initialisation.model_height`) with the estimated shape, less
+        the same with the bag's true ``body_shape`` (NaN otherwise).
     particles : list of (numpy.ndarray, numpy.ndarray) or None
         Per frame the final layer's (poses (B, 31), weights (B,)), when asked for (tests);
         None in a frame without an estimate.
@@ -307,12 +313,17 @@ class RunResult:
     processing_s: np.ndarray
     mean_markers: np.ndarray
     reinitialisations: int = 0
+    body_scale: float = 1.0
+    height_error_mm: float = float('nan')
     particles: list = None
 
     def to_dict(self, markers=False):
         """dict of plain Python values (JSON)."""
         data = {'config': self.config, 'bag': self.bag, 'seed': int(self.seed),
-                'reinitialisations': int(self.reinitialisations), 'status': list(self.status)}
+                'reinitialisations': int(self.reinitialisations), 'status': list(self.status),
+                'body_scale': float(self.body_scale),
+                'height_error_mm': None if not np.isfinite(self.height_error_mm)
+                else float(self.height_error_mm)}
         for name in ('absolute_mm', 'optimistic_mm', 'weighted_relative_mm', 'processing_s'):
             data[name] = [None if not np.isfinite(v) else float(v) for v in getattr(self, name)]
         if markers:
@@ -331,7 +342,10 @@ class RunResult:
             else np.full((n, 15, 3), np.nan)
         return cls(config=data['config'], bag=data['bag'], seed=int(data['seed']),
                    status=list(data['status']), mean_markers=markers,
-                   reinitialisations=int(data.get('reinitialisations', 0)), **arrays)
+                   reinitialisations=int(data.get('reinitialisations', 0)),
+                   body_scale=float(data.get('body_scale', 1.0)),
+                   height_error_mm=float('nan') if data.get('height_error_mm') is None
+                   else float(data['height_error_mm']), **arrays)
 
 
 def frame_errors(estimate, shape, truth):
@@ -391,13 +405,22 @@ def run_tracker(sequence, config, seed, keep_particles=False):
         processing[k] = result.processing_s
         estimate = result.estimate
         if estimate is not None:
-            errors[:, k] = frame_errors(estimate, shape, sequence.truth_markers[k])
+            errors[:, k] = frame_errors(estimate, result.shape or shape,
+                                        sequence.truth_markers[k])
             markers[k] = estimate.mean_markers
         if keep_particles:
             particles.append(None if estimate is None else
                              (estimate.particle_poses.copy(), estimate.weights.copy()))
+    height_error = float('nan')
+    if config.tracker.initialisation.estimate_body_scale and \
+            'body_shape' in sequence.description:
+        from hmmapf_ros.filters.initialisation import model_height
+        truth = resolve_shape('subject', sequence.description)
+        height_error = 1000.0 * (model_height(model, tracker.shape)
+                                 - model_height(model, truth))
     return RunResult(config=config.name, bag=Path(sequence.bag_path).name, seed=int(seed),
                      absolute_mm=errors[0], optimistic_mm=errors[1],
                      weighted_relative_mm=errors[2], status=status, processing_s=processing,
                      mean_markers=markers, reinitialisations=tracker.reinitialisations,
+                     body_scale=tracker.body_scale, height_error_mm=height_error,
                      particles=particles if keep_particles else None)

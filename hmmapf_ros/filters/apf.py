@@ -30,7 +30,8 @@ from hmmapf_ros.body import forward_kinematics, FREE_DOF_INDICES, N_DOF
 from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.filters.annealing import (
     crossover, effective_sample_size, find_beta, normalised_log_weights, resample_indices)
-from hmmapf_ros.filters.propagation import DiffusionPropagator, HmmPropagator, layer_scale
+from hmmapf_ros.filters.propagation import (
+    DiffusionPropagator, HmmPropagator, horizontal_noise, layer_scale, TRANSLATION_NOISE_MODES)
 from hmmapf_ros.filters.state_space import (
     circular_weighted_mean, FeatureStateSpace, PoseStateSpace)
 
@@ -60,6 +61,11 @@ class FilterSettings:
         Multiplies the standard deviations of P (1 = the learned noise).
     beta_max : float
         Upper end of the beta bisection.
+    translation_noise : {'isotropic', 'heading_frame'}
+        How the global translation's learned (forward, left, up) noise is drawn
+        (:func:`hmmapf_ros.filters.propagation.horizontal_noise`): 'isotropic' (the larger
+        horizontal spread in every direction of the ground plane) or 'heading_frame' (as
+        learned, along and across each particle's heading).
     """
 
     kind: str = 'hmm_apf'
@@ -70,6 +76,7 @@ class FilterSettings:
     crossover_rate: float = 0.5
     noise_scale: float = 1.0
     beta_max: float = 1000.0
+    translation_noise: str = 'isotropic'
 
     def __post_init__(self):
         if self.kind not in FILTER_KINDS:
@@ -90,6 +97,9 @@ class FilterSettings:
             raise ConfigError(f'noise_scale must be finite and >= 0, got {self.noise_scale}')
         if not np.isfinite(self.beta_max) or self.beta_max <= 0.0:
             raise ConfigError(f'beta_max must be finite and > 0, got {self.beta_max}')
+        if self.translation_noise not in TRANSLATION_NOISE_MODES:
+            raise ConfigError(f'translation_noise must be one of {TRANSLATION_NOISE_MODES}, '
+                              f'got {self.translation_noise!r}')
 
 
 @dataclass(frozen=True)
@@ -304,7 +314,8 @@ def make_filter(model, shape, settings, rng, mean_pose=None):
     -------
     AnnealedParticleFilter
     """
-    noise_std = np.asarray(model.noise_std, dtype=np.float64) * settings.noise_scale
+    noise_std = horizontal_noise(np.asarray(model.noise_std, dtype=np.float64),
+                                 settings.translation_noise) * settings.noise_scale
     if settings.kind == 'apf':
         return AnnealedParticleFilter(PoseStateSpace(), DiffusionPropagator(noise_std), shape,
                                       settings, rng)

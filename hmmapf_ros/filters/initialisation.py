@@ -10,15 +10,25 @@ Initialisation from silhouettes alone:
 2. Search heading and walking phase. Candidates combine ``n_headings`` headings (the global z
    rotation) with every HMM state mean as the walking phase (features f = mu_k, Eq. 1), at the
    located position: ``n_headings * N`` poses, all weighed in one call of the weighting function.
+   Their pelvis is at the height where the tracked body shape stands on the floor in the
+   model's mean pose (:func:`standing_pelvis_height`).
    The headings are evenly spaced over the full turn, starting from the direction from the
    person to the first camera, so that they turn with the scene: nothing here depends on
    where the world frame's axes point.
 3. Hand the best hypotheses to the filter as a weighted starting distribution, then refine with
    a few filter steps on the same frame.
 
-Lost-track detection watches the best log-weight of each step: the track is lost when it stays,
-for ``patience`` consecutive frames, below both a floor and the running median of recent good
-frames minus a margin.
+Body size (optional, ``InitialisationSettings.estimate_body_scale``): people's statures range
+from about 1.5 to 1.95 m, and a tracker given no body shape uses a default one. The size is
+searched like the heading and phase: the candidates of step 2 are weighed with the shape
+scaled by each of ``n_body_scales`` factors over ``body_scale_range`` (every limb length and
+radius; the pelvis at the height where that body stands on the floor), and the factor whose best candidates score highest (the mean
+of their 5 best log-weights) is kept (:func:`search_body_scale`). After the refinement on the
+first frame, the refined particles are weighed again at factors within +-4 % of it in 1 %
+steps and the best kept (:func:`refine_body_scale`). The silhouette term of Eq. 8 alone would
+favour a smaller body (one that stays inside the foreground); the edge term and the
+refinement counter that (at the true pose, the weighting peaks at the true scale within
+2.5 %). The scale is estimated at every automatic (re-)initialisation and kept until the next.
 """
 
 from dataclasses import dataclass
@@ -45,19 +55,36 @@ class InitialisationSettings:
         How many of the best candidates start the filter.
     refine_steps : int
         Filter steps on the initialising frame after seeding it.
+    estimate_body_scale : bool
+        Estimate a global scale of the body shape at automatic initialisation (module doc).
+    body_scale_range : tuple of float
+        (low, high) of the scales searched.
+    n_body_scales : int
+        Scales tried over ``body_scale_range`` (evenly spaced, ends included).
     """
 
     n_headings: int = 12
     min_foreground_px: int = 50
     n_hypotheses: int = 40
     refine_steps: int = 3
+    estimate_body_scale: bool = False
+    body_scale_range: tuple = (0.8, 1.2)
+    n_body_scales: int = 9
 
     def __post_init__(self):
         for name, low in (('n_headings', 1), ('min_foreground_px', 1), ('n_hypotheses', 1),
-                          ('refine_steps', 0)):
+                          ('refine_steps', 0), ('n_body_scales', 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
                 raise ConfigError(f'{name} must be an integer >= {low}, got {value!r}')
+        if not isinstance(self.estimate_body_scale, (bool, np.bool_)):
+            raise ConfigError(f'estimate_body_scale must be a bool, got '
+                              f'{self.estimate_body_scale!r}')
+        low_high = tuple(float(v) for v in self.body_scale_range)
+        if len(low_high) != 2 or not 0.3 < low_high[0] <= 1.0 <= low_high[1] < 3.0:
+            raise ConfigError(f'body_scale_range must be (low <= 1 <= high) within (0.3, 3), '
+                              f'got {self.body_scale_range!r}')
+        object.__setattr__(self, 'body_scale_range', low_high)
 
 
 def _closest_point_to_rays(origins, directions):
@@ -125,7 +152,109 @@ def first_heading(evidence, position_xy):
     return float(np.arctan2(towards[1], towards[0]))
 
 
-def candidate_poses(model, position_xy, n_headings, mean_pose=None, heading_offset_rad=0.0):
+def search_body_scale(model, evidence, shape, likelihood_for_scale, settings, mean_pose=None):
+    """The body scale whose candidates score best (module docstring), or None.
+
+    Parameters
+    ----------
+    model : ActivityModel
+    evidence : sequence of CameraEvidence
+    shape : hmmapf_ros.body.BodyShape
+        The shape being scaled.
+    likelihood_for_scale : callable
+        ``likelihood_for_scale(scale)`` -> the frame's weighting function (poses (n, 31) ->
+        (n,)) with ``shape.scaled(scale)``.
+    settings : InitialisationSettings
+    mean_pose : array_like, shape (31,), optional
+
+    Returns
+    -------
+    float or None
+        None if the person could not be located.
+    """
+    position = locate_person(evidence, settings.min_foreground_px)
+    if position is None:
+        return None
+    heading = first_heading(evidence, position)
+    best, best_score = None, -np.inf
+    for scale in np.linspace(*settings.body_scale_range, settings.n_body_scales):
+        candidates = candidate_poses(model, position, settings.n_headings, mean_pose, heading,
+                                     shape.scaled(float(scale)))
+        log_w = np.asarray(likelihood_for_scale(float(scale))(candidates), dtype=np.float64)
+        top = np.sort(log_w[np.isfinite(log_w)])[-5:]
+        score = top.mean() if top.size else -np.inf
+        if score > best_score:
+            best, best_score = float(scale), score
+    return best
+
+
+def refine_body_scale(poses, weights, scale, likelihood_for_scale, settings):
+    """The scale within +-4 % of ``scale`` under which refined particles score best.
+
+    Parameters
+    ----------
+    poses : numpy.ndarray, shape (n, 31)
+        Particles tracked with the shape scaled by ``scale``.
+    weights : numpy.ndarray, shape (n,)
+    scale : float
+    likelihood_for_scale : callable
+        As for :func:`search_body_scale`.
+    settings : InitialisationSettings
+
+    Returns
+    -------
+    new_scale : float
+        Within ``settings.body_scale_range``.
+    poses : numpy.ndarray, shape (n, 31)
+        The particles with their pelvis height moved to the new scale.
+    """
+    low, high = settings.body_scale_range
+    weights = np.asarray(weights, dtype=np.float64)
+    best, best_score, best_poses = scale, -np.inf, poses
+    for factor in np.clip(scale * (1.0 + np.arange(-4, 5) * 0.01), low, high):
+        moved = np.array(poses, dtype=np.float64, copy=True)
+        moved[:, 5] *= factor / scale
+        log_w = np.asarray(likelihood_for_scale(float(factor))(moved), dtype=np.float64)
+        finite = np.isfinite(log_w)
+        if not finite.any():
+            continue
+        score = weights[finite] @ log_w[finite] / max(weights[finite].sum(), 1e-300)
+        if score > best_score:
+            best, best_score, best_poses = float(factor), score, moved
+    return best, best_poses
+
+
+def model_height(model, shape, mean_pose=None):
+    """float: the body's height in the model: head top above the ankles in the mean pose (m).
+
+    The markers 'head' and 'left_ankle'/'right_ankle' of the model's mean pose (or
+    ``mean_pose``) with ``shape``; compares the size of two shapes in the same posture.
+    """
+    from hmmapf_ros.body import forward_kinematics, MARKER_NAMES
+    mean = np.array(model.subspace.mean_pose if mean_pose is None else mean_pose, float)
+    markers = forward_kinematics(mean[None, :], shape).markers[0]
+    ankles = [MARKER_NAMES.index('left_ankle'), MARKER_NAMES.index('right_ankle')]
+    return float(markers[MARKER_NAMES.index('head'), 2] - markers[ankles, 2].mean())
+
+
+def standing_pelvis_height(model, shape, mean_pose=None):
+    """float: the pelvis height (m) at which the mean pose stands on the floor with ``shape``.
+
+    The lower ankle of the mean pose is put as high above the floor as it is with the default
+    shape at the mean pose's own pelvis height, so that a shorter or taller body stands on
+    the floor as the default one does.
+    """
+    from hmmapf_ros.body import default_body_shape, forward_kinematics, MARKER_NAMES
+    mean = np.array(model.subspace.mean_pose if mean_pose is None else mean_pose, float)
+    ankles = [MARKER_NAMES.index('left_ankle'), MARKER_NAMES.index('right_ankle')]
+    clearance = forward_kinematics(mean[None, :], default_body_shape()).markers[0, ankles, 2]
+    mean[5] = 0.0
+    lowest = forward_kinematics(mean[None, :], shape).markers[0, ankles, 2]
+    return float(clearance.min() - lowest.min())
+
+
+def candidate_poses(model, position_xy, n_headings, mean_pose=None, heading_offset_rad=0.0,
+                    shape=None):
     """Poses for every (heading, HMM state) pair at a position (step 2 of the module doc).
 
     Parameters
@@ -137,6 +266,9 @@ def candidate_poses(model, position_xy, n_headings, mean_pose=None, heading_offs
         Reconstruction mean (default the model's).
     heading_offset_rad : float
         The first heading; the others follow every 2 pi / n_headings.
+    shape : hmmapf_ros.body.BodyShape, optional
+        The body shape tracked: the pelvis is put at its :func:`standing_pelvis_height`
+        (default: the mean pose's pelvis height).
 
     Returns
     -------
@@ -148,6 +280,8 @@ def candidate_poses(model, position_xy, n_headings, mean_pose=None, heading_offs
     free = np.tile(mean[list(FREE_DOF_INDICES)], (n_headings * n_states, 1))
     free[:, 2] = np.repeat(headings, n_states)
     free[:, 3:5] = np.asarray(position_xy, dtype=np.float64)
+    if shape is not None:
+        free[:, 5] = standing_pelvis_height(model, shape, mean)
     features = np.tile(model.hmm.means_, (n_headings, 1))
     return model.subspace.reconstruct(free, features, mean)
 
@@ -177,7 +311,7 @@ def initialise_from_silhouettes(tracker, model, evidence, log_likelihood, settin
         return None
     mean_pose = getattr(tracker.space, 'mean_pose', None)
     candidates = candidate_poses(model, position, settings.n_headings, mean_pose,
-                                 first_heading(evidence, position))
+                                 first_heading(evidence, position), tracker.shape)
     log_w = np.asarray(log_likelihood(candidates), dtype=np.float64)
     if not np.isfinite(log_w).any():
         return None

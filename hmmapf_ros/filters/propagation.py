@@ -35,8 +35,10 @@ P is diagonal in the particle's own heading frame, not in the world's (:func:`di
 global translation's noise is drawn as (forward, left, up) components and turned into the
 world by the particle's heading a2, so that a walk in any direction meets the same spread, and
 moving the whole scene by a ground-plane motion moves every propagated particle the same way
-(:mod:`hmmapf_ros.body.ground_plane`). The rotations' noise is isotropic already: a2 is the
-heading and the tilts a0, a1 are about the heading frame's axes.
+(:mod:`hmmapf_ros.body.ground_plane`). By default the forward and left spreads are both the
+larger of the learned two (:func:`horizontal_noise`, isotropic in the ground plane): a particle
+whose heading is wrong can still follow the person sideways. The rotations' noise is isotropic
+already: a2 is the heading and the tilts a0, a1 are about the heading frame's axes.
 """
 
 from dataclasses import dataclass
@@ -172,6 +174,34 @@ def draw_states(cdf_rows, rng):
     return np.minimum(nxt, cdf_rows.shape[1] - 1)
 
 
+TRANSLATION_NOISE_MODES = ('isotropic', 'heading_frame')
+
+
+def horizontal_noise(noise_std, mode):
+    """The translation noise the filter draws: (forward, left, up) as learned, or isotropic.
+
+    Parameters
+    ----------
+    noise_std : numpy.ndarray, shape (d,)
+        Entries 3-5 are the learned (forward, left, up) standard deviations.
+    mode : {'isotropic', 'heading_frame'}
+        'isotropic': forward and left both get the larger of the two, so the horizontal
+        spread is the same in every direction and does not rely on the particle's heading
+        being right; 'heading_frame': as learned, along and across the particle's heading.
+
+    Returns
+    -------
+    numpy.ndarray, shape (d,)
+    """
+    if mode not in TRANSLATION_NOISE_MODES:
+        raise ConfigError(f'translation noise mode must be one of {TRANSLATION_NOISE_MODES}, '
+                          f'got {mode!r}')
+    std = np.array(noise_std, dtype=np.float64, copy=True)
+    if mode == 'isotropic':
+        std[3] = std[4] = max(std[3], std[4])
+    return std
+
+
 def diffuse(states, noise_std, scale, rng):
     """Return states + N(0, scale * P) with P diagonal in the heading frame (Eq. 10).
 
@@ -181,7 +211,8 @@ def diffuse(states, noise_std, scale, rng):
         Columns 0-5 are the global rotation (a0, a1, heading a2) and translation (metres),
         as in the 31-DOF pose and in omega' of Eq. 3.
     noise_std : numpy.ndarray, shape (d,)
-        sqrt of P's diagonal; entries 3-5 are the (forward, left, up) translation noise.
+        sqrt of P's diagonal; entries 3-5 are the (forward, left, up) translation noise
+        (equal forward and left: isotropic in the ground plane, :func:`horizontal_noise`).
     scale : float
         tau ** (R - r).
     rng : numpy.random.Generator

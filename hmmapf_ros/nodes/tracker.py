@@ -58,7 +58,8 @@ PARAMETERS = {
                          'topics', None, True),
     'model_file': ('', 'Activity model (.npz); empty: the shipped unknown-subject walking model',
                    None, True),
-    'body_shape_file': ('', 'Body shape YAML; empty: the shipped default shape', None, True),
+    'body_shape_file': ('', 'Body shape YAML; empty: the shipped default shape, scaled to the '
+                        "person's size at automatic initialisation", None, True),
     'filter': ('hmm_apf', "'hmm_apf' (activity-guided) or 'apf' (standard APF)",
                ('hmm_apf', 'apf'), True),
     'n_particles': (40, 'Particles per annealing layer (B)', (2, 20000), True),
@@ -207,6 +208,7 @@ def _make_node_class():
     from hmmapf_ros.errors import HmmapfError
     from hmmapf_ros.evidence import EvidenceSettings
     from hmmapf_ros.filters import FilterSettings
+    from hmmapf_ros.filters.initialisation import InitialisationSettings
     from hmmapf_ros.likelihood import WeightingSettings
     from hmmapf_ros.live import CameraFrame, LiveSettings, LiveTracker
     from hmmapf_ros.msg import PoseEstimate
@@ -282,6 +284,9 @@ def _make_node_class():
                                       noise_scale=p['noise_scale']),
                 weighting=WeightingSettings(use_edges=p['use_edges'], gamma=p['gamma']),
                 use_limits=p['use_limits'],
+                # no body shape given: estimate the person's size at automatic initialisation
+                initialisation=InitialisationSettings(
+                    estimate_body_scale=not p['body_shape_file']),
                 # ground_truth mode waits for the set's ground truth, also after a loss
                 auto_initialise=p['init_mode'] != 'ground_truth',
                 auto_reinitialise=p['init_mode'] != 'ground_truth')
@@ -634,8 +639,9 @@ def _make_node_class():
                                                                    stamp_ns))
             self.pub_markers.publish(msg.markers)
             # The visual outputs are built only for someone: they cost more than the others.
+            shape = frame.shape or self.shape        # scaled when the body's size is estimated
             if self.p['publish_visualization'] and self.pub_vis.get_subscription_count() > 0:
-                self.pub_vis.publish(self._visualization(estimate, stamp_ns))
+                self.pub_vis.publish(self._visualization(estimate, shape, stamp_ns))
             if self.p['publish_debug_images']:
                 for cam, (message, camera) in images.items():
                     if cam not in result.cameras_used or \
@@ -646,15 +652,15 @@ def _make_node_class():
                     if encoding == 'bgr8':
                         rgb = rgb[:, :, ::-1]
                     rgb = np.ascontiguousarray(rgb)
-                    draw_cone_outlines(rgb, estimate.mean_pose, self.shape, camera,
+                    draw_cone_outlines(rgb, estimate.mean_pose, shape, camera,
                                        colour=(0, 255, 0), thickness=2)
                     self.pub_debug[cam].publish(conversions.image_to_msg(
                         rgb, 'rgb8', stamp_ns, f'{cam}_optical'))
 
-        def _visualization(self, estimate, stamp_ns):
+        def _visualization(self, estimate, shape, stamp_ns):
             header = conversions.make_header(stamp_ns, 'world')
-            geometry = forward_kinematics(estimate.mean_pose, self.shape)
-            lengths = self.shape.cone_axis_lengths_m
+            geometry = forward_kinematics(estimate.mean_pose, shape)
+            lengths = shape.cone_axis_lengths_m
             out = MarkerArray()
             for i, name in enumerate(CONE_NAMES):
                 m = Marker(header=header, ns='hmmapf_cones', id=i, type=Marker.CYLINDER,
@@ -665,9 +671,9 @@ def _make_node_class():
                 q = matrix_to_quaternion(rotation)
                 (m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z,
                  m.pose.orientation.w) = map(float, q)
-                radius = float(np.mean(self.shape.radii_m[i]))
-                m.scale.x = 2 * radius * float(self.shape.scales[i, 0])
-                m.scale.y = 2 * radius * float(self.shape.scales[i, 1])
+                radius = float(np.mean(shape.radii_m[i]))
+                m.scale.x = 2 * radius * float(shape.scales[i, 0])
+                m.scale.y = 2 * radius * float(shape.scales[i, 1])
                 m.scale.z = abs(float(lengths[i]))
                 m.color.r, m.color.g, m.color.b, m.color.a = 0.2, 0.6, 1.0, 0.6
                 out.markers.append(m)

@@ -264,9 +264,7 @@ def scaled_body_shape(shape, body_scale, build=1.0):
     -------
     hmmapf_ros.body.BodyShape
     """
-    from hmmapf_ros.body import BodyShape
-    return BodyShape(lengths_m=shape.lengths_m * body_scale,
-                     radii_m=shape.radii_m * (body_scale * build), scales=shape.scales)
+    return shape.scaled(body_scale, body_scale * build)
 
 
 def varied_appearance(trial, build=1.0, colour_seed=None):

@@ -41,6 +41,8 @@ class ConeScene:
         else:
             self.poses = place_trial(trial, placement, n_frames).poses
         self.shape = default_body_shape().with_lengths(dataset.limb_lengths_m(trial.subject))
+        if placement is not None and placement.body_scale != 1.0:
+            self.shape = self.shape.scaled(placement.body_scale)
         centre = self.poses[:, 3:6].mean(axis=0)
         centre[2] = 0.9
         k = [[300.0, 0.0, 160.0], [0.0, 300.0, 120.0], [0.0, 0.0, 1.0]]
