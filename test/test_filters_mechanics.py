@@ -357,13 +357,13 @@ def test_settings_are_validated():
         FilterSettings(temperature=1.0)
 
 
-def test_the_filter_draws_isotropic_horizontal_noise_by_default():
+def test_the_filter_draws_the_learned_noise_or_isotropic_horizontal_noise():
     from hmmapf_ros.filters.propagation import horizontal_noise
     learned = np.zeros(31)
     learned[3:6] = [0.02, 0.007, 0.005]
     iso = horizontal_noise(learned, 'isotropic')
     np.testing.assert_array_equal(iso[3:6], [0.02, 0.02, 0.005])
     np.testing.assert_array_equal(horizontal_noise(learned, 'heading_frame'), learned)
-    assert FilterSettings().translation_noise == 'isotropic'
+    assert FilterSettings().translation_noise == 'heading_frame'
     with pytest.raises(ConfigError, match='translation_noise'):
         FilterSettings(translation_noise='world')

@@ -61,11 +61,11 @@ class FilterSettings:
         Multiplies the standard deviations of P (1 = the learned noise).
     beta_max : float
         Upper end of the beta bisection.
-    translation_noise : {'isotropic', 'heading_frame'}
+    translation_noise : {'heading_frame', 'isotropic'}
         How the global translation's learned (forward, left, up) noise is drawn
-        (:func:`hmmapf_ros.filters.propagation.horizontal_noise`): 'isotropic' (the larger
-        horizontal spread in every direction of the ground plane) or 'heading_frame' (as
-        learned, along and across each particle's heading).
+        (:func:`hmmapf_ros.filters.propagation.horizontal_noise`): 'heading_frame' (as
+        learned, along and across each particle's heading; the default) or 'isotropic' (the
+        larger horizontal spread in every direction of the ground plane).
     """
 
     kind: str = 'hmm_apf'
@@ -76,7 +76,7 @@ class FilterSettings:
     crossover_rate: float = 0.5
     noise_scale: float = 1.0
     beta_max: float = 1000.0
-    translation_noise: str = 'isotropic'
+    translation_noise: str = 'heading_frame'
 
     def __post_init__(self):
         if self.kind not in FILTER_KINDS:

@@ -35,10 +35,10 @@ P is diagonal in the particle's own heading frame, not in the world's (:func:`di
 global translation's noise is drawn as (forward, left, up) components and turned into the
 world by the particle's heading a2, so that a walk in any direction meets the same spread, and
 moving the whole scene by a ground-plane motion moves every propagated particle the same way
-(:mod:`hmmapf_ros.body.ground_plane`). By default the forward and left spreads are both the
-larger of the learned two (:func:`horizontal_noise`, isotropic in the ground plane): a particle
-whose heading is wrong can still follow the person sideways. The rotations' noise is isotropic
-already: a2 is the heading and the tilts a0, a1 are about the heading frame's axes.
+(:mod:`hmmapf_ros.body.ground_plane`). Optionally the forward and left spreads are both the
+larger of the learned two (:func:`horizontal_noise`, isotropic in the ground plane), so that a
+particle whose heading is wrong can still follow the person sideways. The rotations' noise is
+isotropic already: a2 is the heading and the tilts a0, a1 are about the heading frame's axes.
 """
 
 from dataclasses import dataclass
