@@ -103,36 +103,15 @@ def wrap_angle(angle_rad):
     return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
 
 
-def world_to_heading_frame(vectors_world, heading_rad):
-    """Express world vectors in the heading frame (forward, left, up) of a heading.
-
-    Parameters
-    ----------
-    vectors_world : array_like, shape (..., 3)
-    heading_rad : array_like, shape (...)
-        a2 of the pose each vector belongs to.
-
-    Returns
-    -------
-    numpy.ndarray, shape (..., 3)
-    """
-    v = np.asarray(vectors_world, dtype=np.float64)
-    c, s = np.cos(heading_rad), np.sin(heading_rad)
-    out = np.empty(np.broadcast_shapes(v.shape, np.shape(c) + (3,)))
-    out[..., 0] = c * v[..., 0] + s * v[..., 1]
-    out[..., 1] = -s * v[..., 0] + c * v[..., 1]
-    out[..., 2] = v[..., 2]
-    return out
-
-
 def heading_to_world_frame(vectors_heading, heading_rad):
-    """The inverse of :func:`world_to_heading_frame`.
+    """Turn heading-frame vectors (forward, left, up) into the world by their heading.
 
     Parameters
     ----------
     vectors_heading : array_like, shape (..., 3)
         (forward, left, up) components.
     heading_rad : array_like, shape (...)
+        a2 of the pose each vector belongs to.
 
     Returns
     -------
@@ -145,3 +124,18 @@ def heading_to_world_frame(vectors_heading, heading_rad):
     out[..., 1] = s * v[..., 0] + c * v[..., 1]
     out[..., 2] = v[..., 2]
     return out
+
+
+def world_to_heading_frame(vectors_world, heading_rad):
+    """Express world vectors in the heading frame (forward, left, up): the inverse turn.
+
+    Parameters
+    ----------
+    vectors_world : array_like, shape (..., 3)
+    heading_rad : array_like, shape (...)
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., 3)
+    """
+    return heading_to_world_frame(vectors_world, -np.asarray(heading_rad, dtype=np.float64))

@@ -22,20 +22,27 @@ Body size (optional, ``InitialisationSettings.estimate_body_scale``): people's s
 from about 1.5 to 1.95 m, and a tracker given no body shape uses a default one. The size is
 searched like the heading and phase: the candidates of step 2 are weighed with the shape
 scaled by each of ``n_body_scales`` factors over ``body_scale_range`` (every limb length and
-radius; the pelvis at the height where that body stands on the floor), and the factor whose best candidates score highest (the mean
-of their 5 best log-weights) is kept (:func:`search_body_scale`). After the refinement on the
-first frame, the refined particles are weighed again at factors within +-4 % of it in 1 %
-steps and the best kept (:func:`refine_body_scale`). The silhouette term of Eq. 8 alone would
-favour a smaller body (one that stays inside the foreground); the edge term and the
-refinement counter that (at the true pose, the weighting peaks at the true scale within
-2.5 %). The scale is estimated at every automatic (re-)initialisation and kept until the next.
+radius; the pelvis at the height where that body stands on the floor), and the factor whose
+best candidates score highest (the mean of their 5 best log-weights) is kept
+(:func:`search_body_scale`). After the refinement on the first frame, the refined particles
+are weighed again at factors within +-4 % of it in 1 % steps and the best kept
+(:func:`refine_body_scale`). The silhouette term of Eq. 8 alone favours a smaller body (one
+that stays inside the foreground); at the true pose the edge term brings the weighting's peak
+to within 2.5 % of the true scale, but from the initialisation's candidates the estimate is
+still biased low (docs/results.md, experiment f). The scale is estimated at every automatic
+(re-)initialisation and kept until the next.
+
+Lost-track detection watches the best log-weight of each step: the track is lost when it stays,
+for ``patience`` consecutive frames, below both a floor and the running median of recent good
+frames minus a margin.
 """
 
 from dataclasses import dataclass
 
 import numpy as np
 
-from hmmapf_ros.body import FREE_DOF_INDICES
+from hmmapf_ros.body import default_body_shape, forward_kinematics, FREE_DOF_INDICES, \
+    MARKER_NAMES
 from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.filters.annealing import find_beta, normalised_log_weights
 
@@ -230,7 +237,6 @@ def model_height(model, shape, mean_pose=None):
     The markers 'head' and 'left_ankle'/'right_ankle' of the model's mean pose (or
     ``mean_pose``) with ``shape``; compares the size of two shapes in the same posture.
     """
-    from hmmapf_ros.body import forward_kinematics, MARKER_NAMES
     mean = np.array(model.subspace.mean_pose if mean_pose is None else mean_pose, float)
     markers = forward_kinematics(mean[None, :], shape).markers[0]
     ankles = [MARKER_NAMES.index('left_ankle'), MARKER_NAMES.index('right_ankle')]
@@ -244,7 +250,6 @@ def standing_pelvis_height(model, shape, mean_pose=None):
     shape at the mean pose's own pelvis height, so that a shorter or taller body stands on
     the floor as the default one does.
     """
-    from hmmapf_ros.body import default_body_shape, forward_kinematics, MARKER_NAMES
     mean = np.array(model.subspace.mean_pose if mean_pose is None else mean_pose, float)
     ankles = [MARKER_NAMES.index('left_ankle'), MARKER_NAMES.index('right_ankle')]
     clearance = forward_kinematics(mean[None, :], default_body_shape()).markers[0, ankles, 2]
