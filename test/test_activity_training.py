@@ -1,5 +1,6 @@
 """Tests of the training pipeline: limits, noise P, and train_activity_model."""
 
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -9,7 +10,7 @@ from activity_synth import LSHOULDER_RZ, synth_trials
 from hmmapf_ros.activity.subspace import wrap_angle
 from hmmapf_ros.activity.training import (learn_joint_limits, learn_noise_std,
                                           train_activity_model, TrainingSettings,
-                                          within_limits)
+                                          walking_segments, within_limits)
 from hmmapf_ros.errors import ConfigError
 
 SMALL = TrainingSettings(eta=3, n_states=4, max_iter=5, seed=3)
@@ -129,3 +130,39 @@ def test_the_learned_noise_does_not_depend_on_the_walks_direction(rng):
     # forward is the 20 mm step; sideways only what the heading's wobble makes of it
     assert noise[3] == pytest.approx(0.01, rel=1e-3)
     assert noise[4] < 0.5 * noise[3]
+
+
+def test_walking_segments_drop_a_stand_in_the_middle():
+    fps = 60.0
+    poses = np.zeros((300, 31))
+    speed = np.r_[np.full(100, 1.2), np.zeros(100), np.full(100, 1.2)]   # walk, stand, walk
+    poses[:, 4] = -np.cumsum(speed) / fps                                # along -y
+    segments = walking_segments(poses, fps, 0.3, 0.5)
+    assert len(segments) == 2
+    (a0, a1), (b0, b1) = segments
+    assert a0 == 0 and b1 == 300
+    # The 0.5 s average is 0.3 m/s a quarter of the window into the stand (7-8 frames).
+    assert 105 <= a1 <= 110 and 190 <= b0 <= 195
+    assert walking_segments(poses, fps, 0.0) == [(0, 300)]
+    assert walking_segments(np.zeros((50, 31)), fps, 0.3) == []
+
+
+def test_training_without_standing_frames_splits_the_trials(rng):
+    trials = synth_trials(rng, subjects=('35',), trials_per_subject=2, n_frames=120)
+    for t in trials:                         # walking at 1.2 m/s along +x ...
+        t.poses[:, 3] = np.arange(120) * 0.02
+    trials[0].poses[40:80, 3] = trials[0].poses[40, 3]     # ... but the first stands a while
+    settings = TrainingSettings(eta=3, n_states=4, max_iter=3, seed=3,
+                                min_walking_speed_m_s=0.3)
+    model = train_activity_model(trials, 'known', settings=settings)
+    names = model.provenance.training_trials
+    assert len(names) == 3 and names[2] == trials[1].name      # the second is kept whole
+    assert names[0].startswith(f'{trials[0].name}[0:') and names[1].endswith(':120]')
+    # 40 standing frames; the 0.5 s average reads as standing the 25 or so far enough inside.
+    assert 240 - 30 <= model.provenance.training_frames <= 240 - 10
+    whole = train_activity_model(trials, 'known', settings=replace(settings,
+                                                                   min_walking_speed_m_s=0.0))
+    assert whole.provenance.training_frames == 240
+    with pytest.raises(ConfigError, match='no walking frames'):
+        train_activity_model(trials, 'known', settings=replace(settings,
+                                                               min_walking_speed_m_s=50.0))

@@ -39,6 +39,13 @@ from walks that all go one way (the HumanEva subjects walk a circle; the shipped
 go along the world's -y), which would let a tracker follow a walk only in the training walks'
 direction. The rotations need no such care: a2 is the heading itself and the tilts a0, a1 are
 about the heading frame's axes.
+
+Standing still (Sec. 7: "data featuring the subject standing still was removed for the case of
+monocular tracking"). With ``TrainingSettings.min_walking_speed_m_s`` > 0 the frames whose
+ground-plane pelvis speed, averaged over ``standing_window_s``, is below it are dropped before
+training (:func:`walking_segments`); a trial is split where frames are dropped, and each part
+of at least two frames is an HMM training sequence of its own, so no transition joins frames
+that were not consecutive.
 """
 
 from collections.abc import Sequence
@@ -81,6 +88,11 @@ class TrainingSettings:
         Margin added beyond the training range on each side of the joint limits (radians).
     seed : int
         Seed of the initialisation (K-means, random transitions).
+    min_walking_speed_m_s : float
+        Drop the frames where the subject stands still: ground-plane pelvis speed below this,
+        averaged over ``standing_window_s`` (0: keep every frame).
+    standing_window_s : float
+        The averaging window of that speed (seconds).
     """
 
     eta: int = 4
@@ -91,6 +103,8 @@ class TrainingSettings:
     kmeans_max_iter: int = 100
     limit_margin_rad: float = float(np.deg2rad(10.0))
     seed: int = 0
+    min_walking_speed_m_s: float = 0.0
+    standing_window_s: float = 0.5
 
     def __post_init__(self):
         for name in ('eta', 'n_states', 'max_iter', 'kmeans_max_iter', 'seed'):
@@ -107,7 +121,8 @@ class TrainingSettings:
             raise ConfigError(f'kmeans_max_iter must be >= 1, got {self.kmeans_max_iter}')
         if self.seed < 0:
             raise ConfigError(f'seed must be >= 0, got {self.seed}')
-        for name in ('tol', 'reg_covar', 'limit_margin_rad'):
+        for name in ('tol', 'reg_covar', 'limit_margin_rad', 'min_walking_speed_m_s',
+                     'standing_window_s'):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
                 raise ConfigError(f'{name} must be a finite number >= 0, got {v!r}')
@@ -175,6 +190,73 @@ def within_limits(poses, lower, upper):
     finite = np.isfinite(lower) & np.isfinite(upper)
     offset = np.mod(p[:, finite] - lower[finite], 2.0 * np.pi)
     return np.all(offset <= (upper - lower)[finite], axis=1)
+
+
+def walking_segments(poses, fps, min_speed_m_s, window_s=0.5):
+    """The parts of a trial where the subject walks (not standing still).
+
+    Parameters
+    ----------
+    poses : array_like, shape (n, 31)
+    fps : float
+        The trial's frame rate.
+    min_speed_m_s : float
+        Frames whose ground-plane pelvis speed (central differences, averaged over a window of
+        ``window_s`` seconds) is below this are standing; 0 keeps every frame.
+    window_s : float
+
+    Returns
+    -------
+    list of (int, int)
+        ``(start, stop)`` slices of the walking frames, each at least 2 frames long.
+    """
+    poses = np.asarray(poses, dtype=np.float64)
+    n = poses.shape[0]
+    if min_speed_m_s <= 0.0 or n < 2:
+        return [(0, n)] if n >= 2 else []
+    step = np.gradient(poses[:, TRANSLATION_SLICE][:, :2], axis=0)
+    speed = np.hypot(step[:, 0], step[:, 1]) * float(fps)
+    width = max(1, int(round(window_s * fps)))
+    kernel = np.ones(width) / width
+    # Average with the edges padded by their own values, so the ends are not read as slow.
+    padded = np.pad(speed, (width // 2, width - 1 - width // 2), mode='edge')
+    walking = np.convolve(padded, kernel, mode='valid') >= min_speed_m_s
+    segments, start = [], None
+    for k, w in enumerate(np.append(walking, False)):
+        if w and start is None:
+            start = k
+        elif not w and start is not None:
+            if k - start >= 2:
+                segments.append((start, k))
+            start = None
+    return segments
+
+
+class _TrialPart:
+    """Part of a training trial (its walking frames)."""
+
+    def __init__(self, trial, start, stop, whole):
+        self.subject, self.fps = trial.subject, trial.fps
+        self.name = str(trial.name) if whole else f'{trial.name}[{start}:{stop}]'
+        self.poses = np.asarray(trial.poses)[start:stop]
+
+
+def drop_standing(trials, settings):
+    """The trials' walking parts (:func:`walking_segments`), as training trials.
+
+    Returns
+    -------
+    list
+        Objects with ``name``, ``subject``, ``fps`` and ``poses``; a trial without standing
+        frames is kept whole under its own name.
+    """
+    parts = []
+    for t in trials:
+        n = len(t.poses)
+        for start, stop in walking_segments(t.poses, t.fps, settings.min_walking_speed_m_s,
+                                            settings.standing_window_s):
+            parts.append(_TrialPart(t, start, stop, whole=(start, stop) == (0, n)))
+    return parts
 
 
 def learn_noise_std(trial_poses):
@@ -255,6 +337,12 @@ def train_activity_model(trials, mode='unknown', subject=None, settings=None, ca
     if len(fps) != 1:
         raise ConfigError(f'all training trials must share one frame rate, got {sorted(fps)}')
     fps = fps.pop()
+    if settings.min_walking_speed_m_s > 0.0:
+        trials = drop_standing(trials, settings)
+        if not trials:
+            raise ConfigError(f'no walking frames left: every frame is slower than '
+                              f'{settings.min_walking_speed_m_s} m/s')
+        names = [str(t.name) for t in trials]
 
     start = time.perf_counter()
     poses = [_as_trial_poses(t) for t in trials]

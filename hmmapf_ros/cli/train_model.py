@@ -63,6 +63,9 @@ def _parser():
                    default=float(np.rad2deg(d.limit_margin_rad)),
                    help='joint-limit margin beyond the training range (degrees)')
     p.add_argument('--seed', type=int, default=d.seed, help='seed of the initialisation')
+    p.add_argument('--min-walking-speed', type=float, default=d.min_walking_speed_m_s,
+                   help='drop standing-still frames: ground-plane pelvis speed (m/s, averaged '
+                        'over 0.5 s) below this (the paper\'s monocular models); 0 keeps all')
     p.add_argument('--quiet', action='store_true', help='print only the summary')
     return p
 
@@ -106,7 +109,7 @@ def main(argv=None) -> int:
         settings = TrainingSettings(
             eta=args.eta, n_states=args.n_states, max_iter=args.max_iter, tol=args.tol,
             reg_covar=args.reg_covar, limit_margin_rad=float(np.deg2rad(args.limit_margin_deg)),
-            seed=args.seed)
+            seed=args.seed, min_walking_speed_m_s=args.min_walking_speed)
         from hmmapf_ros.mocap.dataset import HELD_OUT_TRIALS, load_motion_dataset
         dataset = load_motion_dataset(args.dataset)
         trials = _select(dataset, args, HELD_OUT_TRIALS)
