@@ -76,7 +76,8 @@ def run(kind, n_particles, model, poses, shape, cameras, frames, repeats, backen
     totals = []
     stages = {}
     for repeat in range(repeats):
-        tracker = make_filter(model, shape, settings, np.random.default_rng(repeat))
+        tracker = make_filter(model, shape, settings, np.random.default_rng(repeat),
+                              n_cameras=len(cameras))
         tracker.initialise(poses[0])
         for evidence in frames:
             likelihood = FrameLikelihood(shape, evidence, WeightingSettings(),

@@ -164,7 +164,9 @@ class Tracker:
         self.model, self.shape, self.settings = model, shape, settings
         self.base_shape = shape
         self.body_scale = 1.0
-        self.filter = make_filter(model, shape, settings.filter, rng, mean_pose)
+        # Rebuilt for the rig's number of cameras when a track starts (_start_filter).
+        self._n_cameras = 0
+        self.filter = make_filter(model, shape, settings.filter, rng, mean_pose, n_cameras=0)
         use = settings.use_limits == 'on' or (settings.use_limits == 'auto'
                                               and model.mode == 'known')
         self.limits = model.joint_limits() if use else None
@@ -178,10 +180,20 @@ class Tracker:
         return any(e.foreground_fraction >= self.settings.min_foreground_fraction
                    for e in evidence)
 
+    def _new_filter(self):
+        self.filter = make_filter(self.model, self.shape, self.settings.filter,
+                                  self.filter.rng, getattr(self.filter.space, 'mean_pose', None),
+                                  n_cameras=self._n_cameras)
+
+    def _start_filter(self, n_cameras):
+        """Before a track starts: a filter for this many cameras (translation_noise 'auto')."""
+        if n_cameras != self._n_cameras:
+            self._n_cameras = n_cameras
+            self._new_filter()
+
     def reset(self):
         """Forget the track; the next frame initialises again."""
-        self.filter = make_filter(self.model, self.shape, self.settings.filter,
-                                  self.filter.rng, getattr(self.filter.space, 'mean_pose', None))
+        self._new_filter()
         self.monitor.reset()
         self._travel = []
 
@@ -207,8 +219,7 @@ class Tracker:
         """Track with the base shape scaled by ``scale`` from now on (a new filter)."""
         self.body_scale = float(scale)
         self.shape = self.base_shape.scaled(self.body_scale)
-        self.filter = make_filter(self.model, self.shape, self.settings.filter,
-                                  self.filter.rng, getattr(self.filter.space, 'mean_pose', None))
+        self._new_filter()
 
     def _likelihood_for_scale(self, evidence):
         def make(scale):
@@ -261,6 +272,7 @@ class Tracker:
         likelihood = FrameLikelihood(self.shape, evidence, self.settings.weighting, self.limits)
         status = 'tracking'
         if initial_pose is not None:
+            self._start_filter(len(evidence))
             self.filter.initialise(np.asarray(initial_pose, dtype=np.float64))
             self.monitor.reset()
             self._travel = []
@@ -279,6 +291,7 @@ class Tracker:
             if not self._lost and not self.settings.auto_initialise:
                 return FrameResult('initialising', None, self.reinitialisations,
                                    time.perf_counter() - start)
+            self._start_filter(len(evidence))
             estimate = self._initialise(evidence, likelihood)
             if self._lost and estimate is not None:
                 self.reinitialisations += 1

@@ -364,6 +364,18 @@ def test_the_filter_draws_the_learned_noise_or_isotropic_horizontal_noise():
     iso = horizontal_noise(learned, 'isotropic')
     np.testing.assert_array_equal(iso[3:6], [0.02, 0.02, 0.005])
     np.testing.assert_array_equal(horizontal_noise(learned, 'heading_frame'), learned)
-    assert FilterSettings().translation_noise == 'heading_frame'
+    assert FilterSettings().translation_noise == 'auto'
     with pytest.raises(ConfigError, match='translation_noise'):
         FilterSettings(translation_noise='world')
+    with pytest.raises(ConfigError, match="resolve 'auto'"):
+        horizontal_noise(learned, 'auto')
+
+
+def test_auto_translation_noise_is_isotropic_with_two_or_more_cameras():
+    from hmmapf_ros.filters.propagation import translation_noise_mode
+    assert translation_noise_mode('auto', 1) == 'heading_frame'
+    assert translation_noise_mode('auto', 2) == translation_noise_mode('auto', 4) == 'isotropic'
+    for mode in ('isotropic', 'heading_frame'):
+        assert translation_noise_mode(mode, 1) == translation_noise_mode(mode, 3) == mode
+    with pytest.raises(ConfigError, match='translation noise mode'):
+        translation_noise_mode('along_y', 2)

@@ -39,6 +39,22 @@ def _track(model, scene, kind, seed, n_frames=60, initialise_from_truth=True):
     return np.array(errors), statuses
 
 
+@pytest.mark.parametrize('n_cameras', [1, 2])
+def test_the_tracker_draws_the_noise_its_rig_calls_for(model, scene, n_cameras):
+    """translation_noise 'auto': the learned heading-frame noise with one camera, else isotropic."""
+    tracker = Tracker(model, scene.shape, TrackerSettings(), np.random.default_rng(1))
+    tracker.process(scene.evidence[0][:n_cameras], initial_pose=scene.poses[0])
+    forward, left = tracker.filter.propagator.free_noise_std[3:5]
+    learned = model.noise_std[3:5]
+    if n_cameras == 1:
+        np.testing.assert_array_equal([forward, left], learned)
+    else:
+        np.testing.assert_array_equal([forward, left], [learned.max()] * 2)
+    tracker.process(scene.evidence[1][:1])           # a camera drops out: the track goes on
+    assert tracker.filter.initialised
+    assert tracker.filter.propagator.free_noise_std[4] == left
+
+
 def test_the_test_trial_is_held_out_of_the_shipped_model(model):
     assert '07_01' in HELD_OUT_TRIALS
     assert not set(HELD_OUT_TRIALS) & set(model.provenance.training_trials)

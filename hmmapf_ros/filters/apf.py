@@ -31,7 +31,8 @@ from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.filters.annealing import (
     crossover, effective_sample_size, find_beta, normalised_log_weights, resample_indices)
 from hmmapf_ros.filters.propagation import (
-    DiffusionPropagator, HmmPropagator, horizontal_noise, layer_scale, TRANSLATION_NOISE_MODES)
+    DiffusionPropagator, HmmPropagator, horizontal_noise, layer_scale, TRANSLATION_NOISE_MODES,
+    translation_noise_mode)
 from hmmapf_ros.filters.state_space import (
     circular_weighted_mean, FeatureStateSpace, PoseStateSpace)
 
@@ -61,11 +62,13 @@ class FilterSettings:
         Multiplies the standard deviations of P (1 = the learned noise).
     beta_max : float
         Upper end of the beta bisection.
-    translation_noise : {'heading_frame', 'isotropic'}
+    translation_noise : {'auto', 'heading_frame', 'isotropic'}
         How the global translation's learned (forward, left, up) noise is drawn
         (:func:`hmmapf_ros.filters.propagation.horizontal_noise`): 'heading_frame' (as
-        learned, along and across each particle's heading; the default) or 'isotropic' (the
-        larger horizontal spread in every direction of the ground plane).
+        learned, along and across each particle's heading), 'isotropic' (the larger
+        horizontal spread in every direction of the ground plane), or 'auto' (the default:
+        isotropic with two or more cameras, heading frame with one;
+        :func:`hmmapf_ros.filters.propagation.translation_noise_mode`).
     """
 
     kind: str = 'hmm_apf'
@@ -76,7 +79,7 @@ class FilterSettings:
     crossover_rate: float = 0.5
     noise_scale: float = 1.0
     beta_max: float = 1000.0
-    translation_noise: str = 'heading_frame'
+    translation_noise: str = 'auto'
 
     def __post_init__(self):
         if self.kind not in FILTER_KINDS:
@@ -296,7 +299,7 @@ class AnnealedParticleFilter:
             betas=betas, hmm_state=hmm_state)
 
 
-def make_filter(model, shape, settings, rng, mean_pose=None):
+def make_filter(model, shape, settings, rng, mean_pose=None, *, n_cameras):
     """Build the standard APF or HMM-APF from a trained activity model.
 
     Parameters
@@ -309,13 +312,16 @@ def make_filter(model, shape, settings, rng, mean_pose=None):
     mean_pose : array_like, shape (31,), optional
         HMM-APF's reconstruction mean (Eq. 1 plus the mean pose); default the model's (the
         subject's for a known-subject model, the average for an unknown-subject one).
+    n_cameras : int
+        The cameras the filter will weight with (resolves ``translation_noise='auto'``).
 
     Returns
     -------
     AnnealedParticleFilter
     """
+    mode = translation_noise_mode(settings.translation_noise, n_cameras)
     noise_std = horizontal_noise(np.asarray(model.noise_std, dtype=np.float64),
-                                 settings.translation_noise) * settings.noise_scale
+                                 mode) * settings.noise_scale
     if settings.kind == 'apf':
         return AnnealedParticleFilter(PoseStateSpace(), DiffusionPropagator(noise_std), shape,
                                       settings, rng)

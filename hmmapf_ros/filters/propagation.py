@@ -174,7 +174,32 @@ def draw_states(cdf_rows, rng):
     return np.minimum(nxt, cdf_rows.shape[1] - 1)
 
 
-TRANSLATION_NOISE_MODES = ('isotropic', 'heading_frame')
+TRANSLATION_NOISE_MODES = ('auto', 'isotropic', 'heading_frame')
+
+
+def translation_noise_mode(mode, n_cameras):
+    """The translation noise drawn for a rig: 'auto' is isotropic with two or more cameras.
+
+    One camera sees the person's depth poorly, and noise as wide across the heading as along it
+    lets the estimate drift in depth; with two or more the heading is weakly observed when a
+    walk goes towards one camera and across the other, and the learned, narrow sideways noise
+    then cannot follow the person (docs/tracking.md has the measurements).
+
+    Parameters
+    ----------
+    mode : {'auto', 'isotropic', 'heading_frame'}
+    n_cameras : int
+
+    Returns
+    -------
+    {'isotropic', 'heading_frame'}
+    """
+    if mode not in TRANSLATION_NOISE_MODES:
+        raise ConfigError(f'translation noise mode must be one of {TRANSLATION_NOISE_MODES}, '
+                          f'got {mode!r}')
+    if mode != 'auto':
+        return mode
+    return 'isotropic' if n_cameras >= 2 else 'heading_frame'
 
 
 def horizontal_noise(noise_std, mode):
@@ -193,9 +218,9 @@ def horizontal_noise(noise_std, mode):
     -------
     numpy.ndarray, shape (d,)
     """
-    if mode not in TRANSLATION_NOISE_MODES:
-        raise ConfigError(f'translation noise mode must be one of {TRANSLATION_NOISE_MODES}, '
-                          f'got {mode!r}')
+    if mode not in TRANSLATION_NOISE_MODES[1:]:
+        raise ConfigError(f"translation noise must be 'isotropic' or 'heading_frame' (resolve "
+                          f"'auto' with translation_noise_mode), got {mode!r}")
     std = np.array(noise_std, dtype=np.float64, copy=True)
     if mode == 'isotropic':
         std[3] = std[4] = max(std[3], std[4])
