@@ -45,13 +45,13 @@ has no effect on a pose whose error is exactly 0 (the model wholly inside the si
 ``log w = -(1 / C) * sum_c (e_c - log W_c)``, i.e. ``w = W exp(-e)`` per camera.
 Annealing raises w to a power beta (Eq. 6), so the overall scale is immaterial.
 
-**g_x.** The projected area of the pose is estimated as the sum over cones of the quad's area
-(half the cross product of its diagonals) times the fraction of its silhouette samples that
-fall inside the image, divided by the image area and clipped to 1. Overlapping cones are
-counted twice (an overestimate where limbs cross the torso); ``g_x_method='union'`` removes
-overlap by counting each silhouette sample of cone k only if it lies in no quad of cones
-0..k-1 (45 quad tests per sample set, about ten times the cost of a camera's weighting; meant
-for monocular use).
+**g_x.** The foreground fraction of the pose's own silhouette, the union of its cones'
+images (``g_x_method='union'``, the default): the sum over cones of the quad's area (half the
+cross product of its diagonals) times the fraction of its silhouette samples that fall inside
+the image and in no quad of cones 0..k-1, divided by the image area and clipped to 1 (45 quad
+tests per sample set, about ten times the cost of a camera's weighting; only computed when
+gamma > 0). ``g_x_method='area'`` skips the overlap test and so counts overlapping cones twice,
+an overestimate where limbs cross the torso.
 
 **Zero weights.** Non-finite poses (or a pelvis farther than ``MAX_TRANSLATION_M``), poses
 outside ``limits`` (when given and ``use_limits``), and self-intersecting poses
@@ -126,7 +126,7 @@ class WeightingSettings:
     use_edges: bool = True
     gamma: float = 0.0
     interpolation: str = 'nearest'
-    g_x_method: str = 'area'
+    g_x_method: str = 'union'
     ratio_mode: str = 'divide'
     use_limits: bool = True
     reject_self_intersection: bool = True

@@ -8,8 +8,11 @@ from hmmapf_ros.bags.dataset_writer import DatasetBagSettings
 from hmmapf_ros.body import default_body_shape, forward_kinematics, MARKER_NAMES
 from hmmapf_ros.errors import BagError, ConfigError
 from hmmapf_ros.evaluation.experiments import run_tasks, Task
+from hmmapf_ros.activity.model_file import ActivityModel
+from hmmapf_ros.activity.training import TrainingSettings
 from hmmapf_ros.evaluation.offline import (
-    extract_evidence, resolve_shape, run_tracker, RunConfig)
+    extract_evidence, model_training_trials, resolve_model, resolve_shape, run_tracker,
+    RunConfig, train_run_model)
 from hmmapf_ros.evidence import EvidenceSettings
 from hmmapf_ros.filters import FilterSettings
 from hmmapf_ros.mocap.dataset import load_motion_dataset
@@ -154,3 +157,35 @@ def test_run_config_is_validated():
         RunConfig('x', shape='tall')
     with pytest.raises(ConfigError, match='n_frames'):
         RunConfig('x', n_frames=0)
+    with pytest.raises(ConfigError, match='retrain must be'):
+        RunConfig('x', retrain={'seed': 1})
+    with pytest.raises(ConfigError, match='retrain needs'):
+        RunConfig('x', model='/some/file.npz', retrain=TrainingSettings())
+
+
+def test_a_run_model_of_seed_0_is_the_shipped_model_and_other_seeds_differ(tmp_path):
+    """Sec. 7 re-estimates the HMM for every run; seed 0 is how the shipped file was made."""
+    shipped = resolve_model('known', '07')
+    again = train_run_model('known', '07', TrainingSettings(), 0, cache_dir=tmp_path)
+    assert again.provenance.training_trials == shipped.provenance.training_trials
+    np.testing.assert_array_equal(again.hmm.means_, shipped.hmm.means_)
+    np.testing.assert_array_equal(again.hmm.transmat_, shipped.hmm.transmat_)
+    np.testing.assert_array_equal(again.noise_std, shipped.noise_std)
+    other = train_run_model('known', '07', TrainingSettings(), 1, cache_dir=tmp_path)
+    assert other.provenance.seed == 1
+    assert not np.allclose(other.hmm.means_, shipped.hmm.means_)
+    np.testing.assert_array_equal(other.subspace.mean_pose, shipped.subspace.mean_pose)
+    cached = sorted((tmp_path / 'models').glob('known_07_*.npz'))
+    assert len(cached) == 2
+    assert ActivityModel.load(cached[0]).provenance.seed in (0, 1)
+    trials, mode = model_training_trials('unknown_except', '07', load_motion_dataset())
+    assert mode == 'unknown' and {t.subject for t in trials} == {'35', '39'}
+    assert not {'35_01', '39_01'} & {t.name for t in trials}
+
+
+def test_runs_with_retrain_use_their_own_seed_s_model(sequence, tmp_path):
+    config = _config(retrain=TrainingSettings(max_iter=3))
+    a = run_tracker(sequence, config, seed=4, model_cache_dir=tmp_path)
+    b = run_tracker(sequence, config, seed=4, model_cache_dir=tmp_path)   # read from the cache
+    np.testing.assert_array_equal(a.optimistic_mm, b.optimistic_mm)
+    assert len(list((tmp_path / 'models').glob('*.npz'))) == 1

@@ -25,7 +25,12 @@ import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+from hmmapf_ros.activity.training import TrainingSettings  # noqa: E402
 from hmmapf_ros.errors import HmmapfError  # noqa: E402
+from hmmapf_ros.filters import FilterSettings  # noqa: E402
+from hmmapf_ros.filters.propagation import TRANSLATION_NOISE_MODES  # noqa: E402
+from hmmapf_ros.likelihood import G_X_METHODS, RATIO_MODES, WeightingSettings  # noqa: E402
+from hmmapf_ros.tracking import TrackerSettings  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -39,16 +44,30 @@ def _parser():
     what.add_argument('--bag', help='one dataset bag to evaluate one configuration on')
     what.add_argument('--all', action='store_true',
                       help='run every experiment of the paper and write docs/results.md')
-    parser.add_argument('--filter', choices=('hmm_apf', 'apf'), default='hmm_apf')
-    parser.add_argument('--particles', type=int, default=40, help='per layer (40)')
-    parser.add_argument('--layers', type=int, default=5, help='annealing layers (5)')
-    parser.add_argument('--temperature', type=float, default=0.6, help='rho_T (0.6)')
-    parser.add_argument('--gamma', type=float, default=0.0, help='Eq. 9 exponent (0)')
+    f, w, t = FilterSettings(), WeightingSettings(), TrackerSettings()
+    parser.add_argument('--filter', choices=('hmm_apf', 'apf'), default=f.kind)
+    parser.add_argument('--particles', type=int, default=f.n_particles, help='per layer')
+    parser.add_argument('--layers', type=int, default=f.n_layers, help='annealing layers')
+    parser.add_argument('--temperature', type=float, default=f.temperature, help='rho_T')
+    parser.add_argument('--translation-noise', choices=TRANSLATION_NOISE_MODES,
+                        default=f.translation_noise,
+                        help="the global translation's noise (auto: isotropic with 2+ cameras)")
+    parser.add_argument('--travel-weight', type=float, default=t.travel_heading_weight,
+                        help='kappa of the walking-direction prior (0: off)')
+    parser.add_argument('--gamma', type=float, default=w.gamma, help='Eq. 9 exponent')
     parser.add_argument('--no-edges', action='store_true', help='silhouette-only weighting')
-    parser.add_argument('--ratio-mode', choices=('divide', 'multiply'), default='divide',
+    parser.add_argument('--ratio-mode', choices=RATIO_MODES, default=w.ratio_mode,
                         help='how the Eq. 9 factor enters (divide = Eq. 8 as printed)')
-    parser.add_argument('--g-x-method', choices=('area', 'union'), default='area',
-                        help="the pose's foreground fraction g_x (area)")
+    parser.add_argument('--g-x-method', choices=G_X_METHODS, default=w.g_x_method,
+                        help="the pose's foreground fraction g_x: the union of its cones' "
+                             "images, or their areas summed")
+    parser.add_argument('--retrain', action='store_true',
+                        help="re-estimate the named model for every run with the run's seed "
+                             "(Sec. 7); default: the shipped model file")
+    parser.add_argument('--min-walking-speed', type=float,
+                        default=TrainingSettings().min_walking_speed_m_s,
+                        help='with --retrain: train without the frames slower than this (m/s), '
+                             'as the paper\'s monocular models')
     parser.add_argument('--name', default=None, help='label of the configuration')
     parser.add_argument('--model', default='known',
                         help="'known', 'unknown_except', 'unknown' or a model file (known)")
@@ -86,18 +105,19 @@ def _one(args, progress):
     from hmmapf_ros.evaluation.results import (
         markdown_table, plot_fig2, summarise, write_results_csv, write_results_json)
     from hmmapf_ros.evidence import EvidenceSettings
-    from hmmapf_ros.filters import FilterSettings
-    from hmmapf_ros.likelihood import WeightingSettings
-    from hmmapf_ros.tracking import TrackerSettings
     tracker = TrackerSettings(
         filter=FilterSettings(kind=args.filter, n_particles=args.particles,
-                              n_layers=args.layers, temperature=args.temperature),
+                              n_layers=args.layers, temperature=args.temperature,
+                              translation_noise=args.translation_noise),
         weighting=WeightingSettings(use_edges=not args.no_edges, gamma=args.gamma,
-                                    ratio_mode=args.ratio_mode, g_x_method=args.g_x_method))
+                                    ratio_mode=args.ratio_mode, g_x_method=args.g_x_method),
+        travel_heading_weight=args.travel_weight)
     name = args.name or \
         f'{"HMM-APF" if args.filter == "hmm_apf" else "APF"} {args.particles}x{args.layers}'
+    retrain = TrainingSettings(min_walking_speed_m_s=args.min_walking_speed) \
+        if args.retrain else None
     config = RunConfig(name, tracker, model=args.model, shape=args.shape,
-                       init_mode=args.init_mode, n_frames=args.frames)
+                       init_mode=args.init_mode, n_frames=args.frames, retrain=retrain)
     evidence = EvidenceSettings(scale=args.evidence_scale)
     tasks = [Task(args.bag, config, seed, 'single', args.cache_dir, evidence)
              for seed in range(args.seeds)]

@@ -6,10 +6,17 @@ a bag's cached evidence once); :func:`paper_experiments` defines the experiments
 * (a) 2 cameras, known subject (``walk_known_SS``, the subject's limb lengths) and unknown
   subject (``walk_unknown_except_SS``: leave one subject out; the body shape is the average
   of the other subjects' limb lengths): HMM-APF 40 x 5 against APF 40 x 5 and APF 200 x 5;
-* (b) 1 camera, known subject, silhouette only: APF 200 x 5, HMM-APF 40 x 5 with gamma = 0
-  and gamma = 5 (rho_T = 0.6), and gamma = 5 with g_x from the union of the cones' images;
+* (b) 1 camera, known subject, the model trained without standing-still frames: APF 200 x 5
+  weighted by edges and silhouette with W = 1, and HMM-APF 40 x 5 weighted by the silhouette
+  alone with gamma = 0 and gamma = 5 (rho_T = 0.6; g_x the pose's own silhouette, the union
+  of its cones), and gamma = 5 with g_x the cones' areas summed;
 * (c) sweeps of rho_T and of the particles per layer (HMM-APF, 2 cameras, one subject);
 * (d) automatic initialisation (no ground truth) over the first 30 frames.
+
+As in Sec. 7, every run re-estimates its model from the training data, with the run's seed
+(:attr:`RunConfig.retrain <hmmapf_ros.evaluation.offline.RunConfig>`): run s of a
+configuration tracks with the HMM trained from seed s, and every configuration's run s uses
+the same model.
 
 :func:`write_report` writes ``docs/results.md`` with the tables, the Fig. 2-style plots, the
 paper's claims checked against the numbers, and when, where and from which commit it came.
@@ -26,6 +33,7 @@ import time
 
 import numpy as np
 
+from hmmapf_ros.activity.training import TrainingSettings
 from hmmapf_ros.evaluation.offline import extract_evidence, run_tracker, RunConfig
 from hmmapf_ros.evaluation.results import (
     format_mean_std, group_runs, markdown_table, MEASURES, plot_fig2, summarise)
@@ -113,7 +121,7 @@ def run_task(task):
     """
     start = time.perf_counter()
     sequence = _sequence(task.bag_path, task.evidence, task.cache_dir, None)
-    result = run_tracker(sequence, task.config, task.seed)
+    result = run_tracker(sequence, task.config, task.seed, model_cache_dir=task.cache_dir)
     return task.experiment, result, time.perf_counter() - start
 
 
@@ -170,12 +178,16 @@ def run_tasks(tasks, processes=2, progress=None):
 
 # -- the paper's experiments ----------------------------------------------------------------
 
-def _tracker(kind, n, *, temperature=0.6, gamma=0.0, use_edges=True, ratio_mode='divide',
-             g_x_method='area'):
+#: Sec. 7: the HMM is re-estimated from the training data for every run (seed = the run's).
+PER_RUN_TRAINING = TrainingSettings()
+#: The monocular models: trained without the frames where the subject stands still (Sec. 7).
+MONOCULAR_TRAINING = TrainingSettings(min_walking_speed_m_s=0.3)
+
+
+def _tracker(kind, n, *, temperature=0.6, gamma=0.0, use_edges=True, **weighting):
     return TrackerSettings(
         filter=FilterSettings(kind=kind, n_particles=n, n_layers=5, temperature=temperature),
-        weighting=WeightingSettings(use_edges=use_edges, gamma=gamma, ratio_mode=ratio_mode,
-                                    g_x_method=g_x_method))
+        weighting=WeightingSettings(use_edges=use_edges, gamma=gamma, **weighting))
 
 
 def paper_experiments(bags_dir, seeds=10, n_frames=150, subjects=None, sweep_subject=None):
@@ -206,21 +218,26 @@ def paper_experiments(bags_dir, seeds=10, n_frames=150, subjects=None, sweep_sub
     two = tuple(str(bags / f'{t}_2cam') for t in trials)
     one = tuple(str(bags / f'{t}_1cam') for t in trials)
 
-    def cfg(name, tracker, model='known', shape='subject', **kw):
-        return RunConfig(name, tracker, model=model, shape=shape, n_frames=n_frames, **kw)
+    def cfg(name, tracker, model='known', shape='subject', retrain=PER_RUN_TRAINING, **kw):
+        return RunConfig(name, tracker, model=model, shape=shape, n_frames=n_frames,
+                         retrain=retrain, **kw)
 
     known = (cfg('HMM-APF 40x5', _tracker('hmm_apf', 40)),
              cfg('APF 40x5', _tracker('apf', 40)),
              cfg('APF 200x5', _tracker('apf', 200)))
     unknown = tuple(replace(c, name=c.name + ' (unknown subject)', model='unknown_except',
                             shape='others_mean') for c in known)
-    mono = (cfg('APF 200x5', _tracker('apf', 200, use_edges=False)),
-            cfg('HMM-APF 40x5 gamma=0', _tracker('hmm_apf', 40, use_edges=False)),
-            cfg('HMM-APF 40x5 gamma=5', _tracker('hmm_apf', 40, use_edges=False, gamma=5.0)),
-            # Beyond the paper: g_x without counting overlapping cones twice (see
+    walking = MONOCULAR_TRAINING
+    mono = (cfg('APF 200x5', _tracker('apf', 200), retrain=walking),
+            cfg('HMM-APF 40x5 gamma=0', _tracker('hmm_apf', 40, use_edges=False),
+                retrain=walking),
+            cfg('HMM-APF 40x5 gamma=5', _tracker('hmm_apf', 40, use_edges=False, gamma=5.0),
+                retrain=walking),
+            # Eq. 9 with g_x the cones' areas summed, overlaps counted twice (see
             # docs/evaluation.md, the monocular investigation).
-            cfg('HMM-APF 40x5 gamma=5 g_x=union',
-                _tracker('hmm_apf', 40, use_edges=False, gamma=5.0, g_x_method='union')))
+            cfg('HMM-APF 40x5 gamma=5 g_x=area',
+                _tracker('hmm_apf', 40, use_edges=False, gamma=5.0, g_x_method='area'),
+                retrain=walking))
     rho = tuple(cfg(f'HMM-APF 40x5 rho_T={r:g}', _tracker('hmm_apf', 40, temperature=r))
                 for r in (0.0, 0.3, 0.6, 0.8, 0.95))
     particles = tuple(cfg(f'HMM-APF {n}x5', _tracker('hmm_apf', n))
@@ -232,8 +249,7 @@ def paper_experiments(bags_dir, seeds=10, n_frames=150, subjects=None, sweep_sub
                    MEASURES),
         Experiment('a_unknown', '(a) 2 cameras, unknown subject (leave one subject out)', two,
                    unknown, seed_list, MEASURES),
-        Experiment('b_mono', '(b) 1 camera, known subject, silhouette only', one, mono,
-                   seed_list, MEASURES),
+        Experiment('b_mono', '(b) 1 camera, known subject', one, mono, seed_list, MEASURES),
         Experiment('c_rho', f'(c) sweep of rho_T (HMM-APF 40x5, 2 cameras, {sweep})',
                    (str(bags / f'{sweep}_2cam'),), rho, seed_list, ('optimistic_mm',)),
         Experiment('c_particles', f'(c) sweep of particles per layer (HMM-APF, 5 layers, '
@@ -428,8 +444,10 @@ def write_report(path, results, metadata, figures_dir, wall_s=None, command=None
             'tables give mean ± sample standard deviation of those per-run means over the runs '
             '(seeds); the plots show the mean over runs at every 5th frame (as Fig. 2 of the '
             'paper). Runs start from the ground-truth fit (`/ground_truth/joint_states`) of the '
-            'first walking frame unless said otherwise. "ms / frame" is the median tracker time '
-            'per frame (evidence excluded).', '']
+            'first walking frame unless said otherwise. In (a)-(d) run s re-estimates its '
+            'model from the training data with seed s (Sec. 7; the shipped files are seed 0); '
+            '(e) and (f) track with the shipped model files, as the node does. "ms / frame" is '
+            'the median tracker time per frame (evidence excluded).', '']
     out += ['How the runs are set up (data, models, body shapes, settings) and what we found '
             'where a claim does not hold: [evaluation.md](evaluation.md).', '']
     out += ['## The paper\'s claims', '',

@@ -26,7 +26,8 @@ import time
 
 import numpy as np
 
-from hmmapf_ros.activity.model_file import ActivityModel
+from hmmapf_ros.activity.model_file import ActivityModel, FORMAT_VERSION
+from hmmapf_ros.activity.training import TrainingSettings
 from hmmapf_ros.body import BodyShape, default_body_shape, forward_kinematics
 from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.evaluation.errors import (
@@ -37,6 +38,7 @@ from hmmapf_ros.tracking import FrameResult, Tracker, TrackerSettings
 DATA_DIR = Path(__file__).resolve().parent.parent / 'data'
 INIT_MODES = ('ground_truth', 'auto')
 SHAPE_MODES = ('subject', 'others_mean', 'default')
+MODEL_NAMES = ('known', 'unknown_except', 'unknown')
 CACHE_VERSION = 1
 
 
@@ -225,6 +227,10 @@ class RunConfig:
         Start from the ground-truth fit on the first person frame, or from the silhouettes.
     n_frames : int
         Person frames tracked (the paper: 150).
+    retrain : hmmapf_ros.activity.training.TrainingSettings, optional
+        None: the shipped model file. Else the model named by ``model`` is re-estimated from
+        its training trials for every run with these settings and the run's seed (Sec. 7:
+        "the HMM reestimated from training data each time"; :func:`train_run_model`).
     """
 
     name: str
@@ -233,6 +239,7 @@ class RunConfig:
     shape: str = 'subject'
     init_mode: str = 'ground_truth'
     n_frames: int = 150
+    retrain: TrainingSettings = None
 
     def __post_init__(self):
         if self.shape not in SHAPE_MODES:
@@ -242,6 +249,13 @@ class RunConfig:
         if isinstance(self.n_frames, bool) or not isinstance(self.n_frames, int) or \
                 self.n_frames < 1:
             raise ConfigError(f'n_frames must be an integer >= 1, got {self.n_frames!r}')
+        if self.retrain is not None:
+            if not isinstance(self.retrain, TrainingSettings):
+                raise ConfigError(f'retrain must be a TrainingSettings or None, got '
+                                  f'{type(self.retrain).__name__}')
+            if self.model not in MODEL_NAMES:
+                raise ConfigError(f'retrain needs one of the models {MODEL_NAMES}, not a file '
+                                  f'({self.model!r})')
 
     def with_filter(self, **changes):
         """RunConfig: a copy with some FilterSettings fields changed."""
@@ -255,6 +269,68 @@ def resolve_model(model, subject):
              'unknown_except': f'walk_unknown_except_{subject}.npz',
              'unknown': 'walk_unknown.npz'}
     return ActivityModel.load(DATA_DIR / names[model] if model in names else model)
+
+
+def model_training_trials(model, subject, dataset):
+    """The trials a named model is trained on, as the shipped files were (docs/activity-model.md).
+
+    Parameters
+    ----------
+    model : {'known', 'unknown_except', 'unknown'}
+    subject : str
+        The tracked subject.
+    dataset : hmmapf_ros.mocap.dataset.MotionDataset
+
+    Returns
+    -------
+    (list of MotionTrial, str)
+        The trials (never the held-out test trials) and the model's mode ('known' or
+        'unknown').
+    """
+    from hmmapf_ros.mocap.dataset import HELD_OUT_TRIALS
+    if model not in MODEL_NAMES:
+        raise ConfigError(f'model must be one of {MODEL_NAMES}, got {model!r}')
+    subjects = {'known': [subject],
+                'unknown_except': [s for s in dataset.subjects if s != subject],
+                'unknown': list(dataset.subjects)}[model]
+    trials = [t for s in subjects for t in dataset.trials_of(s) if t.name not in HELD_OUT_TRIALS]
+    return trials, 'known' if model == 'known' else 'unknown'
+
+
+_TRAINED = {}
+
+
+def train_run_model(model, subject, settings, seed, cache_dir=None):
+    """Re-estimate a named model from its training trials with a run's seed (Sec. 7).
+
+    The same trials and settings as the shipped file except ``seed`` (the shipped files are
+    seed 0, so ``seed=0`` with the default settings reproduces them). Trained models are kept
+    in this process and, with ``cache_dir``, as ``models/<model>_<subject>_<key>.npz`` there.
+
+    Returns
+    -------
+    ActivityModel
+    """
+    from hmmapf_ros.activity.training import train_activity_model
+    settings = replace(settings, seed=int(seed))
+    text = json.dumps([model, subject, repr(settings), FORMAT_VERSION])
+    key = f'{model}_{subject}_{hashlib.sha1(text.encode()).hexdigest()[:12]}'
+    if key in _TRAINED:
+        return _TRAINED[key]
+    path = Path(cache_dir) / 'models' / f'{key}.npz' if cache_dir is not None else None
+    if path is not None and path.is_file():
+        trained = ActivityModel.load(path)
+    else:
+        from hmmapf_ros.mocap.dataset import load_motion_dataset
+        trials, mode = model_training_trials(model, subject, load_motion_dataset())
+        trained = train_activity_model(trials, mode, subject if mode == 'known' else None,
+                                       settings)
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            trained.save(path)            # atomic: two workers may train the same model
+    _TRAINED.clear()
+    _TRAINED[key] = trained
+    return trained
 
 
 def resolve_shape(mode, description):
@@ -372,7 +448,7 @@ def frame_errors(estimate, shape, truth):
     return absolute, optimistic, weighted
 
 
-def run_tracker(sequence, config, seed, keep_particles=False):
+def run_tracker(sequence, config, seed, keep_particles=False, model_cache_dir=None):
     """Track a bag's person frames with one configuration and seed.
 
     Parameters
@@ -380,16 +456,20 @@ def run_tracker(sequence, config, seed, keep_particles=False):
     sequence : EvidenceSequence
     config : RunConfig
     seed : int
-        Seeds the filter's numpy Generator.
+        Seeds the filter's numpy Generator (and the model's training, with
+        ``config.retrain``).
     keep_particles : bool
         Keep every frame's (particle_poses, weights) in ``RunResult.particles`` (tests).
+    model_cache_dir : str or os.PathLike, optional
+        Where models trained for runs are kept (:func:`train_run_model`).
 
     Returns
     -------
     RunResult
     """
     subject = str(sequence.description['subject'])
-    model = resolve_model(config.model, subject)
+    model = resolve_model(config.model, subject) if config.retrain is None else \
+        train_run_model(config.model, subject, config.retrain, seed, model_cache_dir)
     shape = resolve_shape(config.shape, sequence.description)
     tracker = Tracker(model, shape, config.tracker, np.random.default_rng(seed))
     n = min(config.n_frames, sequence.n_frames)
