@@ -120,3 +120,25 @@ def test_claims_and_auto_init_outcome_on_known_inputs(tmp_path):
     text = report.read_text()
     assert 'commit `abc`' in text and '](figures/a_known_07_01_2cam_optimistic.png)' in text
     assert (tmp_path / 'docs' / 'figures' / 'a_known_07_01_2cam_optimistic.png').is_file()
+
+
+def test_the_paper_experiments_follow_its_protocol(tmp_path):
+    """Sec. 7-8: model re-estimated per run; monocular APF with edges and W = 1; HMM-APF
+    monocular on the silhouette alone with g_x the pose's own silhouette; the monocular model
+    trained without standing-still frames."""
+    from hmmapf_ros.evaluation.experiments import paper_experiments
+    experiments = {e.key: e for e in paper_experiments(tmp_path)}
+    for e in experiments.values():
+        assert e.seeds == tuple(range(10))
+        for c in e.configs:
+            assert c.retrain is not None and c.retrain.seed == 0   # replaced by the run's seed
+    mono = {c.name: c for c in experiments['b_mono'].configs}
+    apf = mono['APF 200x5'].tracker
+    assert apf.filter.kind == 'apf' and apf.weighting.use_edges and apf.weighting.gamma == 0
+    hmm = mono['HMM-APF 40x5 gamma=5'].tracker
+    assert not hmm.weighting.use_edges and hmm.weighting.gamma == 5.0
+    assert hmm.weighting.g_x_method == 'union' and hmm.filter.temperature == 0.6
+    for c in mono.values():
+        assert c.retrain.min_walking_speed_m_s > 0
+    for key in ('a_known', 'a_unknown'):
+        assert all(c.retrain.min_walking_speed_m_s == 0 for c in experiments[key].configs)

@@ -90,9 +90,9 @@ def test_any_walk_is_tracked_from_automatic_initialisation(model, placement):
         assert errors.max() < 250.0, f'seed {seed}: lost the person (max {errors.max():.0f} mm)'
         means.append(errors.mean())
     print(f'{placement.to_dict()}: mean error after frame 10 {np.round(means, 1)} mm')
-    # Measured with the defaults (seeds 0-2): 34-76 mm per run, frames at most 232 mm. Without
-    # the walking-direction prior these exact-evidence scenes score 35-46 mm, but rendered
-    # curved and diagonal 2-camera walks were lost (docs/tracking.md).
+    # Measured with the defaults (seeds 0-1, -s prints them): 34-77 mm per run. Without the
+    # walking-direction prior these exact-evidence scenes score 35-46 mm, but rendered curved
+    # and diagonal 2-camera walks were lost (docs/tracking.md).
     assert np.mean(means) < 70.0
 
 
