@@ -1,18 +1,20 @@
 # Parameters of the tracker node:
 #   ros2 run hmmapf_ros tracker --ros-args --params-file config/tracker.yaml
-# Every parameter the node declares is here with its default value. The node refuses an
-# out-of-range or malformed value with a reason; (read-only) ones cannot change while it
-# runs. test/test_tracker_params.py keeps this file and the node in step.
+# Every parameter the node declares, with its default value. The node refuses an out-of-range
+# or malformed value with a reason; (read-only) ones cannot change while it runs. Generated from
+# hmmapf_ros/ros/node_parameters.py (python -m hmmapf_ros.ros.parameters --write); a test keeps
+# the two equal.
 /**:
   ros__parameters:
-    # Camera names; topics /<cam>/image_raw, /<cam>/camera_info, /<cam>/camera_pose. (read-only)
+    # Camera names; topics /<cam>/image_raw, /<cam>/camera_info, /<cam>/camera_pose.
+    # (read-only)
     cameras: [cam0, cam1]
-    # 'raw' (sensor_msgs/Image on /<cam>/image_raw), 'compressed' (sensor_msgs/CompressedImage on
-    # /<cam>/image_raw/compressed) or 'auto' (both: whichever a camera publishes). One of: auto,
-    # raw, compressed. (read-only)
+    # 'raw' (sensor_msgs/Image on /<cam>/image_raw), 'compressed' (sensor_msgs/CompressedImage
+    # on /<cam>/image_raw/compressed) or 'auto' (both: whichever a camera publishes). One of:
+    # auto, raw, compressed. (read-only)
     image_transport: 'auto'
-    # Rig YAML (hmmapf_ros/camera_rig) with every camera's pose and intrinsics, for rigs without
-    # camera_pose topics; empty: use the topics. (read-only)
+    # Rig YAML (hmmapf_ros/camera_rig) with every camera's pose and intrinsics, for rigs
+    # without camera_pose topics; empty: use the topics. (read-only)
     calibration_file: ''
     # Activity model (.npz); empty: the shipped unknown-subject walking model. (read-only)
     model_file: ''
@@ -35,34 +37,33 @@
     noise_scale: 1.0
     # Add the edge term to the silhouette term (Eq. 8). (read-only)
     use_edges: true
-    # Exponent of the foreground-ratio factor (Eq. 9); 0 = standard weighting. Range [0.0, 50.0].
-    # (read-only)
+    # Exponent of the foreground-ratio factor (Eq. 9); 0 = standard weighting. Range [0.0,
+    # 50.0]. (read-only)
     gamma: 0.0
-    # Joint limits in the weighting: 'auto' (known-subject models), 'on', 'off'. One of: auto, on,
-    # off. (read-only)
+    # Joint limits in the weighting: 'auto' (known-subject models), 'on', 'off'. One of: auto,
+    # on, off. (read-only)
     use_limits: 'auto'
-    # Image resize factor for the evidence maps (camera model scales with it). Range [0.05, 1.0].
-    # (read-only)
+    # Image resize factor for the evidence maps (camera model scales with it). Range [0.05,
+    # 1.0]. (read-only)
     evidence_scale: 0.5
     # Frames per camera that train its background model before tracking. Range [1, 100000].
     # (read-only)
     background_frames: 30
     # Worker threads for per-camera evidence. Range [1, 32]. (read-only)
     evidence_threads: 2
-    # Decode compressed frames at the reduced size the evidence maps allow (a power of 2 dividing
-    # the image, e.g. 1/2 for evidence_scale 0.5): cheaper than decoding in full and resizing.
-    # (read-only)
+    # Decode compressed frames at the reduced size the evidence maps allow (a power of 2
+    # dividing the image, e.g. 1/2 for evidence_scale 0.5): cheaper than decoding in full and
+    # resizing. (read-only)
     decode_reduced: true
-    # 'auto' (from silhouettes), 'ground_truth' (from /ground_truth/joint_states), 'pose' (from
-    # initial_pose). One of: auto, ground_truth, pose. (read-only)
+    # 'auto' (from silhouettes), 'ground_truth' (from /ground_truth/joint_states), 'pose'
+    # (from initial_pose). One of: auto, ground_truth, pose. (read-only)
     init_mode: 'auto'
     # The 31-DOF start pose for init_mode pose (radians, metres). (read-only)
     initial_pose: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-    # How long a complete set may wait for the filter once a newer set has arrived, before it is
-    # dropped (s), so that a burst of sets after a stall is caught up; a queue that stands (every
-    # set waited more than a quarter of this for 0.2 s) is dropped to the newest set at once. 0:
-    # always go on with the newest set. Range [0.0, 1.0]. At 60 fps on the 2-core test machine,
-    # 0.1 s answered every set in 8 of 8 quiet runs, 0.04 s in 4 of 8 (docs/tracking.md).
+    # How long a complete set may wait for the filter once a newer set has arrived, before it
+    # is dropped (s), so that a burst of sets after a stall is caught up; a queue that stands
+    # (every set waited more than a quarter of this for 0.2 s) is dropped to the newest set at
+    # once. 0: always go on with the newest set. Range [0.0, 1.0].
     max_wait_s: 0.1
     # Largest stamp spread within one synchronised set (s). Range [0.0, 1.0].
     sync_slop_s: 0.005

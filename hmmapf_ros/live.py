@@ -80,13 +80,14 @@ class LiveSettings:
         320x240 in ~0.9 ms instead of ~1.4 ms in full, and needs no resize after); False
         always asks for the full frame, which the extractor then resizes.
     evidence : EvidenceSettings
+        Default: the evidence maps at half the images' resolution (scale 0.5).
     tracker : TrackerSettings
     """
 
     background_frames: int = 30
     evidence_threads: int = 2
     decode_reduced: bool = True
-    evidence: EvidenceSettings = field(default_factory=EvidenceSettings)
+    evidence: EvidenceSettings = field(default_factory=lambda: EvidenceSettings(scale=0.5))
     tracker: TrackerSettings = field(default_factory=TrackerSettings)
 
     def __post_init__(self):

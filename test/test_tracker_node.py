@@ -163,13 +163,3 @@ def test_parameters_change_at_run_time_only_when_allowed(tmp_path):
     assert not outcome['n_particles=100']['successful']          # read-only
     assert 'read-only' in outcome['n_particles=100']['reason'].lower() or \
         'read only' in outcome['n_particles=100']['reason'].lower()
-
-
-def test_config_file_matches_the_declared_parameters():
-    import yaml
-    from hmmapf_ros.nodes.tracker import PARAMETERS
-    config = yaml.safe_load((REPO / 'config' / 'tracker.yaml').read_text())
-    values = config['/**']['ros__parameters']
-    assert list(values) == list(PARAMETERS)
-    for name, (default, *_rest) in PARAMETERS.items():
-        assert values[name] == default, name

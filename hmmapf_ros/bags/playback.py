@@ -98,7 +98,7 @@ class PlayerSettings:
         playing, e.g. a recorder's ground truth.
     """
 
-    bag: str
+    bag: str = ''
     rate: float = 1.0
     start_offset_s: float = 0.0
     duration_s: float = 0.0

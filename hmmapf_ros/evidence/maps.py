@@ -4,7 +4,8 @@ Both maps are float32 images in [0, 1] sampled by the weighting function (Eq. 8)
 
 * the **silhouette** (foreground) map comes from a per-pixel Gaussian-mixture background model
   learned from background-only frames (the paper's "foreground classifier trained on background
-  only image sequences", after Balan et al.), here OpenCV's MOG2. Shadow pixels count as
+  only image sequences", after Balan et al.), here MOG2's model in the project's C port or in
+  OpenCV (:mod:`hmmapf_ros.evidence.background`, same masks). Shadow pixels count as
   background; small blobs are removed by a morphological opening, a closing and a minimum
   connected-component area;
 * the **edge** map is the reference tracker's (PARSEC bodytrack): a 3x3 gradient with weights

@@ -48,44 +48,13 @@ PROGRESS_PERIOD_S = 5.0
 ACK_TIMEOUT_S = 3.0
 
 
-def _parameter_table():
-    """Return (name, default, type, description, range) of every parameter."""
-    from rclpy.parameter import Parameter
-    return (
-        ('bag', '', Parameter.Type.STRING,
-         'Path of the rosbag2 bag directory or bare .mcap file to play (required).', None),
-        ('rate', 1.0, Parameter.Type.DOUBLE,
-         'Playback speed factor (> 0): 2.0 plays twice as fast as recorded.', (0.001, 1000.0)),
-        ('start_offset_s', 0.0, Parameter.Type.DOUBLE,
-         'Start this many seconds after the first message of the bag (>= 0).', (0.0, 1e9)),
-        ('duration_s', 0.0, Parameter.Type.DOUBLE,
-         'Play this many seconds of the bag (>= 0; 0 plays to the end).', (0.0, 1e9)),
-        ('loop', False, Parameter.Type.BOOL,
-         'Replay from the start offset after the end, until interrupted.', None),
-        ('topics', None, Parameter.Type.STRING_ARRAY,
-         'Bag topics to play (empty: all of them), before remapping.', None),
-        ('remap', None, Parameter.Type.STRING_ARRAY,
-         'Topic renames, each "/from:=/to" (bag topic to published topic).', None),
-        ('stamp_mode', 'recorded', Parameter.Type.STRING,
-         '"recorded" keeps header stamps; "now" restamps each std_msgs/Header to the current '
-         'time, the same new stamp for every message of one recorded stamp.', None),
-        ('publish_clock', True, Parameter.Type.BOOL,
-         'Publish /clock (rosgraph_msgs/Clock) with the bag\'s log time.', None),
-        ('wait_for_subscribers_s', 0.0, Parameter.Type.DOUBLE,
-         'Before playing, wait up to this long for at least one subscriber on every image '
-         'topic (0: do not wait).', (0.0, 3600.0)),
-        ('wait_for_topics', None, Parameter.Type.STRING_ARRAY,
-         'Published topics that must also have a subscriber before playing (with '
-         'wait_for_subscribers_s), e.g. a recorder\'s /ground_truth/markers.', None),
-    )
-
-
-def check_parameter(parameter):
+def check_parameter(name, value):
     """Validate one parameter by the rules of PlayerSettings.
 
     Parameters
     ----------
-    parameter : rclpy.parameter.Parameter
+    name : str
+    value : object
 
     Returns
     -------
@@ -94,7 +63,6 @@ def check_parameter(parameter):
     """
     from hmmapf_ros.bags.playback import check_topic_name, parse_remaps, STAMP_MODES
     from hmmapf_ros.errors import ConfigError
-    name, value = parameter.name, parameter.value
     try:
         if name == 'rate' and not value > 0.0:
             return f'rate must be > 0, got {value}'
@@ -332,33 +300,12 @@ def _duration(seconds):
 
 def _declare(node):
     """Declare the parameters (validated) and return PlayerSettings."""
-    from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-    from rcl_interfaces.msg import SetParametersResult
     from hmmapf_ros.bags.playback import PlayerSettings
-
-    def on_set(parameters):
-        for parameter in parameters:
-            reason = check_parameter(parameter)
-            if reason:
-                return SetParametersResult(successful=False, reason=reason)
-        return SetParametersResult(successful=True)
-
-    # Registered before declaring, so values from the command line or a params file are
-    # validated too.
-    node.add_on_set_parameters_callback(on_set)
-    values = {}
-    for name, default, kind, description, bounds in _parameter_table():
-        descriptor = ParameterDescriptor(description=description, read_only=True)
-        if bounds is not None:
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=bounds[0], to_value=bounds[1], step=0.0)]
-        parameter = node.declare_parameter(name, kind if default is None else default,
-                                           descriptor)
-        values[name] = parameter.value
-    values['topics'] = tuple(values['topics'] or ())
-    values['remap'] = tuple(values['remap'] or ())
-    values['wait_for_topics'] = tuple(values['wait_for_topics'] or ())
-    return PlayerSettings(**values)
+    from hmmapf_ros.ros.node_parameters import PLAYER_PARAMETERS
+    from hmmapf_ros.ros.parameters import build, declare
+    values = declare(node, PLAYER_PARAMETERS,
+                     on_set=lambda spec, value: check_parameter(spec.name, value))
+    return build(PlayerSettings, PLAYER_PARAMETERS, values)
 
 
 def main(argv=None):

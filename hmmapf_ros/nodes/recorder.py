@@ -176,24 +176,10 @@ class Recorder:
 
 def _declare(node):
     """Declare the parameters and return RecorderSettings (ConfigError if they are bad)."""
-    from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-    from rclpy.parameter import Parameter
     from hmmapf_ros.bags.recording import RecorderSettings
-    table = (
-        ('out', '', 'The bag directory to create (must not exist).', None),
-        ('topics', Parameter.Type.STRING_ARRAY,
-         'Topics to record: "/topic" (type from the graph) or "/topic:pkg/msg/Type".', None),
-        ('duration_s', 0.0, 'Seconds to record; 0 records until interrupted.', (0.0, 1e9)),
-    )
-    values = {}
-    for name, default, description, bounds in table:
-        descriptor = ParameterDescriptor(description=description, read_only=True)
-        if bounds is not None:
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=bounds[0], to_value=bounds[1], step=0.0)]
-        values[name] = node.declare_parameter(name, default, descriptor).value
-    return RecorderSettings(out=values['out'], topics=tuple(values['topics'] or ()),
-                            duration_s=float(values['duration_s']))
+    from hmmapf_ros.ros.node_parameters import RECORDER_PARAMETERS
+    from hmmapf_ros.ros.parameters import build, declare
+    return build(RecorderSettings, RECORDER_PARAMETERS, declare(node, RECORDER_PARAMETERS))
 
 
 def main(argv=None):

@@ -34,9 +34,37 @@ worker drops a prepared set that is stale when it takes it, if a newer one waits
 """
 
 from collections import deque
+from dataclasses import dataclass
 import math
 
 from hmmapf_ros.errors import ConfigError
+
+
+def _check_wait(name, value, low_open):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+            not math.isfinite(value) or value < 0 or (low_open and value == 0):
+        raise ConfigError(f'{name} must be a finite number {">" if low_open else ">="}'
+                          f' 0, got {value!r}')
+
+
+@dataclass(frozen=True)
+class QueueSettings:
+    """The drop rule's settings (see the module docstring).
+
+    Attributes
+    ----------
+    max_wait_s : float
+        How long an overtaken set may wait (s, >= 0; 0 keeps only the newest set).
+    standing_window_s : float
+        The window over which the queue is judged to stand (s, > 0).
+    """
+
+    max_wait_s: float = 0.1
+    standing_window_s: float = 0.2
+
+    def __post_init__(self):
+        _check_wait('max_wait_s', self.max_wait_s, False)
+        _check_wait('standing_window_s', self.standing_window_s, True)
 
 
 class SetQueue:
@@ -63,13 +91,8 @@ class SetQueue:
     'set 1'
     """
 
-    def __init__(self, max_wait_s, standing_window_s=0.2):
-        for name, value, low_open in (('max_wait_s', max_wait_s, False),
-                                      ('standing_window_s', standing_window_s, True)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                    not math.isfinite(value) or value < 0 or (low_open and value == 0):
-                raise ConfigError(f'{name} must be a finite number {">" if low_open else ">="}'
-                                  f' 0, got {value!r}')
+    def __init__(self, max_wait_s, standing_window_s=QueueSettings.standing_window_s):
+        QueueSettings(max_wait_s, standing_window_s)            # validates
         self.max_wait_s = float(max_wait_s)
         self.standing_window_s = float(standing_window_s)
         self.dropped = 0

@@ -42,7 +42,7 @@ class SyncSettings:
         this (seconds, > 0) is reported as lagging.
     """
 
-    slop_s: float = 0.01
+    slop_s: float = 0.005
     queue_size: int = 10
     stall_after_s: float = 1.0
 

@@ -1,0 +1,243 @@
+"""What each node declares: its parameters as fields of the settings dataclasses.
+
+:data:`TRACKER_PARAMETERS`, :data:`PLAYER_PARAMETERS` and :data:`RECORDER_PARAMETERS` list
+every parameter of the three nodes (:class:`hmmapf_ros.ros.parameters.ParameterSpec`): the
+tracker's go into :class:`TrackerNodeSettings` (what only the node needs),
+:class:`hmmapf_ros.live.LiveSettings` (the filter, weighting, evidence and live tracker),
+:class:`hmmapf_ros.ros.set_queue.QueueSettings` and
+:class:`hmmapf_ros.ros.sync.SyncSettings`; the player's into
+:class:`hmmapf_ros.bags.playback.PlayerSettings`; the recorder's into
+:class:`hmmapf_ros.bags.recording.RecorderSettings`. ``config/<node>.yaml`` is generated from
+them (``python -m hmmapf_ros.ros.parameters --write``).
+"""
+
+from dataclasses import dataclass
+import math
+from pathlib import Path
+
+import numpy as np
+
+from hmmapf_ros.bags.playback import PlayerSettings, STAMP_MODES
+from hmmapf_ros.bags.recording import RecorderSettings
+from hmmapf_ros.errors import ConfigError
+from hmmapf_ros.filters.apf import FILTER_KINDS
+from hmmapf_ros.live import LiveSettings
+from hmmapf_ros.ros.parameters import ParameterSpec
+from hmmapf_ros.ros.set_queue import QueueSettings
+from hmmapf_ros.ros.sync import SyncSettings
+from hmmapf_ros.tracking import LIMIT_MODES
+
+TRANSPORTS = ('auto', 'raw', 'compressed')
+INIT_MODES = ('auto', 'ground_truth', 'pose')
+
+
+def check_camera_names(names):
+    """Raise ConfigError unless ``names`` are distinct ROS name tokens (at least one)."""
+    names = list(names)
+    if not names:
+        raise ConfigError('cameras must name at least one camera')
+    if len(set(names)) != len(names):
+        raise ConfigError(f'cameras must be distinct, got {names}')
+    bad = [n for n in names if not isinstance(n, str) or not n or not (
+        n[0].isalpha() and all(c.isalnum() or c == '_' for c in n))]
+    if bad:
+        raise ConfigError(f'camera names must be valid ROS names (letter, then letters, '
+                          f'digits, _): {bad}')
+
+
+@dataclass(frozen=True)
+class TrackerNodeSettings:
+    """What the tracker node needs beyond the live tracker's settings (its parameters).
+
+    Attributes
+    ----------
+    cameras : tuple of str
+    image_transport : {'auto', 'raw', 'compressed'}
+    calibration_file, model_file, body_shape_file : str
+        Paths ('' = none: the topics, the shipped unknown-subject model, the default shape).
+    init_mode : {'auto', 'ground_truth', 'pose'}
+    initial_pose : tuple of 31 float
+    camera_timeout_s : float
+    publish_visualization, publish_debug_images : bool
+    diagnostics_period_s : float
+    seed : int
+    """
+
+    cameras: tuple = ('cam0', 'cam1')
+    image_transport: str = 'auto'
+    calibration_file: str = ''
+    model_file: str = ''
+    body_shape_file: str = ''
+    init_mode: str = 'auto'
+    initial_pose: tuple = (0.0,) * 31
+    camera_timeout_s: float = 1.0
+    publish_visualization: bool = True
+    publish_debug_images: bool = False
+    diagnostics_period_s: float = 1.0
+    seed: int = 0
+
+    def __post_init__(self):
+        object.__setattr__(self, 'cameras', tuple(self.cameras))
+        object.__setattr__(self, 'initial_pose', tuple(float(v) for v in self.initial_pose))
+        check_camera_names(self.cameras)
+        if self.image_transport not in TRANSPORTS:
+            raise ConfigError(f'image_transport must be one of {list(TRANSPORTS)}, got '
+                              f'{self.image_transport!r}')
+        if self.init_mode not in INIT_MODES:
+            raise ConfigError(f'init_mode must be one of {list(INIT_MODES)}, got '
+                              f'{self.init_mode!r}')
+        pose = np.asarray(self.initial_pose, dtype=float)
+        if pose.shape != (31,) or not np.all(np.isfinite(pose)):
+            raise ConfigError(f'initial_pose must be 31 finite numbers, got {len(pose)} values')
+        for name in ('calibration_file', 'model_file', 'body_shape_file'):
+            value = getattr(self, name)
+            if value and not Path(value).is_file():
+                raise ConfigError(f'{name}: no such file {value!r}')
+        for name in ('camera_timeout_s', 'diagnostics_period_s'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                    not math.isfinite(value) or value <= 0:
+                raise ConfigError(f'{name} must be a finite number > 0, got {value!r}')
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f'seed must be an integer >= 0, got {self.seed!r}')
+
+
+def _tracker(name, path, description, **kw):
+    return ParameterSpec(name, TrackerNodeSettings, path, description, **kw)
+
+
+def _live(name, path, description, **kw):
+    return ParameterSpec(name, LiveSettings, path, description, **kw)
+
+
+TRACKER_PARAMETERS = (
+    _tracker('cameras', 'cameras', 'Camera names; topics /<cam>/image_raw, /<cam>/camera_info, '
+             '/<cam>/camera_pose', array_type='string'),
+    _tracker('image_transport', 'image_transport', "'raw' (sensor_msgs/Image on "
+             "/<cam>/image_raw), 'compressed' (sensor_msgs/CompressedImage on "
+             "/<cam>/image_raw/compressed) or 'auto' (both: whichever a camera publishes)",
+             choices=TRANSPORTS),
+    _tracker('calibration_file', 'calibration_file', "Rig YAML (hmmapf_ros/camera_rig) with "
+             "every camera's pose and intrinsics, for rigs without camera_pose topics; empty: "
+             'use the topics'),
+    _tracker('model_file', 'model_file', 'Activity model (.npz); empty: the shipped '
+             'unknown-subject walking model'),
+    _tracker('body_shape_file', 'body_shape_file', "Body shape YAML; empty: the shipped default "
+             "shape, scaled to the person's size at automatic initialisation"),
+    _live('filter', 'tracker.filter.kind', "'hmm_apf' (activity-guided) or 'apf' (standard "
+          'APF)', choices=FILTER_KINDS),
+    _live('n_particles', 'tracker.filter.n_particles', 'Particles per annealing layer (B)',
+          range=(2, 20000)),
+    _live('n_layers', 'tracker.filter.n_layers', 'Annealing layers (R)', range=(1, 20)),
+    _live('survival_rate', 'tracker.filter.survival_rate', 'Target particle survival rate per '
+          'layer (Eq. 7)', range=(0.05, 0.95)),
+    _live('temperature', 'tracker.filter.temperature', 'HMM temperature rho_T (Eqs. 11-12)',
+          range=(0.0, 0.99)),
+    _live('crossover_rate', 'tracker.filter.crossover_rate', 'Fraction of particle pairs that '
+          'swap a parameter group', range=(0.0, 1.0)),
+    _live('noise_scale', 'tracker.filter.noise_scale', 'Multiplier of the learned diffusion '
+          'noise P', range=(0.0, 10.0)),
+    _live('use_edges', 'tracker.weighting.use_edges', 'Add the edge term to the silhouette term '
+          '(Eq. 8)'),
+    _live('gamma', 'tracker.weighting.gamma', 'Exponent of the foreground-ratio factor (Eq. 9); '
+          '0 = standard weighting', range=(0.0, 50.0)),
+    _live('use_limits', 'tracker.use_limits', "Joint limits in the weighting: 'auto' "
+          "(known-subject models), 'on', 'off'", choices=LIMIT_MODES),
+    _live('evidence_scale', 'evidence.scale', 'Image resize factor for the evidence maps '
+          '(camera model scales with it)', range=(0.05, 1.0)),
+    _live('background_frames', 'background_frames', 'Frames per camera that train its '
+          'background model before tracking', range=(1, 100000)),
+    _live('evidence_threads', 'evidence_threads', 'Worker threads for per-camera evidence',
+          range=(1, 32)),
+    _live('decode_reduced', 'decode_reduced', 'Decode compressed frames at the reduced size the '
+          'evidence maps allow (a power of 2 dividing the image, e.g. 1/2 for evidence_scale '
+          '0.5): cheaper than decoding in full and resizing'),
+    _tracker('init_mode', 'init_mode', "'auto' (from silhouettes), 'ground_truth' (from "
+             "/ground_truth/joint_states), 'pose' (from initial_pose)", choices=INIT_MODES),
+    _tracker('initial_pose', 'initial_pose', 'The 31-DOF start pose for init_mode pose '
+             '(radians, metres)', array_type='double'),
+    ParameterSpec('max_wait_s', QueueSettings, 'max_wait_s', 'How long a complete set may wait '
+                  'for the filter once a newer set has arrived, before it is dropped (s), so '
+                  'that a burst of sets after a stall is caught up; a queue that stands (every '
+                  'set waited more than a quarter of this for 0.2 s) is dropped to the newest '
+                  'set at once. 0: always go on with the newest set', range=(0.0, 1.0),
+                  read_only=False),
+    ParameterSpec('sync_slop_s', SyncSettings, 'slop_s', 'Largest stamp spread within one '
+                  'synchronised set (s)', range=(0.0, 1.0), read_only=False),
+    _tracker('camera_timeout_s', 'camera_timeout_s', 'A camera silent for this long is left '
+             'out until it returns (s)', range=(0.05, 600.0), read_only=False),
+    _tracker('publish_visualization', 'publish_visualization', 'Publish /hmmapf/visualization '
+             '(MarkerArray) while it has a subscriber', read_only=False),
+    _tracker('publish_debug_images', 'publish_debug_images', 'Publish '
+             '/hmmapf/debug/<cam>/image with the model overlaid while it has a subscriber',
+             read_only=False),
+    _tracker('diagnostics_period_s', 'diagnostics_period_s', 'Period of /diagnostics (s)',
+             range=(0.1, 60.0)),
+    _tracker('seed', 'seed', "Seed of the filter's random generator", range=(0, 2**31 - 1)),
+)
+
+
+def _player(name, description, **kw):
+    return ParameterSpec(name, PlayerSettings, name, description, **kw)
+
+
+PLAYER_PARAMETERS = (
+    _player('bag', 'Path of the rosbag2 bag to play: a bag directory (metadata.yaml + .mcap) '
+            'or a bare .mcap file. A missing, truncated or corrupt bag, or a topic whose type '
+            'is defined neither in the bag nor in ROS 2 Jazzy nor in hmmapf_ros: exit status 1',
+            required=True),
+    _player('rate', 'Playback speed factor: 2.0 plays twice as fast as recorded',
+            range=(0.001, 1000.0)),
+    _player('start_offset_s', "Start this many seconds after the bag's first message. The "
+            'last message before that point of each transient-local topic '
+            '(/<cam>/camera_pose, /dataset/description) is still published first',
+            range=(0.0, 1e9)),
+    _player('duration_s', 'Play this many seconds of the bag; 0 plays to the end',
+            range=(0.0, 1e9)),
+    _player('loop', 'Replay from start_offset_s after the end, until Ctrl-C (/clock jumps back '
+            'each pass)'),
+    _player('topics', 'Bag topics to play, by their names in the bag (before remap); [] plays '
+            'all of them. Topics whose message type has no Python class here (its package is '
+            'not installed) are skipped with a warning unless listed here, which makes them '
+            'an error', array_type='string'),
+    _player('remap', 'Topic renames, each "/from:=/to" (a bag topic to the topic it is '
+            'published on), e.g. ["/cam0/image_raw:=/left/image_raw"]', array_type='string'),
+    _player('stamp_mode', '"recorded": publish header stamps as recorded. "now": restamp the '
+            'header.stamp of every message with a top-level std_msgs/Header to the current '
+            'time, one new stamp per recorded stamp, so an image and its camera_info (and all '
+            'cameras of one instant) still agree', choices=STAMP_MODES),
+    _player('publish_clock', "Publish /clock (rosgraph_msgs/Clock, best effort) with the bag's "
+            'log time, for nodes with use_sim_time. The clock follows the bag even with '
+            'stamp_mode "now"'),
+    _player('wait_for_subscribers_s', 'Before playing, wait up to this many seconds for at '
+            'least one subscriber on every image topic (sensor_msgs/Image or CompressedImage), '
+            'so that a subscriber started together with the player loses no frames; 0 does '
+            'not wait', range=(0.0, 3600.0)),
+    _player('wait_for_topics', 'Other published topics (after remapping) that must also have a '
+            'subscriber before playing (waited for with wait_for_subscribers_s), e.g. a '
+            "recorder's /ground_truth/markers", array_type='string'),
+)
+
+RECORDER_PARAMETERS = (
+    ParameterSpec('out', RecorderSettings, 'out', 'The bag directory to create (must not '
+                  'exist)', required=True),
+    ParameterSpec('topics', RecorderSettings, 'topics', 'Topics to record: "/topic" (type from '
+                  'the graph) or "/topic:pkg/msg/Type"', array_type='string', required=True),
+    ParameterSpec('duration_s', RecorderSettings, 'duration_s', 'Seconds to record; 0 records '
+                  'until interrupted', range=(0.0, 1e9)),
+)
+
+_PREAMBLE = '''Parameters of the {node} node:
+  ros2 run hmmapf_ros {node} --ros-args --params-file config/{node}.yaml{extra}
+Every parameter the node declares, with its default value. The node refuses an out-of-range
+or malformed value with a reason; (read-only) ones cannot change while it runs. Generated from
+hmmapf_ros/ros/node_parameters.py (python -m hmmapf_ros.ros.parameters --write); a test keeps
+the two equal.'''
+
+NODE_TABLES = {
+    'tracker': (TRACKER_PARAMETERS, _PREAMBLE.format(node='tracker', extra=''), 'tracker.yaml'),
+    'player': (PLAYER_PARAMETERS, _PREAMBLE.format(node='player', extra=' -p bag:=PATH'),
+               'player.yaml'),
+    'recorder': (RECORDER_PARAMETERS, _PREAMBLE.format(
+        node='recorder', extra=' -p out:=DIR -p topics:="[/a]"'), 'recorder.yaml'),
+}
