@@ -1,4 +1,4 @@
-"""Per-frame time of one filter step (issue: trackers), split by stage.
+"""Per-frame time of one filter step, split by stage.
 
     python benchmarks/bench_filters.py [--frames 30] [--repeats 3] [--backend both]
 

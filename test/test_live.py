@@ -7,7 +7,7 @@ import pytest
 from helpers.cone_scenes import ConeScene, marker_error_mm, noisy, shipped_model, \
     textured_background
 from hmmapf_ros.evidence import EvidenceSettings
-from hmmapf_ros.live import CameraFrame, LiveSettings, LiveTracker
+from hmmapf_ros.tracking.live import CameraFrame, LiveSettings, LiveTracker
 from hmmapf_ros.render.cone_raster import render_cone_image
 
 

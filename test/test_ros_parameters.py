@@ -8,12 +8,12 @@ import yaml
 from hmmapf_ros.bags.playback import PlayerSettings
 from hmmapf_ros.bags.recording import RecorderSettings
 from hmmapf_ros.errors import ConfigError
-from hmmapf_ros.live import LiveSettings
+from hmmapf_ros.tracking.live import LiveSettings
 from hmmapf_ros.ros.node_parameters import (
     NODE_TABLES, PLAYER_PARAMETERS, TRACKER_PARAMETERS, TrackerNodeSettings)
 from hmmapf_ros.ros.parameters import (
     apply_values, config_yaml, field_default, main, refusal, with_value)
-from hmmapf_ros.ros.set_queue import QueueSettings
+from hmmapf_ros.tracking.scheduler import QueueSettings
 from hmmapf_ros.ros.sync import SyncSettings
 
 REPO = Path(__file__).resolve().parents[1]

@@ -1,8 +1,10 @@
-"""Render-and-recover tests of the trackers, initialisation and recovery (issue: trackers).
+"""Render-and-recover tests of the trackers, initialisation and recovery.
 
 Sequences are rendered from the cone model at the poses of a trial held out from training
 (07_01), seen by two cameras; the shipped unknown-subject model drives HMM-APF.
 """
+
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -143,3 +145,18 @@ def test_track_monitor_needs_sustained_collapse():
     monitor.reset()
     assert not monitor.update(-np.inf) and not monitor.update(-np.inf)
     assert monitor.update(-np.inf)
+
+
+def test_the_track_status_codes_are_the_messages_constants():
+    from hmmapf_ros.tracking import TrackStatus
+    definition = (Path(__file__).resolve().parents[1] / 'msg' / 'PoseEstimate.msg').read_text()
+    constants = {}
+    for line in definition.splitlines():
+        words = line.split('#')[0].split()
+        if len(words) == 4 and words[1].startswith('STATUS_') and words[2] == '=':
+            constants[words[1][len('STATUS_'):].lower()] = int(words[3])
+    assert constants == {s.value: s.code for s in TrackStatus}
+    assert all(TrackStatus.from_code(s.code) is s for s in TrackStatus)
+    assert TrackStatus.TRACKING == 'tracking' and f'{TrackStatus.LOST}' == 'lost'
+    with pytest.raises(ValueError):
+        TrackStatus.from_code(5)

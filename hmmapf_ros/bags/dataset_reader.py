@@ -5,7 +5,7 @@ A dataset bag (docs/interfaces.md, "Dataset bags"; written by
 and rosbags' message objects, which carry the ``sensor_msgs`` fields: no rclpy is needed.
 :func:`open_dataset_bag` indexes the bag once (description, camera calibrations, frame stamps,
 ground truth); :meth:`DatasetBag.frames` then decodes the images frame by frame, as
-:class:`hmmapf_ros.live.CameraFrame` sets (what the tracker node builds from its synchronised
+:class:`hmmapf_ros.tracking.live.CameraFrame` sets (what the tracker node builds from its synchronised
 topics).
 """
 
@@ -106,7 +106,7 @@ class DatasetBag:
     """
 
     def __init__(self, path):
-        from hmmapf_ros.ros.conversions import camera_from_messages
+        from hmmapf_ros.message_fields import camera_from_messages
         self.path = str(path)
         self._reader = BagReader(path).open()
         try:
@@ -146,7 +146,7 @@ class DatasetBag:
 
     def _read_ground_truth(self):
         markers, poses = {}, {}
-        from hmmapf_ros.ros.conversions import msg_to_joint_positions, msg_to_markers
+        from hmmapf_ros.message_fields import msg_to_joint_positions, msg_to_markers
         for message in self._reader.messages([MARKERS_TOPIC, JOINT_STATES_TOPIC]):
             msg = self._reader.deserialize(message)
             stamp = message.log_time_ns
@@ -178,10 +178,10 @@ class DatasetBag:
         Yields
         ------
         index : int
-        frames : list of hmmapf_ros.live.CameraFrame
+        frames : list of hmmapf_ros.tracking.live.CameraFrame
             One per camera, in camera order.
         """
-        from hmmapf_ros.live import CameraFrame
+        from hmmapf_ros.tracking.live import CameraFrame
         stop = len(self.stamps_ns) if stop is None else min(stop, len(self.stamps_ns))
         if start >= stop:
             return

@@ -34,9 +34,9 @@ DEFAULT_RIG = 'config/rig_2cam.yaml'
 DEFAULT_FRAMES = 120
 DEFAULT_BACKGROUND_FRAMES = 30
 # Replay rate by default: 0.25 for 2 cameras (15 sets/s), proportionally slower for more
-# cameras: slow enough that a busy shared 2-core machine processes every set. The tracker keeps
-# up with 2 cameras at 60 sets/s (--rate 1 --background-frames 60: 176-180 of 180 sets, median
-# latency 16-29 ms, in three runs on a busy host, measured 2026-12-12).
+# cameras: slow enough that a busy shared 2-core machine processes every set, so the demo's
+# summary is the same from run to run. The tracker keeps up with 2 cameras at 60 sets/s too
+# (``--rate 1``; docs/tracking.md, Speed).
 DEFAULT_RATE_TIMES_CAMERAS = 0.5
 DEFAULT_INIT = 'ground_truth'
 DEFAULT_OUT = 'artifacts/demo'

@@ -2,7 +2,7 @@
 
 The scene is the rendered held-out trial 07_01 (:class:`hmmapf_ros.render.sequence.
 SequenceRenderer`, the default 4-camera rig or a subset, at 320x240, 640x480 or 1280x960),
-tracked by :class:`hmmapf_ros.live.LiveTracker` exactly as the node does (background learned
+tracked by :class:`hmmapf_ros.tracking.live.LiveTracker` exactly as the node does (background learned
 from empty-room frames, evidence in worker threads, then the filter), started from the ground
 truth. Per frame it records:
 
@@ -96,7 +96,7 @@ class RenderedScene:
     """
 
     def __init__(self, n_cameras, size, n_background, n_frames, trial='07_01', seed=0):
-        from hmmapf_ros.live import CameraFrame
+        from hmmapf_ros.tracking.live import CameraFrame
         from hmmapf_ros.mocap.dataset import load_motion_dataset
         from hmmapf_ros.render.rig import load_rig
         from hmmapf_ros.render.sequence import centre_trial, SequenceRenderer
@@ -150,7 +150,7 @@ def time_live(scene, filter_settings, evidence_scale=0.5, weighting=None, seed=0
         the filter stages of :data:`STAGES`, ``step`` (the filter), ``tracking``
         (Tracker.process), ``total`` (LiveTracker.process); and ``frames`` timed.
     """
-    from hmmapf_ros.live import LiveSettings, LiveTracker
+    from hmmapf_ros.tracking.live import LiveSettings, LiveTracker
     model = ActivityModel.load(DATA_DIR / 'walk_known_07.npz')
     settings = LiveSettings(
         background_frames=len(scene.background),
@@ -206,18 +206,16 @@ def time_live(scene, filter_settings, evidence_scale=0.5, weighting=None, seed=0
 
 def step_peak_memory(scene, filter_settings, evidence_scale=0.5):
     """tracemalloc peak (MiB) of Python allocations during one filter step of a scene."""
-    from hmmapf_ros.evaluation.offline import _recording_live_tracker
-    from hmmapf_ros.live import LiveSettings
     from hmmapf_ros.tracking import Tracker
-    live = _recording_live_tracker(LiveSettings(background_frames=len(scene.background),
-                                                evidence=EvidenceSettings(scale=evidence_scale)))
+    from hmmapf_ros.tracking.live import LiveSettings, RigEvidence
+    rig = RigEvidence(LiveSettings(background_frames=len(scene.background),
+                                   evidence=EvidenceSettings(scale=evidence_scale)))
     try:
         for frames in scene.background:
-            live.process(frames)
-        live.process(scene.frames[0])
-        evidence = live.tracker.evidence
+            rig.collect(rig.prepare(frames))
+        evidence = [e for _, e in rig.collect(rig.prepare(scene.frames[0])).evidence]
     finally:
-        live.close()
+        rig.close()
     model = ActivityModel.load(DATA_DIR / 'walk_known_07.npz')
     tracker = Tracker(model, scene.shape, TrackerSettings(filter=filter_settings),
                       np.random.default_rng(0))

@@ -3,9 +3,10 @@
 The same library code the ``tracker`` node runs, without DDS:
 
 1. :func:`extract_evidence` decodes the bag's images ROS-free
-   (:mod:`hmmapf_ros.bags.dataset_reader`) and feeds them, set by set, to a
-   :class:`hmmapf_ros.live.LiveTracker`: it learns each camera's background from the bag's
-   background-only frames and extracts the silhouette and edge maps of the person frames. The
+   (:mod:`hmmapf_ros.bags.dataset_reader`) and feeds them, set by set, to the live tracker's
+   evidence stage (:class:`hmmapf_ros.tracking.live.RigEvidence`): it learns each camera's
+   background from the bag's background-only frames and extracts the silhouette and edge maps
+   of the person frames. The
    maps do not depend on the filter's seed, so they are cached per bag and evidence settings
    (a compressed ``.npz``; lossless) and every run reads them back.
 2. :func:`run_tracker` runs :class:`hmmapf_ros.tracking.Tracker` (what LiveTracker runs on the
@@ -33,7 +34,7 @@ from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.evaluation.errors import (
     absolute_error_mm, relative_error_mm)
 from hmmapf_ros.evidence import CameraEvidence, EvidenceSettings
-from hmmapf_ros.tracking import FrameResult, Tracker, TrackerSettings
+from hmmapf_ros.tracking import Tracker, TrackerSettings
 
 DATA_DIR = Path(__file__).resolve().parent.parent / 'data'
 INIT_MODES = ('ground_truth', 'auto')
@@ -43,17 +44,6 @@ CACHE_VERSION = 1
 
 
 # -- evidence -------------------------------------------------------------------------------
-
-class _EvidenceRecorder:
-    """Stands in for LiveTracker's Tracker: keeps the evidence it is handed."""
-
-    def __init__(self):
-        self.evidence = None
-
-    def process(self, evidence, initial_pose=None):
-        self.evidence = list(evidence)
-        return FrameResult('tracking', None, 0, 0.0)
-
 
 def _bag_fingerprint(bag_path):
     path = Path(bag_path)
@@ -133,7 +123,7 @@ def extract_evidence(bag_path, settings=None, n_frames=None, cameras=None, cache
     EvidenceSequence
     """
     from hmmapf_ros.bags.dataset_reader import open_dataset_bag
-    from hmmapf_ros.live import LiveSettings
+    from hmmapf_ros.tracking.live import LiveSettings, RigEvidence
     settings = EvidenceSettings(scale=0.5) if settings is None else settings
     with open_dataset_bag(bag_path) as bag:
         n_bg = bag.n_background_frames
@@ -157,28 +147,25 @@ def extract_evidence(bag_path, settings=None, n_frames=None, cameras=None, cache
             return EvidenceSequence(bag_path, description, scaled, stamps, truth.markers[:total],
                                     truth.poses[:total], maps)
         start = time.perf_counter()
-        live = _recording_live_tracker(LiveSettings(background_frames=max(n_bg, 1),
-                                                    evidence=settings))
-        recorder = live.tracker
+        rig = RigEvidence(LiveSettings(background_frames=max(n_bg, 1), evidence=settings))
         first = {int(s): k for k, s in enumerate(stamps)}
         maps = {}
         try:
             for index, frames in bag.frames(0, n_bg + total, names):
-                recorder.evidence = None
-                live.process(frames)
+                got = rig.collect(rig.prepare(frames))
                 k = first.get(int(frames[0].stamp_ns))
                 if k is None:
                     continue
-                if recorder.evidence is None or len(recorder.evidence) != len(names):
+                if len(got.evidence) != len(names):
                     raise ConfigError(f'bag {bag_path}: frame {index} gave no evidence for '
                                       f'every camera')
-                for i, item in enumerate(recorder.evidence):
+                for i, (_, item) in enumerate(got.evidence):
                     maps[f'sil_{k:05d}_{i}'] = item.silhouette
                     maps[f'edge_{k:05d}_{i}'] = item.edges
                 if progress is not None:
                     progress(k + 1, total)
         finally:
-            live.close()
+            rig.close()
         if len(maps) != 2 * total * len(names):
             raise ConfigError(f'bag {bag_path}: evidence for {len(maps) // (2 * len(names))} '
                               f'of {total} person frames')
@@ -189,19 +176,6 @@ def extract_evidence(bag_path, settings=None, n_frames=None, cameras=None, cache
             os.replace(partial, cache)
         return EvidenceSequence(bag_path, description, scaled, stamps, truth.markers[:total],
                                 truth.poses[:total], maps, time.perf_counter() - start)
-
-
-def _recording_live_tracker(settings):
-    """A LiveTracker whose Tracker is replaced by an evidence recorder.
-
-    Background learning and evidence extraction are LiveTracker's own; its Tracker (built
-    from any model) is swapped for a recorder that keeps the evidence of each set.
-    """
-    from hmmapf_ros.live import LiveTracker
-    live = LiveTracker(ActivityModel.load(DATA_DIR / 'walk_unknown.npz'), default_body_shape(),
-                       settings, np.random.default_rng(0))
-    live.tracker = _EvidenceRecorder()
-    return live
 
 
 # -- runs -----------------------------------------------------------------------------------

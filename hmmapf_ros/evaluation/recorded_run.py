@@ -20,11 +20,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hmmapf_ros.errors import BagError
+from hmmapf_ros.tracking import TrackStatus
 
 ESTIMATE_TOPIC = '/hmmapf/estimate'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 GROUND_TRUTH_TOPIC = '/ground_truth/markers'
-STATUS_NAMES = ('waiting_for_background', 'no_person', 'initialising', 'tracking', 'lost')
 TRACKING = 3
 TRACKER_DIAGNOSTIC = 'hmmapf_tracker: tracking'
 
@@ -38,7 +38,7 @@ class EstimateRecord:
     stamp_ns, receive_ns : int
         Header stamp and receive (log) time, nanoseconds.
     status : int
-        Track status (STATUS_NAMES index).
+        Track status (:attr:`hmmapf_ros.tracking.TrackStatus.code`).
     pose : numpy.ndarray (31,) or None
         Weighted-mean pose, when the estimate has one.
     markers : numpy.ndarray (15, 3) or None
@@ -122,7 +122,8 @@ class RunAnalysis:
         """dict of str to int: estimates per track status."""
         counts = {}
         for e in self.estimates:
-            name = STATUS_NAMES[e.status] if e.status < len(STATUS_NAMES) else str(e.status)
+            name = TrackStatus.from_code(e.status).value if e.status < len(TrackStatus) \
+                else str(e.status)
             counts[name] = counts.get(name, 0) + 1
         return counts
 
@@ -316,7 +317,7 @@ def analyse_run(dataset_bag, recorded_bag, playback_start_ns=None, rate=None):
 
 def _cameras_from_bag(reader, names):
     """Return {name: Camera} from a dataset bag's first camera_info and camera_pose."""
-    from hmmapf_ros.ros.conversions import camera_from_messages
+    from hmmapf_ros.message_fields import camera_from_messages
     cameras = {}
     for name in names:
         info = pose = None
@@ -333,7 +334,7 @@ def _cameras_from_bag(reader, names):
 
 
 def _decode(reader, message):
-    from hmmapf_ros.ros.conversions import compressed_to_image, msg_to_image
+    from hmmapf_ros.message_fields import compressed_to_image, msg_to_image
     msg = reader.deserialize(message)
     if message.type_name == 'sensor_msgs/msg/CompressedImage':
         return compressed_to_image(msg, 'rgb8')

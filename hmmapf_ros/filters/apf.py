@@ -232,8 +232,7 @@ class AnnealedParticleFilter:
         ----------
         log_likelihood : callable
             ``log_likelihood(poses) -> log_w``: poses (n, 31) to log-weights (n,) (-inf for
-            rejected poses), the weighting function of this frame. If it has a ``timing_s``
-            dict attribute after a call, its entries are added to the estimate's timing.
+            rejected poses), the weighting function of this frame.
 
         Returns
         -------
@@ -243,7 +242,6 @@ class AnnealedParticleFilter:
             raise ConfigError('step() before initialise()')
         s = self.settings
         timing = {'resampling': 0.0, 'propagation': 0.0, 'weighting': 0.0}
-        extra = {}
         states, log_weights = self._states, self._log_weights
         betas = np.empty(s.n_layers)
         log_w = None
@@ -262,8 +260,6 @@ class AnnealedParticleFilter:
                                   f'expected ({s.n_particles},)')
             log_w = np.where(np.isnan(log_w), -np.inf, log_w)
             t3 = time.perf_counter()
-            for key, value in getattr(log_likelihood, 'timing_s', {}).items():
-                extra[key] = extra.get(key, 0.0) + value
             betas[index] = find_beta(log_w, s.survival_rate, s.beta_max)
             log_weights = normalised_log_weights(log_w, betas[index])
             t4 = time.perf_counter()
@@ -274,7 +270,6 @@ class AnnealedParticleFilter:
         t5 = time.perf_counter()
         estimate = self._estimate(states, poses, log_weights, log_w, betas)
         timing['estimate'] = time.perf_counter() - t5
-        timing.update({f'weighting/{k}': v for k, v in extra.items()})
         return Estimate(**{**estimate, 'timing_s': timing})
 
     def _estimate(self, states, poses, log_weights, log_w, betas):

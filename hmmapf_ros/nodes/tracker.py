@@ -4,7 +4,7 @@ Inputs per camera ``<cam>`` (docs/interfaces.md): ``/<cam>/image_raw`` (or
 ``/<cam>/image_raw/compressed``), ``/<cam>/camera_info`` and ``/<cam>/camera_pose`` (or a rig
 calibration file). Images and camera_info are synchronised by header stamp
 (:class:`hmmapf_ros.ros.sync.ApproximateTimeSynchronizer`); each complete set is handed to a
-worker thread, which runs :class:`hmmapf_ros.live.LiveTracker` (background learning, evidence
+worker thread, which runs :class:`hmmapf_ros.tracking.live.LiveTracker` (background learning, evidence
 in threads, one filter step) and publishes the outputs. The executor only takes messages in:
 when the worker falls behind, it takes the newest complete set and counts the others as
 dropped, so no stale frame is ever queued (parameter ``max_wait_s`` lets an overtaken set wait
@@ -16,38 +16,37 @@ Every output is stamped with its input set's stamp.
 """
 
 from collections import deque
-from dataclasses import replace
+from dataclasses import dataclass, replace
 import gc
 from pathlib import Path
 import signal
 import sys
-import threading
 import time
 
 import cv2
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
 import numpy as np
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, JointState
-from diagnostic_msgs.msg import DiagnosticArray
 from visualization_msgs.msg import MarkerArray
 
 from hmmapf_ros.activity.model_file import ActivityModel
 from hmmapf_ros.body import BodyShape, default_body_shape
 from hmmapf_ros.errors import HmmapfError
-from hmmapf_ros.live import CameraFrame, LiveSettings, LiveTracker
 from hmmapf_ros.msg import MarkerSet, PoseEstimate
 from hmmapf_ros.render.rig import load_rig
 from hmmapf_ros.ros import conversions, outputs
 from hmmapf_ros.ros.node_parameters import TRACKER_PARAMETERS, TrackerNodeSettings
 from hmmapf_ros.ros.parameters import apply_values, declare, refusal, with_value
 from hmmapf_ros.ros.qos import latched_qos, output_qos, sensor_qos
-from hmmapf_ros.ros.set_queue import QueueSettings, SetQueue
 from hmmapf_ros.ros.sync import ApproximateTimeSynchronizer, SyncSettings, Throttle
-from hmmapf_ros.threads import name_native_thread
+from hmmapf_ros.tracking import TrackStatus
+from hmmapf_ros.tracking.live import CameraFrame, LiveSettings, LiveTracker
+from hmmapf_ros.tracking.scheduler import QueueSettings, TwoStagePipeline
 
 USAGE = """usage: ros2 run hmmapf_ros tracker [--ros-args --params-file config/tracker.yaml]
 
@@ -63,6 +62,24 @@ GIL_SWITCH_INTERVAL_S = 0.001
 
 class StartupError(Exception):
     """The node cannot start: a parameter or file is unusable."""
+
+
+@dataclass(frozen=True)
+class SetWork:
+    """A synchronised set on its way through the pipeline.
+
+    Attributes
+    ----------
+    evidence : object
+        :meth:`LiveTracker.prepare`'s handle (the evidence running in its threads).
+    synced : hmmapf_ros.ros.sync.SyncedSet
+    messages : dict
+        camera -> (image message, Camera), for the debug overlay.
+    """
+
+    evidence: object
+    synced: object
+    messages: dict
 
 
 class TrackerNode(Node):
@@ -90,8 +107,7 @@ class TrackerNode(Node):
         self.settings[spec.root] = with_value(self.settings[spec.root], spec.path, value)
         self.p[spec.name] = value
         if spec.name == 'max_wait_s':
-            with self._condition:
-                self._queue.max_wait_s = float(value)
+            self._pipeline.set_max_wait(float(value))
         if spec.name == 'sync_slop_s':
             self._sync_dirty = True
         return None
@@ -138,7 +154,7 @@ class TrackerNode(Node):
         self.out_times = deque(maxlen=300)
         self.latency_s = deque(maxlen=300)
         self.processing_s = deque(maxlen=300)
-        self.last_status = 'waiting_for_background'
+        self.last_status = TrackStatus.WAITING_FOR_BACKGROUND
         self.last_ess = 0.0
         self.last_problem = ''
 
@@ -168,15 +184,9 @@ class TrackerNode(Node):
         self.create_timer(p['diagnostics_period_s'], self._publish_diagnostics)
         self.create_timer(0.25, self._update_active_cameras)
 
-        # complete sets waiting for the evidence stage, and the drop rule
-        queue = self.settings[QueueSettings]
-        self._queue = SetQueue(queue.max_wait_s, queue.standing_window_s)
-        self._prepared = None        # a set whose evidence runs or waits for the filter
-        self._condition = threading.Condition()
-        self._running = True
-        self._worker = threading.Thread(target=self._work, name='tracker-worker',
-                                        daemon=True)
-        self._worker.start()
+        # evidence of set n + 1 overlapping the filter step of set n, and the drop rule
+        self._pipeline = TwoStagePipeline(self._prepare, self._finish,
+                                          self.settings[QueueSettings], self._on_failure)
         self.get_logger().info(
             f'tracking {p["filter"]} {p["n_particles"]} x {p["n_layers"]} with cameras '
             f'{self.cameras} ({p["image_transport"]}); learning the background from '
@@ -184,12 +194,9 @@ class TrackerNode(Node):
 
     def stop(self):
         """Stop the worker thread and the evidence threads."""
-        if not hasattr(self, '_condition'):
+        if not hasattr(self, '_pipeline'):
             return
-        with self._condition:
-            self._running = False
-            self._condition.notify_all()
-        self._worker.join(timeout=10.0)
+        self._pipeline.stop()
         self.live.close()
 
     # ------------------------------------------------------------------ inputs
@@ -243,21 +250,9 @@ class TrackerNode(Node):
         if synced is None:
             return
         self.stats['sets'] += 1
-        self.in_times.append(time.monotonic())
-        item = (synced, time.monotonic())
-        with self._condition:
-            self._queue.add(item, item[1], item[1])
-            # If the evidence stage is free, start this set's evidence now, in the
-            # evidence threads, while the worker may still be filtering the last set.
-            self._start_next_evidence()
-            self._condition.notify()
-
-    def _start_next_evidence(self):
-        # Called with the condition held: if no set's evidence is running or waiting for
-        # the filter, start the oldest pending set's.
-        while self._prepared is None and len(self._queue):
-            item = self._queue.pop()
-            self._prepared = self._guarded(self._prepare, item, item[0].stamp_ns)
+        now = time.monotonic()
+        self.in_times.append(now)
+        self._pipeline.submit(synced, synced.stamp_ns, now)
 
     def _rebuild_sync(self):
         self._sync_dirty = False
@@ -295,46 +290,14 @@ class TrackerNode(Node):
                            f'{streams}; last stamps seen (ns): {last}')
 
     # ------------------------------------------------------------------ worker
-    def _work(self):
-        # Two-stage pipeline: a set's evidence (evidence threads) starts as soon as it
-        # arrives if no other set's evidence is waiting to be filtered; the worker filters
-        # and publishes. So the filter step of set n overlaps the evidence of set n + 1.
-        # Sets that arrive meanwhile wait in the SetQueue, which drops those that a newer
-        # set has overtaken once they are stale (max_wait_s, or at once while the queue
-        # stands). If the prepared set is stale when the worker takes it and a newer one
-        # waits, the worker is behind: it drops it and goes on with the oldest waiting set
-        # (measured: filtering stale sets anyway doubled the median latency).
-        name_native_thread()             # 'tracker-worker' in top -H and /proc
-        while True:
-            with self._condition:
-                while self._running and self._prepared is None:
-                    self._condition.wait(timeout=0.5)
-                if not self._running:
-                    return
-                current, self._prepared = self._prepared, None
-                now = time.monotonic()
-                while current is not None and self._queue.take_over(current[2], now):
-                    item = self._queue.pop()
-                    current = self._guarded(self._prepare, item, item[0].stamp_ns)
-                if current is not None:
-                    self._queue.taken(current[2], now)
-                # The next set's evidence overlaps this set's filter step.
-                self._start_next_evidence()
-            if current is not None:
-                self._guarded(self._finish, current, current[1].stamp_ns)
-
-    def _guarded(self, step, item, stamp):
-        """Run one pipeline step; a failure is counted and logged, never raised."""
-        try:
-            return step(item)
-        except HmmapfError as error:
-            self.stats['errors'] += 1
-            self._warn('process', f'set at {stamp} ns skipped: {error}')
-        except Exception as error:  # noqa: BLE001 - the node must keep running
-            self.stats['errors'] += 1
-            self._warn('process', f'set at {stamp} ns failed: '
+    def _on_failure(self, stamp_ns, error):
+        """A pipeline step failed: count it, say so (throttled); the node goes on."""
+        self.stats['errors'] += 1
+        if isinstance(error, HmmapfError):
+            self._warn('process', f'set at {stamp_ns} ns skipped: {error}')
+        else:
+            self._warn('process', f'set at {stamp_ns} ns failed: '
                        f'{type(error).__name__}: {error}')
-        return None
 
     def _camera(self, cam, info):
         if cam in self.file_cameras:
@@ -363,9 +326,8 @@ class TrackerNode(Node):
                 conversions.compressed_to_image(msg, 'rgb8', reduction), 'rgb8', reduction)
         return lambda reduction: (conversions.msg_to_image(msg), msg.encoding, 1)
 
-    def _prepare(self, item):
+    def _prepare(self, synced):
         """Build the set's camera frames and start their evidence; None if none usable."""
-        synced, received = item
         frames, messages = [], {}
         for cam in self.active:
             if cam not in synced.items:
@@ -384,21 +346,21 @@ class TrackerNode(Node):
             messages[cam] = (items['image'], camera)
         if not frames:
             return None
-        return self.live.prepare(frames), synced, received, messages
+        return SetWork(self.live.prepare(frames), synced, messages)
 
-    def _finish(self, item):
+    def _finish(self, prepared):
         """Run the filter step of a prepared set and publish its outputs."""
-        prepared, synced, received, messages = item
-        initial = self._initial_pose(synced.stamp_ns)
-        result = self.live.finish(prepared, initial_pose=initial)
+        work, synced = prepared.work, prepared.work.synced
+        result = self.live.finish(work.evidence, initial_pose=self._initial_pose(
+            synced.stamp_ns))
         for cam, problem in result.problems:
             self._warn(('input', cam), f'{cam}: frame at {synced.stamp_ns} ns skipped: '
                        f'{problem}')
-        self._publish(result, synced.stamp_ns, messages)
+        self._publish(result, synced.stamp_ns, work.messages)
         now = time.monotonic()
         self.stats['processed'] += 1
         self.out_times.append(now)
-        self.processing_s.append(now - received)
+        self.processing_s.append(now - prepared.received)
         self.latency_s.append(self.get_clock().now().nanoseconds * 1e-9
                               - synced.stamp_ns * 1e-9)
         self.last_status = result.status
@@ -410,7 +372,7 @@ class TrackerNode(Node):
         mode = self.p['init_mode']
         if mode == 'pose':
             return self.initial_pose
-        if mode == 'ground_truth' and self.last_status != 'waiting_for_background':
+        if mode == 'ground_truth' and self.last_status != TrackStatus.WAITING_FOR_BACKGROUND:
             for stamp, pose in reversed(self.ground_truth):
                 if abs(stamp - stamp_ns) <= max(int(self.p['sync_slop_s'] * 1e9), 1):
                     return pose
@@ -458,7 +420,7 @@ class TrackerNode(Node):
             processing_latency_s=(float(np.median(self.processing_s)) if self.processing_s
                                   else float('nan')),
             sets=self.stats['sets'], processed=self.stats['processed'],
-            dropped=self._queue.dropped, errors=self.stats['errors'],
+            dropped=self._pipeline.dropped, errors=self.stats['errors'],
             effective_sample_size=self.last_ess, cameras=tuple(self.cameras),
             active=tuple(self.active), images_received=bool(self.last_heard),
             images_recent_s=(now - max(self.last_heard.values()) if self.last_heard

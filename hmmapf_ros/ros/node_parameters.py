@@ -3,8 +3,8 @@
 :data:`TRACKER_PARAMETERS`, :data:`PLAYER_PARAMETERS` and :data:`RECORDER_PARAMETERS` list
 every parameter of the three nodes (:class:`hmmapf_ros.ros.parameters.ParameterSpec`): the
 tracker's go into :class:`TrackerNodeSettings` (what only the node needs),
-:class:`hmmapf_ros.live.LiveSettings` (the filter, weighting, evidence and live tracker),
-:class:`hmmapf_ros.ros.set_queue.QueueSettings` and
+:class:`hmmapf_ros.tracking.live.LiveSettings` (the filter, weighting, evidence and live tracker),
+:class:`hmmapf_ros.tracking.scheduler.QueueSettings` and
 :class:`hmmapf_ros.ros.sync.SyncSettings`; the player's into
 :class:`hmmapf_ros.bags.playback.PlayerSettings`; the recorder's into
 :class:`hmmapf_ros.bags.recording.RecorderSettings`. ``config/<node>.yaml`` is generated from
@@ -21,9 +21,9 @@ from hmmapf_ros.bags.playback import PlayerSettings, STAMP_MODES
 from hmmapf_ros.bags.recording import RecorderSettings
 from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.filters.apf import FILTER_KINDS
-from hmmapf_ros.live import LiveSettings
+from hmmapf_ros.tracking.live import LiveSettings
 from hmmapf_ros.ros.parameters import ParameterSpec
-from hmmapf_ros.ros.set_queue import QueueSettings
+from hmmapf_ros.tracking.scheduler import QueueSettings
 from hmmapf_ros.ros.sync import SyncSettings
 from hmmapf_ros.tracking import LIMIT_MODES
 

@@ -19,17 +19,12 @@ from hmmapf_ros.camera import matrix_to_quaternion
 from hmmapf_ros.msg import PoseEstimate
 from hmmapf_ros.render.cone_raster import draw_cone_outlines
 from hmmapf_ros.ros import conversions
+from hmmapf_ros.tracking import TrackStatus
 
 WORLD_FRAME = 'world'
-STATUS_CODES = {'waiting_for_background': PoseEstimate.STATUS_WAITING_FOR_BACKGROUND,
-                'no_person': PoseEstimate.STATUS_NO_PERSON,
-                'initialising': PoseEstimate.STATUS_INITIALISING,
-                'tracking': PoseEstimate.STATUS_TRACKING,
-                'lost': PoseEstimate.STATUS_LOST}
 # marker index pairs of the stick figure (hmmapf_ros.body.MARKER_NAMES order)
 STICK_EDGES = ((0, 1), (0, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (1, 8), (8, 9),
                (9, 10), (1, 11), (11, 12), (12, 13), (0, 14))
-NOT_TRACKING = ('no_person', 'initialising', 'lost', 'waiting_for_background')
 
 
 def pose_estimate(result, stamp_ns, filter_settings):
@@ -37,7 +32,7 @@ def pose_estimate(result, stamp_ns, filter_settings):
 
     Parameters
     ----------
-    result : hmmapf_ros.live.LiveResult
+    result : hmmapf_ros.tracking.live.LiveResult
     stamp_ns : int
         The set's stamp.
     filter_settings : hmmapf_ros.filters.FilterSettings
@@ -50,7 +45,7 @@ def pose_estimate(result, stamp_ns, filter_settings):
     estimate = None if frame is None else frame.estimate
     msg = PoseEstimate()
     msg.header = conversions.make_header(stamp_ns, WORLD_FRAME)
-    msg.status = STATUS_CODES[result.status]
+    msg.status = TrackStatus(result.status).code
     msg.reinitialisations = 0 if frame is None else frame.reinitialisations
     msg.filter = filter_settings.kind
     msg.n_particles, msg.n_layers = filter_settings.n_particles, filter_settings.n_layers
@@ -191,8 +186,8 @@ def diagnostic_array(health, stamp):
     images arrive (within the last 2 s) but no synchronised set completes.
     """
     status = DiagnosticStatus(name='hmmapf_tracker: tracking', hardware_id='hmmapf_ros')
-    level, message = DiagnosticStatus.OK, health.status
-    if health.status in NOT_TRACKING:
+    level, message = DiagnosticStatus.OK, str(health.status)
+    if health.status != TrackStatus.TRACKING:
         level = DiagnosticStatus.WARN
     missing = sorted(set(health.cameras) - set(health.active))
     if missing:
@@ -212,7 +207,7 @@ def diagnostic_array(health, stamp):
               'sets': str(health.sets), 'processed': str(health.processed),
               'dropped_sets': str(health.dropped), 'errors': str(health.errors),
               'effective_sample_size': f'{health.effective_sample_size:.2f}',
-              'track_status': health.status, 'cameras_active': ','.join(health.active),
+              'track_status': str(health.status), 'cameras_active': ','.join(health.active),
               'last_problem': health.last_problem}
     status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
     array = DiagnosticArray()

@@ -1,6 +1,7 @@
 """Live tracking from synchronised camera frames, ROS-free (the ``tracker`` node's core).
 
-Per synchronised set of frames, :class:`LiveTracker`
+Per synchronised set of frames, :class:`LiveTracker` (its evidence stage, :class:`RigEvidence`,
+does steps 1-2 and can be used alone)
 
 1. keeps one background model per camera and feeds it the first ``background_frames`` frames
    of that camera (the paper learns its Gaussian-mixture background from background-only
@@ -30,9 +31,9 @@ from hmmapf_ros.evidence import (CameraEvidence, decode_reduction, EvidenceExtra
                                  EvidenceSettings)
 from hmmapf_ros.likelihood import prepare_evidence, resolve_backend
 from hmmapf_ros.threads import name_native_thread
-from hmmapf_ros.tracking import Tracker, TrackerSettings
+from hmmapf_ros.tracking.status import TrackStatus
+from hmmapf_ros.tracking.tracker import Tracker, TrackerSettings
 
-LIVE_STATUSES = ('waiting_for_background',)
 
 
 @dataclass(frozen=True)
@@ -106,7 +107,7 @@ class LiveResult:
     Attributes
     ----------
     status : str
-        'waiting_for_background' or one of :data:`hmmapf_ros.tracking.STATUSES`.
+        WAITING_FOR_BACKGROUND, or the tracker's status.
     frame : hmmapf_ros.tracking.FrameResult or None
         The tracker's result (None while waiting for the background).
     stamp_ns : int
@@ -136,20 +137,62 @@ def _same_calibration(a, b):
                                                                   't_world_cam'))
 
 
-class LiveTracker:
-    """Background learning, evidence and tracking for a rig of cameras (see module doc).
+@dataclass(frozen=True)
+class PendingSet:
+    """A set whose evidence runs in the worker threads (from :meth:`RigEvidence.prepare`).
+
+    Attributes
+    ----------
+    started : float
+        ``time.perf_counter()`` when it was submitted.
+    stamp_ns : int
+        The set's stamp (its first frame's).
+    futures : tuple of (CameraFrame, concurrent.futures.Future)
+    """
+
+    started: float
+    stamp_ns: int
+    futures: tuple
+
+
+@dataclass(frozen=True)
+class SetEvidence:
+    """The evidence of one set (from :meth:`RigEvidence.collect`).
+
+    Attributes
+    ----------
+    stamp_ns : int
+    evidence : tuple of (str, CameraEvidence)
+        Per camera whose background is learned and whose frame was usable.
+    learning : bool
+        Some camera's frame went into its background model instead.
+    problems : tuple of (str, str)
+        (camera, what was wrong) for every frame that was skipped.
+    timing_s : dict of str to float
+        ``evidence/<camera>`` per camera and ``evidence`` (wall, all cameras).
+    """
+
+    stamp_ns: int
+    evidence: tuple
+    learning: bool
+    problems: tuple
+    timing_s: dict
+
+
+class RigEvidence:
+    """Per-camera background models and evidence extraction in worker threads (module doc).
+
+    Usable alone (the evaluation extracts a bag's evidence with it) or under
+    :class:`LiveTracker`.
 
     Parameters
     ----------
-    model : hmmapf_ros.activity.model_file.ActivityModel
-    shape : hmmapf_ros.body.BodyShape
     settings : LiveSettings
-    rng : numpy.random.Generator
+        Its ``background_frames``, ``evidence_threads``, ``decode_reduced`` and ``evidence``.
     """
 
-    def __init__(self, model, shape, settings, rng):
+    def __init__(self, settings):
         self.settings = settings
-        self.tracker = Tracker(model, shape, settings.tracker, rng)
         self._extractors = {}        # camera name -> (EvidenceExtractor, camera it was made for)
         self._locks = {}             # camera name -> lock around its extractor
         self._pool = ThreadPoolExecutor(max_workers=settings.evidence_threads,
@@ -204,6 +247,72 @@ class LiveTracker:
         prepare_evidence(evidence)
         return evidence, time.perf_counter() - start
 
+    def prepare(self, frames):
+        """Start the evidence of a set in the worker threads; return at once.
+
+        Parameters
+        ----------
+        frames : sequence of CameraFrame
+            One per camera that delivered a frame for this instant.
+
+        Returns
+        -------
+        PendingSet
+        """
+        if not frames:
+            raise ConfigError('a set needs at least one camera frame')
+        return PendingSet(time.perf_counter(), frames[0].stamp_ns,
+                          tuple((f, self._pool.submit(self._evidence, f)) for f in frames))
+
+    def collect(self, pending):
+        """Wait for a pending set's evidence.
+
+        Returns
+        -------
+        SetEvidence
+        """
+        evidence, problems, timing = [], [], {}
+        learning = False
+        for frame, future in pending.futures:
+            name = frame.camera.name
+            try:
+                item, seconds = future.result()
+            except HmmapfError as error:
+                problems.append((name, str(error)))
+                continue
+            timing[f'evidence/{name}'] = seconds
+            if item is None:
+                learning = True
+            else:
+                evidence.append((name, item))
+        timing['evidence'] = time.perf_counter() - pending.started
+        return SetEvidence(pending.stamp_ns, tuple(evidence), learning, tuple(problems), timing)
+
+
+class LiveTracker:
+    """Background learning, evidence and tracking for a rig of cameras (see module doc).
+
+    Parameters
+    ----------
+    model : hmmapf_ros.activity.model_file.ActivityModel
+    shape : hmmapf_ros.body.BodyShape
+    settings : LiveSettings
+    rng : numpy.random.Generator
+    """
+
+    def __init__(self, model, shape, settings, rng):
+        self.settings = settings
+        self.rig = RigEvidence(settings)
+        self.tracker = Tracker(model, shape, settings.tracker, rng)
+
+    def close(self):
+        """Stop the evidence threads."""
+        self.rig.close()
+
+    def background_progress(self):
+        """dict: background frames learned so far per camera."""
+        return self.rig.background_progress()
+
     def process(self, frames, initial_pose=None):
         """Process one synchronised set: :meth:`finish` of :meth:`prepare`.
 
@@ -221,42 +330,25 @@ class LiveTracker:
         return self.finish(self.prepare(frames), initial_pose)
 
     def prepare(self, frames):
-        """Start the evidence of a set in the worker threads; return a handle for finish()."""
-        if not frames:
-            raise ConfigError('a set needs at least one camera frame')
-        start = time.perf_counter()
-        return start, frames[0].stamp_ns, [(f, self._pool.submit(self._evidence, f))
-                                           for f in frames]
+        """Start the evidence of a set in the worker threads; a PendingSet for finish()."""
+        return self.rig.prepare(frames)
 
-    def finish(self, prepared, initial_pose=None):
-        """Wait for a prepared set's evidence and run the filter step on it.
+    def finish(self, pending, initial_pose=None):
+        """Wait for a pending set's evidence and run the filter step on it.
 
         Returns
         -------
         LiveResult
         """
-        start, stamp, futures = prepared
-        evidence, problems, timing = [], [], {}
-        learning = False
-        for frame, future in futures:
-            name = frame.camera.name
-            try:
-                item, seconds = future.result()
-            except HmmapfError as error:
-                problems.append((name, str(error)))
-                continue
-            timing[f'evidence/{name}'] = seconds
-            if item is None:
-                learning = True
-            else:
-                evidence.append((name, item))
-        timing['evidence'] = time.perf_counter() - start
-        if not evidence:
-            status = 'waiting_for_background' if learning else 'no_person'
-            return LiveResult(status, None, stamp, (), tuple(problems), timing)
+        got = self.rig.collect(pending)
+        timing = dict(got.timing_s)
+        if not got.evidence:
+            status = TrackStatus.WAITING_FOR_BACKGROUND if got.learning \
+                else TrackStatus.NO_PERSON
+            return LiveResult(status, None, got.stamp_ns, (), got.problems, timing)
         t0, cpu0 = time.perf_counter(), time.thread_time()
-        result = self.tracker.process([e for _, e in evidence], initial_pose)
+        result = self.tracker.process([e for _, e in got.evidence], initial_pose)
         timing['tracking'] = time.perf_counter() - t0
         timing['tracking_cpu'] = time.thread_time() - cpu0
-        return LiveResult(result.status, result, stamp, tuple(n for n, _ in evidence),
-                          tuple(problems), timing)
+        return LiveResult(result.status, result, got.stamp_ns,
+                          tuple(n for n, _ in got.evidence), got.problems, timing)

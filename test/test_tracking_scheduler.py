@@ -1,10 +1,11 @@
-"""hmmapf_ros.ros.set_queue: the tracker's drop rule, with known inputs and a simulated pipeline."""
+"""hmmapf_ros.tracking.scheduler: the drop rule with known inputs and a simulated pipeline, and
+the two-stage pipeline with real threads."""
 
 import numpy as np
 import pytest
 
 from hmmapf_ros.errors import ConfigError
-from hmmapf_ros.ros.set_queue import SetQueue
+from hmmapf_ros.tracking.scheduler import SetQueue
 
 MS = 1e-3
 PERIOD = 1.0 / 60.0
@@ -143,3 +144,66 @@ def test_a_standing_queue_at_the_default_wait_stays_far_below_it():
     assert dropped > 0
     assert np.median(latency) < 0.1 / 4 + 0.018 + PERIOD
     assert latency.max() < 0.07
+
+
+def _run_pipeline(n_sets, period_s, finish_s, fail=(), max_wait_s=0.1):
+    """Feed n_sets through a TwoStagePipeline whose stages sleep; return what happened."""
+    import threading
+    import time
+    from hmmapf_ros.tracking.scheduler import QueueSettings, TwoStagePipeline
+    log, errors, done = [], [], threading.Event()
+    lock = threading.Lock()
+
+    def prepare(item):
+        if item in fail:
+            raise ValueError(f'bad set {item}')
+        with lock:
+            log.append(('prepare', item, time.monotonic()))
+        return item
+
+    def finish(prepared):
+        with lock:
+            log.append(('finish start', prepared.work, time.monotonic()))
+        time.sleep(finish_s)
+        with lock:
+            log.append(('finish end', prepared.work, time.monotonic()))
+        if prepared.work == n_sets - 1:
+            done.set()
+
+    pipeline = TwoStagePipeline(prepare, finish, QueueSettings(max_wait_s=max_wait_s),
+                                lambda stamp, error: errors.append((stamp, str(error))))
+    try:
+        for i in range(n_sets):
+            pipeline.submit(i, stamp_ns=i)
+            time.sleep(period_s)
+        done.wait(timeout=10.0)
+    finally:
+        pipeline.stop()
+    return log, errors, pipeline
+
+
+def test_the_pipeline_overlaps_the_next_sets_evidence_with_the_filter_step():
+    log, errors, pipeline = _run_pipeline(6, period_s=0.015, finish_s=0.02)
+    finished = [item for kind, item, _ in log if kind == 'finish end']
+    assert finished == list(range(6)) and pipeline.dropped == 0 and not errors
+    # set n + 1 was prepared before set n's filter step ended, whenever it had arrived
+    when = {(kind, item): t for kind, item, t in log}
+    prepared_early = sum(when[('prepare', i + 1)] < when[('finish end', i)] for i in range(5))
+    assert prepared_early >= 1
+
+
+def test_when_behind_the_pipeline_drops_old_sets_and_ends_with_the_newest():
+    # Sets every 5 ms, 30 ms of filtering each: it must drop and still end with the last set.
+    log, errors, pipeline = _run_pipeline(20, period_s=0.005, finish_s=0.03,
+                                          max_wait_s=0.0)
+    finished = [item for kind, item, _ in log if kind == 'finish end']
+    assert finished[-1] == 19 and finished == sorted(finished)
+    assert pipeline.dropped >= 10 and len(finished) + pipeline.dropped == 20
+
+
+def test_a_failing_stage_is_reported_and_the_pipeline_goes_on():
+    log, errors, pipeline = _run_pipeline(5, period_s=0.03, finish_s=0.0,
+                                          fail=(1, 3))
+    finished = [item for kind, item, _ in log if kind == 'finish end']
+    assert finished == [0, 2, 4]
+    assert errors == [(1, 'bad set 1'), (3, 'bad set 3')] and pipeline.errors == 2

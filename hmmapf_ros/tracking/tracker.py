@@ -24,8 +24,8 @@ from hmmapf_ros.filters.initialisation import (
     initialise_from_silhouettes, InitialisationSettings, MonitorSettings, refine_body_scale,
     search_body_scale, TrackMonitor)
 from hmmapf_ros.likelihood import FrameWeighting, WeightingSettings
+from hmmapf_ros.tracking.status import TrackStatus
 
-STATUSES = ('no_person', 'initialising', 'tracking', 'lost')
 LIMIT_MODES = ('auto', 'on', 'off')
 
 
@@ -36,8 +36,6 @@ class FrameLikelihood:
     ``travel_heading_rad`` is given (see :class:`TrackerSettings`)::
 
         log w'(x) = log w(z, x) - kappa * (1 - cos(a2(x) - h_travel))
-
-    It records the seconds spent per call in ``timing_s`` (the filter adds them up).
     """
 
     def __init__(self, shape, evidence, settings, limits=None, backend='auto',
@@ -46,7 +44,6 @@ class FrameLikelihood:
         self.weighting = FrameWeighting(shape, evidence, settings, limits, backend)
         self.travel_heading_rad = travel_heading_rad
         self.travel_weight = float(travel_weight)
-        self.timing_s = {}
 
     def __call__(self, poses):
         log_w = self.weighting(poses)
@@ -127,8 +124,8 @@ class FrameResult:
 
     Attributes
     ----------
-    status : str
-        One of :data:`STATUSES`.
+    status : TrackStatus
+        NO_PERSON, INITIALISING, TRACKING or LOST.
     estimate : hmmapf_ros.filters.Estimate or None
         None when there is no person or the initialisation found none.
     reinitialisations : int
@@ -270,7 +267,7 @@ class Tracker:
         if not evidence:
             raise ConfigError('process() needs the evidence of at least one camera')
         likelihood = FrameLikelihood(self.shape, evidence, self.settings.weighting, self.limits)
-        status = 'tracking'
+        status = TrackStatus.TRACKING
         if initial_pose is not None:
             self._start_filter(len(evidence))
             self.filter.initialise(np.asarray(initial_pose, dtype=np.float64))
@@ -282,14 +279,14 @@ class Tracker:
         elif not self.person_visible(evidence):
             if self.filter.initialised:
                 self.reset()
-            return FrameResult('no_person', None, self.reinitialisations,
+            return FrameResult(TrackStatus.NO_PERSON, None, self.reinitialisations,
                                time.perf_counter() - start)
         if not self.filter.initialised:
             if self._lost and not self.settings.auto_reinitialise:
-                return FrameResult('lost', None, self.reinitialisations,
+                return FrameResult(TrackStatus.LOST, None, self.reinitialisations,
                                    time.perf_counter() - start)
             if not self._lost and not self.settings.auto_initialise:
-                return FrameResult('initialising', None, self.reinitialisations,
+                return FrameResult(TrackStatus.INITIALISING, None, self.reinitialisations,
                                    time.perf_counter() - start)
             self._start_filter(len(evidence))
             estimate = self._initialise(evidence, likelihood)
@@ -300,14 +297,14 @@ class Tracker:
             self._travel = []
             if estimate is not None:
                 self._remember(estimate)
-            return FrameResult('initialising', estimate, self.reinitialisations,
+            return FrameResult(TrackStatus.INITIALISING, estimate, self.reinitialisations,
                                time.perf_counter() - start, self.shape)
         likelihood.travel_heading_rad = self.travel_heading()
         likelihood.travel_weight = self.settings.travel_heading_weight
         estimate = self.filter.step(likelihood)
         self._remember(estimate)
         if self.monitor.update(estimate.best_log_weight):
-            status = 'lost'
+            status = TrackStatus.LOST
             self._lost = True
             self.reset()
         return FrameResult(status, estimate, self.reinitialisations, time.perf_counter() - start,

@@ -1,0 +1,251 @@
+"""Message fields to the library's arrays and objects, read duck-typed (no message types).
+
+The readers work on any object with a ROS message's fields: rclpy's messages in the nodes and
+rosbags' deserialised ones in the bag readers and the evaluation, so the library reads bags
+without ROS installed. Images (``sensor_msgs/Image`` rgb8, bgr8 and mono8 with any row
+``step``; ``sensor_msgs/CompressedImage`` png and jpeg), ``sensor_msgs/CameraInfo`` and
+``geometry_msgs/Pose`` fields (as :class:`hmmapf_ros.camera.Camera` consumes them), the
+31-DOF ``sensor_msgs/JointState``, ``hmmapf_ros/MarkerSet`` and ``builtin_interfaces/Time``.
+Units are SI throughout; stamps are integer nanoseconds. The writers, which build message
+objects, are :mod:`hmmapf_ros.ros.conversions`.
+"""
+
+import numpy as np
+
+from hmmapf_ros.errors import CalibrationError, ConfigError, EvidenceError
+
+ENCODINGS = {'rgb8': 3, 'bgr8': 3, 'mono8': 1}
+NS_PER_S = 1_000_000_000
+
+
+def time_to_ns(stamp):
+    """Return a ``builtin_interfaces/Time`` as integer nanoseconds."""
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+
+
+def _convert(image, encoding, desired):
+    if desired is None or desired == encoding:
+        return image
+    if desired not in ENCODINGS:
+        raise EvidenceError(f'desired encoding must be one of {", ".join(ENCODINGS)}, '
+                            f'got {desired!r}')
+    import cv2
+    codes = {('bgr8', 'rgb8'): cv2.COLOR_BGR2RGB, ('rgb8', 'bgr8'): cv2.COLOR_RGB2BGR,
+             ('mono8', 'rgb8'): cv2.COLOR_GRAY2RGB, ('mono8', 'bgr8'): cv2.COLOR_GRAY2BGR,
+             ('rgb8', 'mono8'): cv2.COLOR_RGB2GRAY, ('bgr8', 'mono8'): cv2.COLOR_BGR2GRAY}
+    return cv2.cvtColor(image, codes[(encoding, desired)])
+
+
+def msg_to_image(msg, desired_encoding=None):
+    """Return the pixels of a ``sensor_msgs/Image`` as a numpy array.
+
+    Parameters
+    ----------
+    msg : sensor_msgs.msg.Image
+        rgb8, bgr8 or mono8, rows ``step`` bytes apart (``step`` >= width * channels).
+    desired_encoding : str, optional
+        Convert to ``'rgb8'``, ``'bgr8'`` or ``'mono8'``; None keeps the message's encoding.
+
+    Returns
+    -------
+    numpy.ndarray
+        (H, W, 3) or (H, W) uint8, a copy (C-contiguous) independent of the message.
+
+    Raises
+    ------
+    EvidenceError
+        For another encoding, or a ``step`` or data length that does not fit the size.
+    """
+    encoding = msg.encoding
+    if encoding not in ENCODINGS:
+        raise EvidenceError(f'image encoding must be one of {", ".join(ENCODINGS)}, '
+                            f'got {encoding!r}')
+    channels = ENCODINGS[encoding]
+    height, width, step = int(msg.height), int(msg.width), int(msg.step)
+    if height <= 0 or width <= 0:
+        raise EvidenceError(f'image size must be positive, got {width}x{height}')
+    row = width * channels
+    if step < row:
+        raise EvidenceError(f'image step {step} is less than width * channels = {row}')
+    data = np.frombuffer(msg.data, dtype=np.uint8)
+    # The last row needs only `row` bytes, not a whole `step`.
+    needed = step * (height - 1) + row
+    if data.size < needed:
+        raise EvidenceError(f'a {width}x{height} {encoding} image with step {step} needs '
+                            f'{needed} bytes of data, got {data.size}')
+    rows = np.lib.stride_tricks.as_strided(data, shape=(height, row), strides=(step, 1))
+    shape = (height, width) if channels == 1 else (height, width, 3)
+    image = np.ascontiguousarray(rows).reshape(shape)
+    return _convert(image, encoding, desired_encoding)
+
+
+def _compressed_kind(fmt):
+    text = fmt.lower()
+    if 'png' in text:
+        return 'png'
+    if 'jpeg' in text or 'jpg' in text:
+        return 'jpeg'
+    raise EvidenceError(f'compressed image format must be png or jpeg, got {fmt!r}')
+
+
+DECODE_REDUCTIONS = (1, 2, 4, 8)
+"""The factors by which :func:`compressed_to_image` can shrink an image while decoding it."""
+
+
+def compressed_to_image(msg, desired_encoding='rgb8', reduction=1):
+    """Decode a ``sensor_msgs/CompressedImage`` (png or jpeg).
+
+    Parameters
+    ----------
+    msg : sensor_msgs.msg.CompressedImage
+        ``format`` ``'png'``, ``'jpeg'`` or image_transport's ``'rgb8; png compressed bgr8'``
+        style.
+    desired_encoding : str
+        ``'rgb8'`` (default), ``'bgr8'`` or ``'mono8'``.
+    reduction : {1, 2, 4, 8}
+        Deliver the image at 1/reduction of its size in each axis. A JPEG is decoded by the
+        reduced inverse DCT (OpenCV's ``IMREAD_REDUCED_*``), which costs less than decoding it
+        whole; a PNG is decoded whole and shrunk by area averaging (``cv2.INTER_AREA``). An
+        image whose sides do not divide by the factor comes out ``ceil(side / reduction)``
+        pixels wide or high.
+
+    Returns
+    -------
+    numpy.ndarray
+        (H, W, 3) or (H, W) uint8.
+
+    Raises
+    ------
+    EvidenceError
+        For another format, data that does not decode, or a reduction not in
+        :data:`DECODE_REDUCTIONS`.
+    """
+    import cv2
+    kind = _compressed_kind(msg.format)
+    data = np.frombuffer(msg.data, dtype=np.uint8)
+    if desired_encoding not in ENCODINGS:
+        raise EvidenceError(f'desired encoding must be one of {", ".join(ENCODINGS)}, '
+                            f'got {desired_encoding!r}')
+    if isinstance(reduction, bool) or reduction not in DECODE_REDUCTIONS:
+        raise EvidenceError(f'decode reduction must be one of {DECODE_REDUCTIONS}, '
+                            f'got {reduction!r}')
+    # (OpenCV shrinks a reduced PNG by bilinear sampling, which aliases at 1/4 and 1/8.)
+    flag = _reduced_flags(cv2)[desired_encoding == 'mono8'][
+        reduction if kind == 'jpeg' else 1]
+    image = cv2.imdecode(data, flag) if data.size else None
+    if image is None:
+        raise EvidenceError(f'compressed image ({msg.format}, {data.size} bytes) does not '
+                            f'decode: corrupt or truncated data')
+    if kind != 'jpeg' and reduction > 1:
+        size = (-(-image.shape[1] // reduction), -(-image.shape[0] // reduction))
+        image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+    return _convert(image, 'mono8' if image.ndim == 2 else 'bgr8', desired_encoding)
+
+
+def _reduced_flags(cv2):
+    """{is_mono: {reduction: imdecode flag}}."""
+    return {False: {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2,
+                    4: cv2.IMREAD_REDUCED_COLOR_4, 8: cv2.IMREAD_REDUCED_COLOR_8},
+            True: {1: cv2.IMREAD_GRAYSCALE, 2: cv2.IMREAD_REDUCED_GRAYSCALE_2,
+                   4: cv2.IMREAD_REDUCED_GRAYSCALE_4, 8: cv2.IMREAD_REDUCED_GRAYSCALE_8}}
+
+
+def camera_info_to_fields(msg):
+    """Return the fields of a ``sensor_msgs/CameraInfo`` as Camera uses them.
+
+    Returns
+    -------
+    dict
+        ``width``, ``height`` (int), ``distortion_model`` (str), ``d`` (n,), ``k`` (9,),
+        ``r`` (9,), ``p`` (12,) float64 arrays (row-major).
+    """
+    return {'width': int(msg.width), 'height': int(msg.height),
+            'distortion_model': str(msg.distortion_model),
+            'd': np.asarray(msg.d, dtype=np.float64).copy(),
+            'k': np.asarray(msg.k, dtype=np.float64).copy(),
+            'r': np.asarray(msg.r, dtype=np.float64).copy(),
+            'p': np.asarray(msg.p, dtype=np.float64).copy()}
+
+
+def pose_to_fields(pose):
+    """Return a ``geometry_msgs/Pose`` (or PoseStamped) as (position (3,), orientation_xyzw (4,)).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        Metres and a unit quaternion (x, y, z, w), float64.
+    """
+    pose = getattr(pose, 'pose', pose)
+    position = np.array([pose.position.x, pose.position.y, pose.position.z], dtype=np.float64)
+    q = pose.orientation
+    return position, np.array([q.x, q.y, q.z, q.w], dtype=np.float64)
+
+
+def camera_from_messages(name, camera_info, pose):
+    """Return a :class:`hmmapf_ros.camera.Camera` of a CameraInfo and its camera_pose.
+
+    Parameters
+    ----------
+    name : str
+        The camera's name (``cam0``).
+    camera_info : sensor_msgs.msg.CameraInfo
+    pose : geometry_msgs.msg.PoseStamped or geometry_msgs.msg.Pose
+        The pose of ``<name>_optical`` in ``world``.
+
+    Raises
+    ------
+    CalibrationError
+        From Camera's validation (e.g. an all-zero K of an uncalibrated camera).
+    """
+    from hmmapf_ros.camera import Camera
+    fields = camera_info_to_fields(camera_info)
+    if fields['distortion_model'] not in ('plumb_bob', ''):
+        raise CalibrationError(f'camera {name}: distortion model must be plumb_bob, got '
+                               f'{fields["distortion_model"]!r}')
+    position, orientation = pose_to_fields(pose)
+    return Camera.from_camera_info(name, fields['width'], fields['height'], fields['k'],
+                                   fields['d'], position, orientation)
+
+
+def _dof_names(names):
+    if names is not None:
+        return tuple(names)
+    from hmmapf_ros.body import DOF_NAMES
+    return tuple(DOF_NAMES)
+
+
+def msg_to_joint_positions(msg, names=None):
+    """Return the 31-DOF pose of a ``sensor_msgs/JointState``, in the order of ``names``.
+
+    The message may list the joints in any order and hold extra joints.
+
+    Returns
+    -------
+    numpy.ndarray
+        (31,) float64.
+
+    Raises
+    ------
+    ConfigError
+        If a name is missing or ``position`` and ``name`` differ in length.
+    """
+    names = _dof_names(names)
+    position = np.asarray(msg.position, dtype=np.float64)
+    if position.size != len(msg.name):
+        raise ConfigError(f'JointState has {len(msg.name)} names but {position.size} '
+                          f'positions')
+    index = {name: i for i, name in enumerate(msg.name)}
+    missing = [n for n in names if n not in index]
+    if missing:
+        raise ConfigError(f'JointState lacks {", ".join(missing)}')
+    return position[[index[n] for n in names]]
+
+
+def msg_to_markers(msg):
+    """Return (names tuple, positions (n, 3) float64 metres) of a ``hmmapf_ros/MarkerSet``."""
+    if len(msg.names) != len(msg.positions):
+        raise ConfigError(f'MarkerSet has {len(msg.names)} names but {len(msg.positions)} '
+                          f'positions')
+    positions = np.array([[p.x, p.y, p.z] for p in msg.positions],
+                         dtype=np.float64).reshape(-1, 3)
+    return tuple(msg.names), positions
