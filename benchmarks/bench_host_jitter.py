@@ -1,4 +1,4 @@
-"""How much the machine itself slows identical filter steps (issue: the tracker node).
+"""How much the machine itself slows identical filter steps.
 
     python -P benchmarks/bench_host_jitter.py [--runs 2] [--frames 250] [--cameras 2]
 
@@ -24,7 +24,7 @@ def track_once(scene, model, seed):
     """[(status, wall s, CPU s, mean pose or None)] per person frame."""
     import numpy as np
     from hmmapf_ros.evidence import EvidenceSettings
-    from hmmapf_ros.live import LiveSettings, LiveTracker
+    from hmmapf_ros.tracking.live import LiveSettings, LiveTracker
     from hmmapf_ros.tracking import TrackerSettings
     settings = LiveSettings(background_frames=len(scene.background),
                             evidence=EvidenceSettings(scale=0.5), tracker=TrackerSettings())

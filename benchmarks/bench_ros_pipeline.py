@@ -1,4 +1,4 @@
-"""End-to-end speed through ROS (issue: the tracker node): player -> tracker over DDS.
+"""End-to-end speed through ROS: player -> tracker over DDS.
 
     python -P benchmarks/bench_ros_pipeline.py [--cameras 2] [--particles 40] [--frames 120]
 
