@@ -1,0 +1,164 @@
+"""The tracker node over real DDS: bad input never stops it, and its parameters are checked."""
+
+import json
+from pathlib import Path
+import signal
+import subprocess
+
+import pytest
+
+from helpers.ros import isolated_ros_env, PYTHON, require_built_package
+from helpers.paths import HELPERS
+
+pytestmark = pytest.mark.ros
+
+
+def _tracker_exe():
+    from ament_index_python.packages import get_package_prefix
+    return str(Path(get_package_prefix('hmmapf_ros')) / 'lib' / 'hmmapf_ros' / 'tracker')
+
+
+def _stop(process, timeout=20):
+    process.send_signal(signal.SIGINT)
+    try:
+        return process.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+        return None
+
+
+def _feed(tracker_args, script):
+    """Run the tracker, feed it a tracker_feeder.py script, stop it (exit 0); the JSON lines."""
+    env = isolated_ros_env()
+    tracker = subprocess.Popen(tracker_args, env=env, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL)
+    try:
+        feeder = subprocess.run([PYTHON, str(HELPERS / 'tracker_feeder.py'), script],
+                                env=env, capture_output=True, text=True, timeout=180)
+    finally:
+        assert _stop(tracker) == 0
+    assert feeder.returncode == 0, feeder.stderr
+    return [json.loads(line) for line in feeder.stdout.splitlines()]
+
+
+def test_bad_input_is_logged_and_the_node_carries_on(tmp_path):
+    require_built_package()
+    env = isolated_ros_env()
+    log = tmp_path / 'tracker.log'
+    args = [_tracker_exe(), '--ros-args', '-p', 'cameras:=[cam0, cam1, cam2]',
+            '-p', 'background_frames:=5', '-p', 'n_particles:=20', '-p', 'evidence_scale:=1.0',
+            '-p', 'camera_timeout_s:=0.5', '-p', 'init_mode:=auto']
+    with open(log, 'w') as stream:
+        tracker = subprocess.Popen(args, env=env, stdout=stream, stderr=subprocess.STDOUT)
+        try:
+            feeder = subprocess.run([PYTHON, str(HELPERS / 'tracker_feeder.py'),
+                                     'bad_input'], env=env, capture_output=True, text=True,
+                                    timeout=180)
+            alive = tracker.poll() is None
+        finally:
+            code = _stop(tracker)
+    text = log.read_text()
+    print(text)
+    assert feeder.returncode == 0, feeder.stderr
+    assert alive, 'the tracker died during the bad input'
+    assert code == 0, f'SIGINT exit code {code}'
+    assert 'Traceback' not in text
+    estimates = [json.loads(line) for line in feeder.stdout.splitlines()][:-1]
+    statuses = [e['status'] for e in estimates]
+    # each bad case is named once in the log
+    for expected in ("got 'yuv422'", 'the camera expects 320x240', 'K is singular',
+                     'must be finite', 'does not decode', 'no /cam2/camera_pose',
+                     "['cam1'] stopped publishing", "['cam1'] publishing again"):
+        assert expected in text, f'no warning mentioning {expected!r}'
+    # it tracked, lost the person when they left, and re-acquired them
+    assert 3 in statuses
+    first_empty = statuses.index(1, statuses.index(3))
+    assert 3 in statuses[first_empty:]
+    # sets with a bad cam1 frame went on with cam0 alone; at the end both cameras are used
+    assert any(e['n_cameras'] == 1 and e['has_pose'] for e in estimates)
+    assert estimates[-1]['n_cameras'] == 2 and estimates[-1]['status'] == 3
+    stamps = [e['stamp'] for e in estimates]
+    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+
+
+@pytest.mark.parametrize('max_wait_s', [1.0, 0.0])
+def test_a_burst_of_sets_is_caught_up_or_dropped_to_the_newest(max_wait_s):
+    # Bursts of 5 sets arrive at once. With a generous max_wait_s every set gets its
+    # estimate (the node catches up); with 0 only the newest may wait, so some are dropped.
+    require_built_package()
+    args = [_tracker_exe(), '--ros-args', '-p', 'background_frames:=5',
+            '-p', 'n_particles:=20', '-p', 'init_mode:=auto', '-p', f'max_wait_s:={max_wait_s}']
+    estimates = _feed(args, 'bursts')[:-1]
+    stamps = [e['stamp'] for e in estimates]
+    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+    # the feeder's sets are 50 ms apart in stamp: 6 background, 6 person, 5 burst, 3, 5, 3
+    first = 1_000_000_000_000 + 50_000_000
+    set_stamps = [first + 50_000_000 * i for i in range(28)]
+    bursts = set_stamps[12:17] + set_stamps[20:25]
+    answered = [s for s in bursts if s in stamps]
+    if max_wait_s > 0:
+        assert answered == bursts
+        assert estimates[-1]['status'] == 3
+    else:
+        assert len(answered) < len(bursts)
+        assert set_stamps[16] in stamps and set_stamps[24] in stamps    # each burst's newest
+
+
+def test_calibration_from_a_rig_file_and_the_visual_outputs(tmp_path):
+    require_built_package()
+    import yaml
+    from helpers.cone_scenes import ConeScene
+    from hmmapf_ros.camera.rig import CameraRig, rig_to_dict
+    rig = tmp_path / 'rig.yaml'
+    rig.write_text(yaml.safe_dump(rig_to_dict(CameraRig(ConeScene('07_01', n_frames=30).cameras))))
+    args = [_tracker_exe(), '--ros-args', '-p', f'calibration_file:={rig}',
+            '-p', 'background_frames:=5', '-p', 'n_particles:=20', '-p', 'evidence_scale:=1.0',
+            '-p', 'publish_debug_images:=true', '-p', 'init_mode:=auto']
+    lines = _feed(args, 'calibration_file')
+    estimates, summary = lines[:-1], lines[-1]['summary']
+    tracked = [e for e in estimates if e['status'] == 3]
+    assert len(tracked) >= 5 and all(e['n_cameras'] == 2 for e in tracked)
+    # the model overlaid on cam0's image, and 10 cones + a stick figure for RViz
+    assert summary['debug_images'] >= 5 and summary['debug_size'] == [320, 240, 'rgb8']
+    assert summary['visualizations'] >= 5 and summary['vis_markers'] == 11
+
+
+@pytest.mark.parametrize('override, reason', [
+    ('n_particles:=1', 'n_particles'),
+    ('filter:=sir', 'filter must be one of'),
+    ('cameras:=[cam0, cam0]', 'distinct'),
+    ('initial_pose:=[0.0, 1.0]', 'initial_pose must be 31'),
+    ('model_file:=/no/such/model.npz', 'no such file'),
+    ('temperature:=1.5', 'temperature'),
+    ('max_wait_s:=-0.5', 'max_wait_s'),
+])
+def test_bad_parameters_are_refused_with_a_reason(override, reason):
+    require_built_package()
+    result = subprocess.run([_tracker_exe(), '--ros-args', '-p', override],
+                            env=isolated_ros_env(), capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert reason in result.stderr
+    assert 'Traceback' not in result.stderr
+
+
+def test_parameters_change_at_run_time_only_when_allowed(tmp_path):
+    require_built_package()
+    env = isolated_ros_env()
+    tracker = subprocess.Popen([_tracker_exe()], env=env, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL)
+    try:
+        result = subprocess.run([PYTHON, str(HELPERS / 'set_parameters.py'),
+                                 '/hmmapf_tracker'], env=env, capture_output=True, text=True,
+                                timeout=60)
+    finally:
+        assert _stop(tracker) == 0
+    assert result.returncode == 0, result.stderr
+    outcome = json.loads(result.stdout)
+    assert outcome['sync_slop_s=0.02']['successful']
+    assert not outcome['sync_slop_s=5.0']['successful']          # out of range
+    assert outcome['max_wait_s=0.0']['successful']
+    assert not outcome['max_wait_s=2.0']['successful']
+    assert not outcome['n_particles=100']['successful']          # read-only
+    assert 'read-only' in outcome['n_particles=100']['reason'].lower() or \
+        'read only' in outcome['n_particles=100']['reason'].lower()

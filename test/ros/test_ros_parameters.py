@@ -1,0 +1,83 @@
+"""Node parameters: declared from the settings dataclasses, and config/*.yaml generated from them."""
+
+import pytest
+import yaml
+
+from hmmapf_ros.bags.playback import PlayerSettings
+from hmmapf_ros.bags.recording import RecorderSettings
+from hmmapf_ros.errors import ConfigError
+from hmmapf_ros.tracking.live import LiveSettings
+from hmmapf_ros.ros.node_parameters import (
+    NODE_TABLES, PLAYER_PARAMETERS, TRACKER_PARAMETERS, TrackerNodeSettings)
+from hmmapf_ros.ros.parameters import (
+    apply_values, config_yaml, field_default, main, refusal, with_value)
+from hmmapf_ros.tracking.scheduler import QueueSettings
+from hmmapf_ros.ros.sync import SyncSettings
+from helpers.paths import REPO
+
+# A valid instance of every settings root (the player and recorder have required fields).
+BASES = {LiveSettings: LiveSettings(), TrackerNodeSettings: TrackerNodeSettings(),
+         QueueSettings: QueueSettings(), SyncSettings: SyncSettings(),
+         PlayerSettings: PlayerSettings(bag='some.mcap'),
+         RecorderSettings: RecorderSettings(out='/tmp/x', topics=('/a',))}
+ALL_SPECS = [s for specs, _, _ in NODE_TABLES.values() for s in specs]
+
+
+@pytest.mark.parametrize('node', sorted(NODE_TABLES))
+def test_the_config_file_is_the_declarations(node):
+    specs, preamble, file_name = NODE_TABLES[node]
+    text = (REPO / 'config' / file_name).read_text()
+    assert text == config_yaml(specs, preamble), \
+        'regenerate with: python -m hmmapf_ros.ros.parameters --write'
+    values = yaml.safe_load(text)['/**']['ros__parameters']
+    assert list(values) == [s.name for s in specs]
+    assert values == {s.name: s.default for s in specs}
+    assert main(['--check', '--config-dir', str(REPO / 'config')]) == 0
+
+
+@pytest.mark.parametrize('spec', ALL_SPECS, ids=lambda s: s.name)
+def test_every_declared_value_is_one_the_settings_accept(spec):
+    base = BASES[spec.root]
+    assert spec.default == field_default(spec.root, spec.path) or \
+        spec.default == list(field_default(spec.root, spec.path))
+    if spec.required:
+        with pytest.raises(ConfigError):
+            with_value(base, spec.path, spec.default)
+    else:
+        with_value(base, spec.path, spec.default)
+    for value in spec.range or ():
+        assert refusal(spec, value, base) is None, (spec.name, value)
+    for value in spec.choices or ():
+        assert refusal(spec, value, base) is None, (spec.name, value)
+
+
+def test_defaults_come_from_the_dataclasses():
+    by_name = {s.name: s for s in TRACKER_PARAMETERS}
+    assert by_name['n_particles'].default == LiveSettings().tracker.filter.n_particles == 40
+    assert by_name['evidence_scale'].default == LiveSettings().evidence.scale == 0.5
+    assert by_name['sync_slop_s'].default == SyncSettings().slop_s
+    assert by_name['max_wait_s'].default == QueueSettings().max_wait_s
+    assert by_name['survival_rate'].source == 'LiveSettings.tracker.filter.survival_rate'
+    assert {s.name: s.default for s in PLAYER_PARAMETERS}['topics'] == []
+
+
+def test_values_become_settings_and_bad_ones_are_refused_with_the_reason():
+    live = apply_values(LiveSettings(), TRACKER_PARAMETERS,
+                        {'n_particles': 100, 'filter': 'apf', 'gamma': 5.0,
+                         'evidence_scale': 0.25, 'cameras': ['a']})   # not LiveSettings': ignored
+    assert live.tracker.filter.n_particles == 100 and live.tracker.filter.kind == 'apf'
+    assert live.tracker.weighting.gamma == 5.0 and live.evidence.scale == 0.25
+    node = apply_values(TrackerNodeSettings(), TRACKER_PARAMETERS,
+                        {'cameras': ['left', 'right'], 'initial_pose': [0.5] * 31})
+    assert node.cameras == ('left', 'right') and node.initial_pose == (0.5,) * 31
+    with pytest.raises(ConfigError, match='cameras: .*distinct'):
+        apply_values(TrackerNodeSettings(), TRACKER_PARAMETERS, {'cameras': ['a', 'a']})
+    with pytest.raises(ConfigError, match='initial_pose: .*31'):
+        apply_values(TrackerNodeSettings(), TRACKER_PARAMETERS, {'initial_pose': [0.0] * 30})
+    by_name = {s.name: s for s in TRACKER_PARAMETERS}
+    assert 'one of' in refusal(by_name['filter'], 'sir')
+    assert '[2, 20000]' in refusal(by_name['n_particles'], 1)
+    assert refusal(by_name['sync_slop_s'], 5.0) is not None
+    assert 'no such file' in refusal(by_name['model_file'], '/nonexistent.npz',
+                                     TrackerNodeSettings())
+    assert refusal(by_name['cameras'], ['rig/left'], TrackerNodeSettings()) is not None
