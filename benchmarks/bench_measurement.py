@@ -34,7 +34,8 @@ from hmmapf_ros.camera import Camera  # noqa: E402
 from hmmapf_ros.evaluation.experiments import cpu_model  # noqa: E402
 from hmmapf_ros.evidence import CameraEvidence, edge_map, EvidenceExtractor, \
     EvidenceSettings  # noqa: E402
-from hmmapf_ros.likelihood import cone_quads, log_weights, WeightingSettings  # noqa: E402
+from hmmapf_ros.likelihood import (  # noqa: E402
+    cone_quads, log_weights, prepare_evidence, WeightingSettings)
 from hmmapf_ros.render.cone_raster import render_cone_image  # noqa: E402
 
 POSE = np.array([0.0, 0.0, 0.3, 0.1, -0.05, 0.95, 0.0, 0.3, 0.0, -0.5, 0.0, -0.2, 0.0, -0.2,
@@ -139,8 +140,7 @@ def bench_evidence(repeats, rng):
 
         def with_cost():
             ev = extractor.extract(cam.name, img, encoding)
-            ev.padded_cost('silhouette')
-            ev.padded_cost('edges')
+            prepare_evidence(ev, 'numpy')
 
         med_c, best_c = timed(with_cost, repeats)
         model = extractor._states[cam.name].model

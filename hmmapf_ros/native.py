@@ -353,18 +353,21 @@ class NativeWeighting:
     ----------
     shape : BodyShape
     evidence : list of CameraEvidence
+    maps : list of (numpy.ndarray, numpy.ndarray)
+        Per camera, the silhouette and edge maps zero-padded by one pixel, float32
+        (:func:`hmmapf_ros.likelihood.prepared.padded_map`).
     settings : WeightingSettings
     limits : JointLimits or None
         Applied when given and ``settings.use_limits``.
     sil_weights, edge_weights : numpy.ndarray, (S, 4) float64
         The corner weights of the silhouette and edge samples
-        (:func:`hmmapf_ros.likelihood._bilinear_weights`).
+        (:func:`hmmapf_ros.likelihood.projection._bilinear_weights`).
 
-    The evidence maps are referenced, not copied: they must stay alive and unchanged while
-    this object is used (CameraEvidence maps are read-only).
+    The maps are referenced, not copied: they must stay alive and unchanged while this object
+    is used (the prepared maps are read-only).
     """
 
-    def __init__(self, shape, evidence, settings, limits, sil_weights, edge_weights):
+    def __init__(self, shape, evidence, maps, settings, limits, sil_weights, edge_weights):
         self._lib = _library()
         self._body = _body(shape)
         self._keep = []
@@ -388,12 +391,12 @@ class NativeWeighting:
         self._settings = s
         self.n_cameras = len(evidence)
         self._cameras = (_Camera * self.n_cameras)()
-        for c, ev in enumerate(evidence):
+        for c, (ev, (silhouette, edges)) in enumerate(zip(evidence, maps)):
             self._cameras[c] = _camera(ev.camera)
             item = self._cameras[c]         # the array's own element (assignment copied it)
             item.g_z = float(ev.foreground_fraction)
-            item.silhouette = _address(self._kept(ev.padded('silhouette'), np.float32))
-            item.edges = _address(self._kept(ev.padded('edges'), np.float32))
+            item.silhouette = _address(self._kept(silhouette, np.float32))
+            item.edges = _address(self._kept(edges, np.float32))
 
     def _kept(self, array, dtype):
         array = np.ascontiguousarray(array, dtype=dtype)

@@ -81,54 +81,6 @@ class CameraEvidence:
         """g_z of Eq. 9: the mean of the silhouette map (fraction of foreground pixels)."""
         return float(np.mean(self.silhouette, dtype=np.float64))
 
-    def padded(self, name):
-        """A map with a one-pixel border of zeros, cached (used for out-of-image lookups).
-
-        Parameters
-        ----------
-        name : {'silhouette', 'edges'}
-            Which map.
-
-        Returns
-        -------
-        numpy.ndarray, (H + 2, W + 2) float32
-            The map at ``[1:-1, 1:-1]``, zeros around it.
-        """
-        cache = self.__dict__.setdefault('_padded', {})
-        if name not in cache:
-            value = getattr(self, name)
-            padded = np.zeros((value.shape[0] + 2, value.shape[1] + 2), dtype=value.dtype)
-            padded[1:-1, 1:-1] = value      # (np.pad does the same several times slower)
-            padded.setflags(write=False)
-            cache[name] = padded
-        return cache[name]
-
-    def padded_cost(self, name):
-        """The squared residual ``(1 - V)^2`` of a map, padded with 1 (outside = V of 0), cached.
-
-        Parameters
-        ----------
-        name : {'silhouette', 'edges'}
-            Which map V.
-
-        Returns
-        -------
-        numpy.ndarray, (H + 2, W + 2) float64
-            ``(1 - V)^2`` at ``[1:-1, 1:-1]`` (computed in float64), ones around it.
-        """
-        cache = self.__dict__.setdefault('_padded_cost', {})
-        if name not in cache:
-            value = getattr(self, name)
-            cost = np.empty((value.shape[0] + 2, value.shape[1] + 2))
-            cost[0] = cost[-1] = 1.0
-            cost[:, 0] = cost[:, -1] = 1.0
-            inner = cost[1:-1, 1:-1]
-            np.subtract(1.0, value, out=inner, dtype=np.float64)
-            np.square(inner, out=inner)
-            cost.setflags(write=False)
-            cache[name] = cost
-        return cache[name]
-
 
 def decode_reduction(camera, scale, reductions=(1, 2, 4, 8)):
     """The largest factor a frame can be shrunk by while decoding, for evidence at ``scale``.

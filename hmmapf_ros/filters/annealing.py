@@ -100,9 +100,7 @@ def find_beta(log_likelihoods, target_survival=0.5, beta_max=1000.0, tolerance=1
     if finite.size == 0 or finite.size / n <= target_survival:
         return 0.0                       # alpha(0) = (alive / n) is already at or below tau
     shifted = finite - finite.max()
-    if backend not in ('auto', 'native', 'numpy'):
-        raise ConfigError(f"backend must be 'auto', 'native' or 'numpy', got {backend!r}")
-    if backend == 'native' or (backend == 'auto' and native.available()):
+    if native.choose(backend, 'numpy') == 'native':
         return float(native.find_beta(shifted, n, target_survival, beta_max, tolerance,
                                       max_rounds, grid_points))
     if _survival_rates(shifted, n, np.array([beta_max]))[0] >= target_survival:
