@@ -31,7 +31,7 @@ def main(argv=None):
     from hmmapf_ros.body import default_body_shape
     from hmmapf_ros.mocap.dataset import load_motion_dataset
     from hmmapf_ros.render.dataset import render_dataset_bag
-    from hmmapf_ros.render.rig import load_rig
+    from hmmapf_ros.camera.rig import load_rig
     from hmmapf_ros.render.sequence import centre_trial, SequenceRenderer
 
     dataset = load_motion_dataset()

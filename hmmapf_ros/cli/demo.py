@@ -111,7 +111,7 @@ def _say(text):
 # ------------------------------------------------------------------------ step 1: the dataset
 
 def _resolve_rig(name):
-    from hmmapf_ros.render.rig import config_dir
+    from hmmapf_ros.camera.rig import config_dir
     path = Path(name)
     if not path.is_file() and (config_dir() / path.name).is_file():
         path = config_dir() / path.name
@@ -195,7 +195,7 @@ def _executable(name):
 
 def ros_environment(log_dir):
     """Return the environment of the demo's processes: a private ROS domain on loopback."""
-    from hmmapf_ros.render.rig import config_dir
+    from hmmapf_ros.camera.rig import config_dir
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 100))
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

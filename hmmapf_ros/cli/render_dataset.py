@@ -133,7 +133,7 @@ def main(argv=None):
         from hmmapf_ros.bags.dataset_writer import DatasetBagSettings
         from hmmapf_ros.render.dataset import render_dataset_bag
         from hmmapf_ros.render.placement import place_trial, random_rig, WalkPlacement
-        from hmmapf_ros.render.rig import default_rig_path, load_rig
+        from hmmapf_ros.camera.rig import default_rig_path, load_rig
         trial, shape = _load_trial(args.trial, args.dataset)
         placement = WalkPlacement(
             heading_deg=args.heading_deg, offset_m=tuple(args.offset),

@@ -46,7 +46,7 @@ def render_body_size_bags(bags_dir, trials=None, n_frames=150, progress=None):
     from hmmapf_ros.body import default_body_shape
     from hmmapf_ros.mocap.dataset import load_motion_dataset
     from hmmapf_ros.render.dataset import render_dataset_bag
-    from hmmapf_ros.render.rig import config_dir, load_rig
+    from hmmapf_ros.camera.rig import config_dir, load_rig
     dataset = load_motion_dataset()
     rig_path = config_dir() / 'rig_2cam.yaml'
     paths = []

@@ -273,7 +273,7 @@ def render_bags(bags_dir, trials=None, n_frames=150, background_frames=60, rigs=
     from hmmapf_ros.bags.dataset_writer import DatasetBagSettings
     from hmmapf_ros.mocap.dataset import load_motion_dataset
     from hmmapf_ros.render.dataset import render_dataset_bag
-    from hmmapf_ros.render.rig import load_rig
+    from hmmapf_ros.camera.rig import load_rig
     config_dir = Path(__file__).resolve().parents[2] / 'config'
     rigs = rigs or {'2cam': config_dir / 'rig_2cam.yaml', '1cam': config_dir / 'rig_1cam.yaml'}
     dataset = None

@@ -89,7 +89,7 @@ def bag_name(trial, variant, n_cameras):
 
 def _rig(variant, n_cameras, placed):
     from hmmapf_ros.render.placement import random_rig
-    from hmmapf_ros.render.rig import config_dir, load_rig
+    from hmmapf_ros.camera.rig import config_dir, load_rig
     if variant.rig_seed is not None:
         return random_rig(np.random.default_rng(variant.rig_seed), n_cameras, placed.markers,
                           centre_xy=variant.placement.offset_m), None

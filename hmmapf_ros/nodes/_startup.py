@@ -1,4 +1,4 @@
-"""Start-up pieces the player and recorder nodes share: ``--help`` and refused ROS arguments."""
+"""Start-up pieces the three nodes share: ``--help`` and refused ROS arguments."""
 
 import sys
 

@@ -36,9 +36,10 @@ from visualization_msgs.msg import MarkerArray
 
 from hmmapf_ros.activity.model_file import ActivityModel
 from hmmapf_ros.body import BodyShape, default_body_shape
+from hmmapf_ros.camera.rig import load_rig
 from hmmapf_ros.errors import HmmapfError
 from hmmapf_ros.msg import MarkerSet, PoseEstimate
-from hmmapf_ros.render.rig import load_rig
+from hmmapf_ros.nodes._startup import report_bad_ros_arguments, wants_help
 from hmmapf_ros.ros import conversions, outputs
 from hmmapf_ros.ros.node_parameters import TRACKER_PARAMETERS, TrackerNodeSettings
 from hmmapf_ros.ros.parameters import apply_values, declare, refusal, with_value
@@ -432,8 +433,8 @@ class TrackerNode(Node):
 
 def main(argv=None):
     """Run the tracker node; ``-h``/``--help`` prints the usage."""
-    args = sys.argv if argv is None else [sys.argv[0]] + list(argv)
-    if '-h' in args[1:] or '--help' in args[1:]:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if wants_help(argv):
         print(USAGE, end='')
         return 0
     # The filter thread runs many short numpy calls holding the GIL; with the default 5 ms
@@ -444,9 +445,9 @@ def main(argv=None):
     # machine: one frame's extraction took 2.8 ms with OpenCV's 2 threads, 1.5 ms with 1).
     cv2.setNumThreads(1)
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=['tracker', *argv])
     except Exception as error:  # noqa: BLE001 - malformed --ros-args: say so, no traceback
-        print(f'tracker: {error}', file=sys.stderr)
+        report_bad_ros_arguments('tracker', error)
         return 2
     node = None
     code = 0

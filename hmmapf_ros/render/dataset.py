@@ -10,7 +10,7 @@ from hmmapf_ros.bags.dataset_writer import (
 )
 from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.render.placement import place_trial, scaled_body_shape, varied_appearance
-from hmmapf_ros.render.rig import rig_to_dict
+from hmmapf_ros.camera.rig import rig_to_dict
 from hmmapf_ros.render.sequence import centre_trial, SequenceRenderer
 
 DESCRIPTION_FORMAT = 'hmmapf_ros/dataset_description'
@@ -52,7 +52,7 @@ def dataset_description(sequence, rig, *, seed, compression, body_shape=None, ri
     Parameters
     ----------
     sequence : hmmapf_ros.render.sequence.SequenceRenderer
-    rig : hmmapf_ros.render.rig.CameraRig
+    rig : hmmapf_ros.camera.rig.CameraRig
     seed : int
     compression : str
     body_shape : hmmapf_ros.body.BodyShape, optional
@@ -105,7 +105,7 @@ def render_dataset_bag(trial, rig, path, *, seed, n_frames=None, n_background_fr
     ----------
     trial : hmmapf_ros.mocap.dataset.MotionTrial
         A shipped trial, or one made by :func:`hmmapf_ros.render.synthetic.synthetic_walk_trial`.
-    rig : hmmapf_ros.render.rig.CameraRig
+    rig : hmmapf_ros.camera.rig.CameraRig
     path : str or os.PathLike
         Bag directory to create.
     seed : int

@@ -351,11 +351,11 @@ def random_rig(rng, n_cameras, markers=None, layout=None, centre_xy=(0.0, 0.0), 
 
     Returns
     -------
-    hmmapf_ros.render.rig.CameraRig
+    hmmapf_ros.camera.rig.CameraRig
         Cameras ``cam0``, ``cam1``, ... in order of azimuth.
     """
     from hmmapf_ros.camera import Camera
-    from hmmapf_ros.render.rig import CameraRig
+    from hmmapf_ros.camera.rig import CameraRig
     layout = RigLayout() if layout is None else layout
     n_cameras = int(n_cameras)
     if not 1 <= n_cameras <= 8:

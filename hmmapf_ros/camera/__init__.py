@@ -1,0 +1,11 @@
+"""Cameras: the pinhole + plumb_bob model (:mod:`.model`) and rig calibration files (:mod:`.rig`).
+
+``Camera`` is what every camera-facing part of the library takes; a rig file (YAML,
+``hmmapf_ros/camera_rig``) lists calibrated cameras, as the tracker node's
+``calibration_file`` and the renderer read them.
+"""
+
+from hmmapf_ros.camera.model import (
+    Camera, matrix_to_quaternion, MIN_DEPTH_M, quaternion_to_matrix)
+
+__all__ = ['Camera', 'matrix_to_quaternion', 'MIN_DEPTH_M', 'quaternion_to_matrix']
