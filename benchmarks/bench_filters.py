@@ -29,19 +29,17 @@ import numpy as np  # noqa: E402
 
 from hmmapf_ros import native  # noqa: E402
 from hmmapf_ros.activity.model_file import ActivityModel  # noqa: E402
-from hmmapf_ros.body import default_body_shape, forward_kinematics  # noqa: E402
+from hmmapf_ros.body import default_body_shape  # noqa: E402
 from hmmapf_ros.camera import Camera  # noqa: E402
 from hmmapf_ros.evaluation.experiments import cpu_model  # noqa: E402
+from hmmapf_ros.evaluation.benchmark import time_filter_steps  # noqa: E402
 from hmmapf_ros.evidence import CameraEvidence, edge_map  # noqa: E402
-from hmmapf_ros.filters import FilterSettings, make_filter  # noqa: E402
-from hmmapf_ros.likelihood import cone_quads, WeightingSettings  # noqa: E402
+from hmmapf_ros.filters import FilterSettings  # noqa: E402
+from hmmapf_ros.likelihood import prepare_evidence  # noqa: E402
 from hmmapf_ros.mocap.dataset import load_motion_dataset  # noqa: E402
 from hmmapf_ros.render.cone_raster import rasterise_silhouette, render_cone_image  # noqa: E402
-from hmmapf_ros.tracking import FrameLikelihood  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[1] / 'hmmapf_ros' / 'data'
-
-
 
 
 def scene(n_frames):
@@ -65,42 +63,17 @@ def scene(n_frames):
         for item in evidence:
             # the per-frame cost maps are part of evidence preparation (the live tracker
             # makes them in its evidence threads), not of the filter step
-            item.padded_cost('silhouette')
-            item.padded_cost('edges')
+            prepare_evidence(item, 'numpy')
+            if native.available():
+                prepare_evidence(item, 'native')
         frames.append(evidence)
     return poses, shape, cameras, frames
 
 
-def run(kind, n_particles, model, poses, shape, cameras, frames, repeats, backend):
+def run(kind, n_particles, model, poses, shape, frames, repeats, backend):
+    """Median ms per step and per stage (hmmapf_ros.evaluation.benchmark.time_filter_steps)."""
     settings = FilterSettings(kind=kind, n_particles=n_particles, n_layers=5)
-    totals = []
-    stages = {}
-    for repeat in range(repeats):
-        tracker = make_filter(model, shape, settings, np.random.default_rng(repeat),
-                              n_cameras=len(cameras))
-        tracker.initialise(poses[0])
-        for evidence in frames:
-            likelihood = FrameLikelihood(shape, evidence, WeightingSettings(),
-                                         backend=backend)
-            t0 = time.perf_counter()
-            estimate = tracker.step(likelihood)
-            totals.append(time.perf_counter() - t0)
-            for key, value in estimate.timing_s.items():
-                stages.setdefault(key, []).append(value)
-            # kinematics/projection of the same number of poses, 5 layers' worth
-            t1 = time.perf_counter()
-            for _ in range(settings.n_layers):
-                if backend == 'native':
-                    for camera in cameras:
-                        native.cone_quads(estimate.particle_poses, shape, camera)
-                else:
-                    geometry = forward_kinematics(estimate.particle_poses, shape)
-                    for camera in cameras:
-                        cone_quads(geometry, shape, camera)
-            stages.setdefault('kinematics/projection', []).append(time.perf_counter() - t1)
-    median = {k: 1000 * float(np.median(v)) for k, v in stages.items()}
-    median['weighting (rest)'] = median['weighting'] - median['kinematics/projection']
-    return 1000 * float(np.median(totals)), median
+    return time_filter_steps(model, shape, poses, frames, settings, backend, repeats)
 
 
 def main(argv=None):
@@ -124,13 +97,12 @@ def main(argv=None):
     # Warm-up, untimed: the first configuration measured in a fresh process was ~30 % slower
     # in every stage, resampling included (page faults, caches, the CPU clock ramping up).
     for backend in backends:
-        run('hmm_apf', 40, model, poses, shape, cameras, frames[:10], 1, backend)
+        run('hmm_apf', 40, model, poses, shape, frames[:10], 1, backend)
     for backend in backends:
         for kind in ('hmm_apf', 'apf'):
             for n in (40, 200, 1000):
-                total, m = run(kind, n, model, poses, shape, cameras, frames, args.repeats,
-                               backend)
-                print(f'{backend:>7} {kind:>8} {f"{n} x 5":>9} {total:7.2f} '
+                m = run(kind, n, model, poses, shape, frames, args.repeats, backend)
+                print(f'{backend:>7} {kind:>8} {f"{n} x 5":>9} {m["step"]:7.2f} '
                       f'{m["propagation"]:8.2f} {m["kinematics/projection"]:9.2f} '
                       f'{m["weighting (rest)"]:7.2f} {m["resampling"]:8.2f} '
                       f'{m["estimate"]:7.2f}')

@@ -98,7 +98,7 @@ class RenderedScene:
     def __init__(self, n_cameras, size, n_background, n_frames, trial='07_01', seed=0):
         from hmmapf_ros.tracking.live import CameraFrame
         from hmmapf_ros.mocap.dataset import load_motion_dataset
-        from hmmapf_ros.render.rig import load_rig
+        from hmmapf_ros.camera.rig import load_rig
         from hmmapf_ros.render.sequence import centre_trial, SequenceRenderer
         rig = load_rig(None)
         rig = rig.subset([c.name for c in rig.cameras[:n_cameras]])
@@ -127,6 +127,99 @@ class RenderedScene:
 
 def _median_ms(values):
     return 1000.0 * float(np.median(values)) if len(values) else float('nan')
+
+
+def kinematics_projection_s(poses, shape, cameras, n_layers, backend):
+    """Seconds for forward kinematics and the cones' image quads of ``poses`` in every camera,
+    ``n_layers`` times: the part of a step's weighting that projects the model, timed apart.
+
+    Parameters
+    ----------
+    poses : numpy.ndarray, (n, 31)
+    shape : hmmapf_ros.body.BodyShape
+    cameras : sequence of hmmapf_ros.camera.Camera
+        At the evidence's resolution.
+    n_layers : int
+    backend : {'native', 'numpy'}
+        The weighting backend whose projection to time (:mod:`hmmapf_ros.native` or
+        :func:`hmmapf_ros.likelihood.cone_quads`).
+    """
+    t0 = time.perf_counter()
+    for _ in range(n_layers):
+        if backend == 'native':
+            for camera in cameras:
+                native.cone_quads(poses, shape, camera)
+        else:
+            geometry = forward_kinematics(poses, shape)
+            for camera in cameras:
+                cone_quads(geometry, shape, camera)
+    return time.perf_counter() - t0
+
+
+def step_stages_ms(estimates, kinematics_s):
+    """Median ms per step of each stage of :data:`STAGES`, and of the whole step.
+
+    Parameters
+    ----------
+    estimates : sequence of hmmapf_ros.filters.Estimate
+    kinematics_s : sequence of float
+        :func:`kinematics_projection_s` of each estimate's particles.
+
+    Returns
+    -------
+    dict
+        ``'step'``, ``'weighting'`` and the :data:`STAGES` (``'weighting (rest)'`` is the
+        weighting less its kinematics/projection).
+    """
+    samples = {}
+    for estimate, kin in zip(estimates, kinematics_s):
+        timing = estimate.timing_s
+        samples.setdefault('step', []).append(sum(timing.get(s, 0.0) for s in (
+            'resampling', 'propagation', 'weighting', 'estimate')))
+        for key in ('propagation', 'resampling', 'estimate', 'weighting'):
+            samples.setdefault(key, []).append(timing.get(key, 0.0))
+        samples.setdefault('kinematics/projection', []).append(kin)
+        samples.setdefault('weighting (rest)', []).append(
+            max(timing.get('weighting', 0.0) - kin, 0.0))
+    return {key: _median_ms(values) for key, values in samples.items()}
+
+
+def time_filter_steps(model, shape, poses, frames, filter_settings, backend='auto', repeats=1):
+    """Time the filter step alone on prepared evidence (no evidence extraction).
+
+    Parameters
+    ----------
+    model : hmmapf_ros.activity.model_file.ActivityModel
+    shape : hmmapf_ros.body.BodyShape
+    poses : numpy.ndarray, (F, 31)
+        The first is the start pose.
+    frames : sequence of list of hmmapf_ros.evidence.CameraEvidence
+    filter_settings : hmmapf_ros.filters.FilterSettings
+    backend : {'auto', 'native', 'numpy'}
+    repeats : int
+        Runs over the frames, seeds 0 .. repeats - 1.
+
+    Returns
+    -------
+    dict
+        :func:`step_stages_ms` over every step of every run.
+    """
+    from hmmapf_ros.filters import make_filter
+    from hmmapf_ros.tracking import FrameLikelihood
+    backend = resolve_backend(backend)
+    estimates, kinematics = [], []
+    for repeat in range(repeats):
+        filt = make_filter(model, shape, filter_settings, np.random.default_rng(repeat),
+                           n_cameras=len(frames[0]))
+        filt.initialise(poses[0])
+        for evidence in frames:
+            estimate = filt.step(FrameLikelihood(shape, evidence, WeightingSettings(),
+                                                 backend=backend))
+            estimates.append(estimate)
+            kinematics.append(kinematics_projection_s(
+                estimate.particle_poses, shape, [e.camera for e in evidence],
+                filter_settings.n_layers, backend))
+    return step_stages_ms(estimates, kinematics)
 
 
 def time_live(scene, filter_settings, evidence_scale=0.5, weighting=None, seed=0,
@@ -158,7 +251,7 @@ def time_live(scene, filter_settings, evidence_scale=0.5, weighting=None, seed=0
         tracker=TrackerSettings(filter=filter_settings,
                                 weighting=weighting or WeightingSettings()))
     live = LiveTracker(model, scene.shape, settings, np.random.default_rng(seed))
-    samples = {}
+    samples, estimates, kinematics = {}, [], []
 
     def add(key, seconds):
         samples.setdefault(key, []).append(seconds)
@@ -180,26 +273,14 @@ def time_live(scene, filter_settings, evidence_scale=0.5, weighting=None, seed=0
             add('total', total)
             for key, value in result.timing_s.items():
                 add(key, value)
-            timing = estimate.timing_s
-            add('step', sum(timing.get(s, 0.0) for s in
-                            ('resampling', 'propagation', 'weighting', 'estimate')))
-            for key in ('propagation', 'resampling', 'estimate', 'weighting'):
-                add(key, timing.get(key, 0.0))
-            t1 = time.perf_counter()
-            for _ in range(filter_settings.n_layers):
-                if native_backend:
-                    for camera in scaled:
-                        native.cone_quads(estimate.particle_poses, scene.shape, camera)
-                else:
-                    geometry = forward_kinematics(estimate.particle_poses, scene.shape)
-                    for camera in scaled:
-                        cone_quads(geometry, scene.shape, camera)
-            kin = time.perf_counter() - t1
-            add('kinematics/projection', kin)
-            add('weighting (rest)', max(timing.get('weighting', 0.0) - kin, 0.0))
+            estimates.append(estimate)
+            kinematics.append(kinematics_projection_s(
+                estimate.particle_poses, scene.shape, scaled, filter_settings.n_layers,
+                'native' if native_backend else 'numpy'))
     finally:
         live.close()
     out = {key: _median_ms(v) for key, v in samples.items()}
+    out.update(step_stages_ms(estimates, kinematics))
     out['frames'] = len(samples.get('total', []))
     return out
 

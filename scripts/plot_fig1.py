@@ -4,7 +4,7 @@
 about its own subject's mean pose, Eq. 2), coloured by subject; (b) a synthetic sequence of
 `--n` (500) feature vectors emitted by the model's HMM, with the state means.
 
-    python benchmarks/plot_fig1.py [--model hmmapf_ros/data/walk_unknown.npz]
+    python scripts/plot_fig1.py [--model hmmapf_ros/data/walk_unknown.npz]
         [--out docs/figures/fig1_pca_hmm.png] [--n 500] [--seed 0]
 """
 
