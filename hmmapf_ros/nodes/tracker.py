@@ -31,6 +31,7 @@ import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, JointState
 from visualization_msgs.msg import MarkerArray
 
@@ -43,7 +44,7 @@ from hmmapf_ros.nodes._startup import report_bad_ros_arguments, wants_help
 from hmmapf_ros.ros import conversions, outputs
 from hmmapf_ros.ros.node_parameters import TRACKER_PARAMETERS, TrackerNodeSettings
 from hmmapf_ros.ros.parameters import apply_values, declare, refusal, with_value
-from hmmapf_ros.ros.qos import latched_qos, output_qos, sensor_qos
+from hmmapf_ros.ros.qos import camera_input_qos, latched_qos, output_qos, sensor_qos
 from hmmapf_ros.ros.sync import ApproximateTimeSynchronizer, SyncSettings, Throttle
 from hmmapf_ros.tracking import TrackStatus
 from hmmapf_ros.tracking.live import CameraFrame, LiveSettings, LiveTracker
@@ -159,21 +160,26 @@ class TrackerNode(Node):
         self.last_ess = 0.0
         self.last_problem = ''
 
-        sub_qos = sensor_qos()
+        # Best effort, so that reliable and best-effort (sensor-data) publishers both match;
+        # qos_overrides.<topic>.subscription.* parameters can change it.
+        camera_qos = camera_input_qos()
+        overrides = QoSOverridingOptions.with_default_policies()
         for cam in self.cameras:
             if p['image_transport'] in ('raw', 'auto'):
-                self.create_subscription(Image, f'/{cam}/image_raw',
-                                         self._image_callback(cam), sub_qos)
+                self.create_subscription(Image, f'/{cam}/image_raw', self._image_callback(cam),
+                                         camera_qos, qos_overriding_options=overrides)
             if p['image_transport'] in ('compressed', 'auto'):
                 self.create_subscription(CompressedImage, f'/{cam}/image_raw/compressed',
-                                         self._image_callback(cam), sub_qos)
+                                         self._image_callback(cam), camera_qos,
+                                         qos_overriding_options=overrides)
             self.create_subscription(CameraInfo, f'/{cam}/camera_info',
-                                     self._info_callback(cam), sub_qos)
+                                     self._info_callback(cam), camera_qos,
+                                     qos_overriding_options=overrides)
             self.create_subscription(PoseStamped, f'/{cam}/camera_pose',
                                      self._pose_callback(cam), latched_qos())
         if p['init_mode'] == 'ground_truth':
             self.create_subscription(JointState, '/ground_truth/joint_states',
-                                     self._on_ground_truth, sub_qos)
+                                     self._on_ground_truth, sensor_qos())
         out = output_qos()
         self.pub_joints = self.create_publisher(JointState, '/hmmapf/joint_states', out)
         self.pub_markers = self.create_publisher(MarkerSet, '/hmmapf/markers', out)

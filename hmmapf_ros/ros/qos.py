@@ -2,7 +2,8 @@
 
 | topics | reliability | durability | history |
 |---|---|---|---|
-| images, compressed images, camera_info, ground truth | reliable | volatile | keep last 10 |
+| images, compressed images, camera_info, ground truth (published) | reliable | volatile | keep last 10 |
+| images, compressed images, camera_info (the tracker's subscriptions) | best effort | volatile | keep last 10 |
 | ``/<cam>/camera_pose``, ``/dataset/description`` | reliable | transient local | keep last 1 |
 | ``/clock`` | best effort | volatile | keep last 1 |
 | tracker outputs, ``/diagnostics`` | reliable | volatile | keep last 10 |
@@ -21,6 +22,20 @@ def sensor_qos():
     subscribers.
     """
     return QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE,
+                      history=HistoryPolicy.KEEP_LAST, depth=10)
+
+
+def camera_input_qos():
+    """Return the QoS the tracker subscribes camera images and camera_info with.
+
+    Best effort, volatile, keep last 10 (the sensor-data profile with a deeper queue): a
+    best-effort subscription matches both reliable and best-effort publishers, so camera
+    drivers that publish with the sensor-data QoS are received too. The tracker creates these
+    subscriptions with ``QoSOverridingOptions.with_default_policies()``, so
+    ``qos_overrides.<topic>.subscription.*`` parameters can change them.
+    """
+    return QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.VOLATILE,
                       history=HistoryPolicy.KEEP_LAST, depth=10)
 

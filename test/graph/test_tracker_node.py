@@ -105,6 +105,19 @@ def test_a_burst_of_sets_is_caught_up_or_dropped_to_the_newest(max_wait_s):
         assert set_stamps[16] in stamps and set_stamps[24] in stamps    # each burst's newest
 
 
+def test_a_camera_publishing_best_effort_feeds_the_tracker():
+    """Many drivers publish with the sensor-data QoS (best effort): the tracker must match."""
+    require_built_package()
+    args = [_tracker_exe(), '--ros-args', '-p', 'background_frames:=5', '-p', 'n_particles:=20',
+            '-p', 'init_mode:=auto']
+    lines = _feed(args, 'best_effort')
+    estimates, summary = lines[:-1], lines[-1]['summary']
+    assert {'node': 'hmmapf_tracker', 'reliability': 'best_effort'} in \
+        summary['image_subscriptions']
+    tracked = [e for e in estimates if e['status'] == 3]
+    assert len(tracked) >= 5 and all(e['n_cameras'] == 2 for e in tracked)
+
+
 def test_calibration_from_a_rig_file_and_the_visual_outputs(tmp_path):
     require_built_package()
     import yaml

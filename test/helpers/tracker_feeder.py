@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 import rclpy
+from rclpy.qos import qos_profile_sensor_data
 
 sys.path.insert(0, __file__.rsplit('/', 2)[0])
 from helpers.cone_scenes import ConeScene, noisy, textured_background  # noqa: E402
@@ -44,10 +45,12 @@ def main(script):
 
     rclpy.init()
     node = rclpy.create_node('tracker_feeder')
-    images = {n: node.create_publisher(Image, f'/{n}/image_raw', sensor_qos()) for n in names}
+    # A camera driver's sensor-data QoS (best effort, keep last 5), or the player's (reliable).
+    camera_qos = qos_profile_sensor_data if spec.get('best_effort') else sensor_qos()
+    images = {n: node.create_publisher(Image, f'/{n}/image_raw', camera_qos) for n in names}
     compressed = {n: node.create_publisher(CompressedImage, f'/{n}/image_raw/compressed',
-                                           sensor_qos()) for n in names}
-    infos = {n: node.create_publisher(CameraInfo, f'/{n}/camera_info', sensor_qos())
+                                           camera_qos) for n in names}
+    infos = {n: node.create_publisher(CameraInfo, f'/{n}/camera_info', camera_qos)
              for n in names}
     poses = {n: node.create_publisher(PoseStamped, f'/{n}/camera_pose', latched_qos())
              for n in names}
@@ -77,6 +80,10 @@ def main(script):
             p.get_subscription_count() == 0 for p in images.values()):
         rclpy.spin_once(node, timeout_sec=0.1)
     time.sleep(1.0)
+    # How the tracker subscribes to the images, as the graph reports it.
+    summary['image_subscriptions'] = [
+        {'node': info.node_name, 'reliability': info.qos_profile.reliability.name.lower()}
+        for info in node.get_subscriptions_info_by_topic(f'/{names[0]}/image_raw')]
 
     # Render every step's sets before publishing any: a burst then goes out back to back, and
     # no pause for rendering falls between steps. Rendering the 25 sets of 'cam1_stopped'
@@ -162,6 +169,10 @@ SCRIPTS = {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'],
         'steps': [('background', 6), ('person', 6), ('burst', 5), ('person', 3),
                   ('burst', 5), ('person', 3)]},
+    # a camera driver that publishes with the sensor-data QoS (best effort)
+    'best_effort': {
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'best_effort': True,
+        'steps': [('background', 6), ('person', 10)]},
     # calibration from a rig file: no camera_pose topic at all
     'calibration_file': {
         'cameras': ['cam0', 'cam1'], 'posed': [],
