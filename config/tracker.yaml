@@ -6,11 +6,11 @@
 # the two equal.
 /**:
   ros__parameters:
-    # Camera names; topics /<cam>/image_raw, /<cam>/camera_info, /<cam>/camera_pose.
-    # (read-only)
+    # Camera names, relative (e.g. cam0 or rig/left); topics <cam>/image_raw,
+    # <cam>/camera_info, <cam>/camera_pose in the node's namespace. (read-only)
     cameras: [cam0, cam1]
-    # 'raw' (sensor_msgs/Image on /<cam>/image_raw), 'compressed' (sensor_msgs/CompressedImage
-    # on /<cam>/image_raw/compressed) or 'auto' (both: whichever a camera publishes). One of:
+    # 'raw' (sensor_msgs/Image on <cam>/image_raw), 'compressed' (sensor_msgs/CompressedImage
+    # on <cam>/image_raw/compressed) or 'auto' (both: whichever a camera publishes). One of:
     # auto, raw, compressed. (read-only)
     image_transport: 'auto'
     # Rig YAML (hmmapf_ros/camera_rig) with every camera's pose and intrinsics, for rigs
@@ -55,8 +55,8 @@
     # dividing the image, e.g. 1/2 for evidence_scale 0.5): cheaper than decoding in full and
     # resizing. (read-only)
     decode_reduced: true
-    # 'auto' (from silhouettes), 'ground_truth' (from /ground_truth/joint_states), 'pose'
-    # (from initial_pose). One of: auto, ground_truth, pose. (read-only)
+    # 'auto' (from silhouettes), 'ground_truth' (from ground_truth/joint_states), 'pose' (from
+    # initial_pose). One of: auto, ground_truth, pose. (read-only)
     init_mode: 'auto'
     # The 31-DOF start pose for init_mode pose (radians, metres). (read-only)
     initial_pose: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
@@ -69,9 +69,9 @@
     sync_slop_s: 0.005
     # A camera silent for this long is left out until it returns (s). Range [0.05, 600.0].
     camera_timeout_s: 1.0
-    # Publish /hmmapf/visualization (MarkerArray) while it has a subscriber.
+    # Publish hmmapf/visualization (MarkerArray) while it has a subscriber.
     publish_visualization: true
-    # Publish /hmmapf/debug/<cam>/image with the model overlaid while it has a subscriber.
+    # Publish hmmapf/debug/<cam>/image with the model overlaid while it has a subscriber.
     publish_debug_images: false
     # Period of /diagnostics (s). Range [0.1, 60.0]. (read-only)
     diagnostics_period_s: 1.0

@@ -25,8 +25,8 @@ from hmmapf_ros.tracking import TrackStatus
 ESTIMATE_TOPIC = '/hmmapf/estimate'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 GROUND_TRUTH_TOPIC = '/ground_truth/markers'
-TRACKING = 3
-TRACKER_DIAGNOSTIC = 'hmmapf_tracker: tracking'
+# The tracker's status is named '<its fully qualified node name>: tracking'.
+TRACKER_DIAGNOSTIC_SUFFIX = 'hmmapf_tracker: tracking'
 
 
 @dataclass
@@ -291,7 +291,7 @@ def analyse_run(dataset_bag, recorded_bag, playback_start_ns=None, rate=None):
                 truth = dataset['truth'].get(stamps[record.frame])
                 if truth is None:
                     record.frame = None   # a background frame (no ground truth)
-                elif record.status == TRACKING and record.markers is not None and \
+                elif record.status == TrackStatus.TRACKING.code and record.markers is not None and \
                         record.markers.shape == truth.shape:
                     record.error_mm = float(absolute_error_mm(record.markers, truth))
             estimates.append(record)
@@ -300,7 +300,7 @@ def analyse_run(dataset_bag, recorded_bag, playback_start_ns=None, rate=None):
         if DIAGNOSTICS_TOPIC in topics:
             for message in reader.messages(topics=[DIAGNOSTICS_TOPIC]):
                 for status in reader.deserialize(message).status:
-                    if status.name == TRACKER_DIAGNOSTIC:
+                    if status.name.endswith(TRACKER_DIAGNOSTIC_SUFFIX):
                         diagnostics = {kv.key: kv.value for kv in status.values}
                         level = int(status.level)
                         if last_estimate_ns is not None and \

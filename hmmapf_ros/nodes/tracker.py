@@ -166,27 +166,27 @@ class TrackerNode(Node):
         overrides = QoSOverridingOptions.with_default_policies()
         for cam in self.cameras:
             if p['image_transport'] in ('raw', 'auto'):
-                self.create_subscription(Image, f'/{cam}/image_raw', self._image_callback(cam),
+                self.create_subscription(Image, f'{cam}/image_raw', self._image_callback(cam),
                                          camera_qos, qos_overriding_options=overrides)
             if p['image_transport'] in ('compressed', 'auto'):
-                self.create_subscription(CompressedImage, f'/{cam}/image_raw/compressed',
+                self.create_subscription(CompressedImage, f'{cam}/image_raw/compressed',
                                          self._image_callback(cam), camera_qos,
                                          qos_overriding_options=overrides)
-            self.create_subscription(CameraInfo, f'/{cam}/camera_info',
+            self.create_subscription(CameraInfo, f'{cam}/camera_info',
                                      self._info_callback(cam), camera_qos,
                                      qos_overriding_options=overrides)
-            self.create_subscription(PoseStamped, f'/{cam}/camera_pose',
+            self.create_subscription(PoseStamped, f'{cam}/camera_pose',
                                      self._pose_callback(cam), latched_qos())
         if p['init_mode'] == 'ground_truth':
-            self.create_subscription(JointState, '/ground_truth/joint_states',
+            self.create_subscription(JointState, 'ground_truth/joint_states',
                                      self._on_ground_truth, sensor_qos())
         out = output_qos()
-        self.pub_joints = self.create_publisher(JointState, '/hmmapf/joint_states', out)
-        self.pub_markers = self.create_publisher(MarkerSet, '/hmmapf/markers', out)
-        self.pub_estimate = self.create_publisher(PoseEstimate, '/hmmapf/estimate', out)
-        self.pub_vis = self.create_publisher(MarkerArray, '/hmmapf/visualization', out)
+        self.pub_joints = self.create_publisher(JointState, 'hmmapf/joint_states', out)
+        self.pub_markers = self.create_publisher(MarkerSet, 'hmmapf/markers', out)
+        self.pub_estimate = self.create_publisher(PoseEstimate, 'hmmapf/estimate', out)
+        self.pub_vis = self.create_publisher(MarkerArray, 'hmmapf/visualization', out)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', out)
-        self.pub_debug = {cam: self.create_publisher(Image, f'/hmmapf/debug/{cam}/image',
+        self.pub_debug = {cam: self.create_publisher(Image, f'hmmapf/debug/{cam}/image',
                                                      out) for cam in self.cameras}
         self.create_timer(p['diagnostics_period_s'], self._publish_diagnostics)
         self.create_timer(0.25, self._update_active_cameras)
@@ -243,7 +243,7 @@ class TrackerNode(Node):
         try:
             pose = conversions.msg_to_joint_positions(msg)
         except HmmapfError as error:
-            self._warn('gt', f'/ground_truth/joint_states unusable: {error}')
+            self._warn('gt', f'ground_truth/joint_states unusable: {error}')
             return
         self.ground_truth.append((conversions.time_to_ns(msg.header.stamp), pose))
 
@@ -291,7 +291,8 @@ class TrackerNode(Node):
         elif self._sync is not None:
             diag = self._sync.diagnostics()
             if diag.missing or diag.lagging:
-                streams = ', '.join(f'/{c}/{t}' for c, t in diag.missing + diag.lagging)
+                streams = ', '.join(self.resolve_topic_name(f'{c}/{t}')
+                                    for c, t in diag.missing + diag.lagging)
                 last = {f'{s.camera}/{s.topic}': s.last_stamp_ns for s in diag.streams}
                 self._warn('sync', f'synchronised sets do not complete: missing or late '
                            f'{streams}; last stamps seen (ns): {last}')
@@ -311,8 +312,9 @@ class TrackerNode(Node):
             return self.file_cameras[cam]
         pose = self.poses.get(cam)
         if pose is None:
-            self._warn(('pose', cam), f'no /{cam}/camera_pose yet (transient local): '
-                       f'{cam} is left out until it arrives')
+            topic = self.resolve_topic_name(f'{cam}/camera_pose')
+            self._warn(('pose', cam), f'no {topic} yet (transient local): {cam} is left out '
+                       f'until it arrives')
             return None
         key = (tuple(info.k), tuple(info.d), info.width, info.height,
                pose.pose.position.x, pose.pose.position.y, pose.pose.position.z,
@@ -433,8 +435,8 @@ class TrackerNode(Node):
             images_recent_s=(now - max(self.last_heard.values()) if self.last_heard
                              else float('inf')),
             last_problem=self.last_problem)
-        self.pub_diag.publish(outputs.diagnostic_array(health,
-                                                       self.get_clock().now().to_msg()))
+        self.pub_diag.publish(outputs.diagnostic_array(
+            health, self.get_clock().now().to_msg(), self.get_fully_qualified_name()))
 
 
 def main(argv=None):

@@ -31,18 +31,27 @@ TRANSPORTS = ('auto', 'raw', 'compressed')
 INIT_MODES = ('auto', 'ground_truth', 'pose')
 
 
+def _is_token(token):
+    return bool(token) and token[0].isalpha() and all(c.isalnum() or c == '_' for c in token)
+
+
 def check_camera_names(names):
-    """Raise ConfigError unless ``names`` are distinct ROS name tokens (at least one)."""
+    """Raise ConfigError unless ``names`` are distinct relative ROS names (at least one).
+
+    A name is one or more tokens (a letter, then letters, digits or _) joined by '/', so a
+    camera's topics ``<name>/image_raw``, ... resolve in the node's namespace:
+    ``rig/left`` -> ``rig/left/image_raw``.
+    """
     names = list(names)
     if not names:
         raise ConfigError('cameras must name at least one camera')
     if len(set(names)) != len(names):
         raise ConfigError(f'cameras must be distinct, got {names}')
-    bad = [n for n in names if not isinstance(n, str) or not n or not (
-        n[0].isalpha() and all(c.isalnum() or c == '_' for c in n))]
+    bad = [n for n in names if not isinstance(n, str) or not all(
+        _is_token(t) for t in n.split('/'))]
     if bad:
-        raise ConfigError(f'camera names must be valid ROS names (letter, then letters, '
-                          f'digits, _): {bad}')
+        raise ConfigError(f'camera names must be relative ROS names: tokens of a letter, then '
+                          f'letters, digits or _, joined by / (e.g. rig/left): {bad}')
 
 
 @dataclass(frozen=True)
@@ -111,11 +120,12 @@ def _live(name, path, description, **kw):
 
 
 TRACKER_PARAMETERS = (
-    _tracker('cameras', 'cameras', 'Camera names; topics /<cam>/image_raw, /<cam>/camera_info, '
-             '/<cam>/camera_pose', array_type='string'),
+    _tracker('cameras', 'cameras', 'Camera names, relative (e.g. cam0 or rig/left); topics '
+             '<cam>/image_raw, <cam>/camera_info, <cam>/camera_pose in the node\'s namespace',
+             array_type='string'),
     _tracker('image_transport', 'image_transport', "'raw' (sensor_msgs/Image on "
-             "/<cam>/image_raw), 'compressed' (sensor_msgs/CompressedImage on "
-             "/<cam>/image_raw/compressed) or 'auto' (both: whichever a camera publishes)",
+             "<cam>/image_raw), 'compressed' (sensor_msgs/CompressedImage on "
+             "<cam>/image_raw/compressed) or 'auto' (both: whichever a camera publishes)",
              choices=TRANSPORTS),
     _tracker('calibration_file', 'calibration_file', "Rig YAML (hmmapf_ros/camera_rig) with "
              "every camera's pose and intrinsics, for rigs without camera_pose topics; empty: "
@@ -153,7 +163,7 @@ TRACKER_PARAMETERS = (
           'evidence maps allow (a power of 2 dividing the image, e.g. 1/2 for evidence_scale '
           '0.5): cheaper than decoding in full and resizing'),
     _tracker('init_mode', 'init_mode', "'auto' (from silhouettes), 'ground_truth' (from "
-             "/ground_truth/joint_states), 'pose' (from initial_pose)", choices=INIT_MODES),
+             "ground_truth/joint_states), 'pose' (from initial_pose)", choices=INIT_MODES),
     _tracker('initial_pose', 'initial_pose', 'The 31-DOF start pose for init_mode pose '
              '(radians, metres)', array_type='double'),
     ParameterSpec('max_wait_s', QueueSettings, 'max_wait_s', 'How long a complete set may wait '
@@ -166,10 +176,10 @@ TRACKER_PARAMETERS = (
                   'synchronised set (s)', range=(0.0, 1.0), read_only=False),
     _tracker('camera_timeout_s', 'camera_timeout_s', 'A camera silent for this long is left '
              'out until it returns (s)', range=(0.05, 600.0), read_only=False),
-    _tracker('publish_visualization', 'publish_visualization', 'Publish /hmmapf/visualization '
+    _tracker('publish_visualization', 'publish_visualization', 'Publish hmmapf/visualization '
              '(MarkerArray) while it has a subscriber', read_only=False),
     _tracker('publish_debug_images', 'publish_debug_images', 'Publish '
-             '/hmmapf/debug/<cam>/image with the model overlaid while it has a subscriber',
+             'hmmapf/debug/<cam>/image with the model overlaid while it has a subscriber',
              read_only=False),
     _tracker('diagnostics_period_s', 'diagnostics_period_s', 'Period of /diagnostics (s)',
              range=(0.1, 60.0)),

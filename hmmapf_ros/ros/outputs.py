@@ -179,13 +179,16 @@ class TrackerHealth:
     last_problem: str
 
 
-def diagnostic_array(health, stamp):
+def diagnostic_array(health, stamp, node_name='/hmmapf_tracker'):
     """The tracker's DiagnosticArray: level, message and key values of a TrackerHealth.
+
+    The status is named ``'<node_name>: tracking'`` (the node's fully qualified name), so the
+    trackers of several namespaces stay apart in a diagnostics aggregator.
 
     Levels: WARN while not tracking or with a camera missing or before any image; ERROR when
     images arrive (within the last 2 s) but no synchronised set completes.
     """
-    status = DiagnosticStatus(name='hmmapf_tracker: tracking', hardware_id='hmmapf_ros')
+    status = DiagnosticStatus(name=f'{node_name}: tracking', hardware_id='hmmapf_ros')
     level, message = DiagnosticStatus.OK, str(health.status)
     if health.status != TrackStatus.TRACKING:
         level = DiagnosticStatus.WARN

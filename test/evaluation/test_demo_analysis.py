@@ -7,7 +7,8 @@ import pytest
 from hmmapf_ros.bags.dataset_writer import DatasetBagWriter
 from hmmapf_ros.bags.recording import BagRecorder
 from hmmapf_ros.bags.types import project_typestore
-from hmmapf_ros.evaluation.recorded_run import analyse_run, error_plot, overlay_grid, TRACKING
+from hmmapf_ros.evaluation.recorded_run import analyse_run, error_plot, overlay_grid
+from hmmapf_ros.tracking import TrackStatus
 from hmmapf_ros.camera.rig import load_rig
 
 N_BACKGROUND, N_PERSON = 3, 6
@@ -86,7 +87,7 @@ def _write_bags(tmp_path, rng, n_gt_missed):
         for k in range(1, N_BACKGROUND + N_PERSON):
             person = k in truth
             latency_ns[k] = 20_000_000 + 1_000_000 * k
-            msg = _estimate(types, new_stamp[k], TRACKING if person else 0,
+            msg = _estimate(types, new_stamp[k], TrackStatus.TRACKING.code if person else 0,
                             truth[k] + OFFSET_M if person else None)
             bag.write('/hmmapf/estimate', new_stamp[k] + latency_ns[k],
                       store.serialize_cdr(msg, 'hmmapf_ros/msg/PoseEstimate'))

@@ -45,7 +45,9 @@ def small_bag(tmp_path_factory):
 def test_one_estimate_per_set_with_its_stamp_and_a_small_error(small_bag, tmp_path):
     from hmmapf_ros.bags.reader import BagReader
     from hmmapf_ros.cli.demo import Processes, ros_environment, run_nodes
-    from hmmapf_ros.evaluation.recorded_run import analyse_run, read_dataset_index, TRACKING
+    from hmmapf_ros.evaluation.recorded_run import analyse_run, read_dataset_index
+    from hmmapf_ros.tracking import TrackStatus
+    TRACKING = TrackStatus.TRACKING.code
     recorded = tmp_path / 'outputs'
     with Processes(ros_environment(tmp_path), tmp_path) as procs:
         run_nodes(procs, small_bag, recorded,

@@ -118,6 +118,47 @@ def test_a_camera_publishing_best_effort_feeds_the_tracker():
     assert len(tracked) >= 5 and all(e['n_cameras'] == 2 for e in tracked)
 
 
+def test_two_trackers_in_their_own_namespaces_run_side_by_side():
+    """Under -r __ns:=/left and /right every input and output moves: no crosstalk."""
+    require_built_package()
+    env = isolated_ros_env()
+    common = ['-p', 'background_frames:=5', '-p', 'n_particles:=20', '-p', 'init_mode:=auto',
+              '-p', 'diagnostics_period_s:=0.2']
+    trackers = [subprocess.Popen([_tracker_exe(), '--ros-args', '-r', f'__ns:=/{side}'] + common,
+                                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                for side in ('left', 'right')]
+    try:
+        feeders = {side: subprocess.Popen(
+            [PYTHON, str(HELPERS / 'tracker_feeder.py'), script, f'/{side}'], env=env,
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            for side, script in (('left', 'best_effort'), ('right', 'empty_room'))}
+        out = {side: f.communicate(timeout=180) for side, f in feeders.items()}
+    finally:
+        codes = [_stop(t) for t in trackers]
+    assert codes == [0, 0]
+    lines = {}
+    for side, (stdout, stderr) in out.items():
+        assert feeders[side].returncode == 0, stderr
+        lines[side] = [json.loads(line) for line in stdout.splitlines()]
+    left, right = lines['left'][:-1], lines['right'][:-1]
+    # the left tracker saw only the walk, the right one only its empty room
+    assert sum(e['status'] == 3 for e in left) >= 5
+    assert right and not any(e['status'] == 3 or e['has_pose'] for e in right)
+    names = lines['left'][-1]['summary']['diagnostics']
+    assert '/left/hmmapf_tracker: tracking' in names and '/right/hmmapf_tracker: tracking' in names
+    subscribers = lines['left'][-1]['summary']['image_subscriptions']
+    assert subscribers == [{'node': 'hmmapf_tracker', 'reliability': 'best_effort'}]
+
+
+def test_camera_names_may_hold_a_namespace():
+    require_built_package()
+    args = [_tracker_exe(), '--ros-args', '-p', 'cameras:=[rig/left, rig/right]',
+            '-p', 'background_frames:=5', '-p', 'n_particles:=20', '-p', 'init_mode:=auto']
+    estimates = _feed(args, 'rig_names')[:-1]
+    tracked = [e for e in estimates if e['status'] == 3]
+    assert len(tracked) >= 5 and all(e['n_cameras'] == 2 for e in tracked)
+
+
 def test_calibration_from_a_rig_file_and_the_visual_outputs(tmp_path):
     require_built_package()
     import yaml

@@ -1,7 +1,10 @@
 """Feeds the tracker node a scripted sequence of good and bad camera input, and records its
 estimates (one JSON line per /hmmapf/estimate, printed at the end).
 
-    python tracker_feeder.py SCRIPT_NAME
+    python tracker_feeder.py SCRIPT_NAME [NAMESPACE]
+
+With NAMESPACE (e.g. /left) every topic is published and read under it, as for a tracker run
+with ``-r __ns:=/left``.
 
 Scripts are defined in SCRIPTS below: the cameras to publish, whether to publish their
 camera_pose, and a list of (what, frames) steps. The last line printed is a JSON summary of the
@@ -25,7 +28,8 @@ from hmmapf_ros.ros.qos import latched_qos, output_qos, sensor_qos  # noqa: E402
 PERIOD_S = 0.06
 
 
-def main(script):
+def main(script, namespace=''):
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
     from hmmapf_ros.msg import PoseEstimate
     from sensor_msgs.msg import CameraInfo, CompressedImage, Image
@@ -41,28 +45,32 @@ def main(script):
                    'cam2', scene.cameras[0].K, scene.cameras[0].D, scene.cameras[0].width,
                    scene.cameras[0].height, eye=scene.cameras[0].t_world_cam + [0, 0, 0.5],
                    target=scene.poses[0, 3:6])}
+    # other names (e.g. rig/left) take the scene's cameras in order
+    cameras.update({n: scene.cameras[i] for i, n in enumerate(names) if n not in cameras})
     backgrounds = {n: textured_background(rng) for n in names}
 
     rclpy.init()
     node = rclpy.create_node('tracker_feeder')
     # A camera driver's sensor-data QoS (best effort, keep last 5), or the player's (reliable).
     camera_qos = qos_profile_sensor_data if spec.get('best_effort') else sensor_qos()
-    images = {n: node.create_publisher(Image, f'/{n}/image_raw', camera_qos) for n in names}
-    compressed = {n: node.create_publisher(CompressedImage, f'/{n}/image_raw/compressed',
+    ns = namespace.rstrip('/')
+    images = {n: node.create_publisher(Image, f'{ns}/{n}/image_raw', camera_qos) for n in names}
+    compressed = {n: node.create_publisher(CompressedImage, f'{ns}/{n}/image_raw/compressed',
                                            camera_qos) for n in names}
-    infos = {n: node.create_publisher(CameraInfo, f'/{n}/camera_info', camera_qos)
+    infos = {n: node.create_publisher(CameraInfo, f'{ns}/{n}/camera_info', camera_qos)
              for n in names}
-    poses = {n: node.create_publisher(PoseStamped, f'/{n}/camera_pose', latched_qos())
+    poses = {n: node.create_publisher(PoseStamped, f'{ns}/{n}/camera_pose', latched_qos())
              for n in names}
     received = []
-    node.create_subscription(PoseEstimate, '/hmmapf/estimate', lambda m: received.append({
+    node.create_subscription(PoseEstimate, f'{ns}/hmmapf/estimate', lambda m: received.append({
         'stamp': conversions.time_to_ns(m.header.stamp), 'status': int(m.status),
         'n_cameras': int(m.n_cameras), 'has_pose': len(m.joint_positions) == 31}), output_qos())
 
     for n in spec['posed']:           # e.g. cam2 never gets a camera_pose
         _, pose = conversions.camera_to_messages(cameras[n])
         poses[n].publish(pose)
-    summary = {'debug_images': 0, 'debug_size': None, 'visualizations': 0, 'vis_markers': 0}
+    summary = {'debug_images': 0, 'debug_size': None, 'visualizations': 0, 'vis_markers': 0,
+               'diagnostics': []}
 
     def on_debug(msg):
         summary['debug_images'] += 1
@@ -72,9 +80,15 @@ def main(script):
         summary['visualizations'] += 1
         summary['vis_markers'] = len(msg.markers)
 
-    node.create_subscription(Image, '/hmmapf/debug/cam0/image', on_debug, output_qos())
-    node.create_subscription(MarkerArray, '/hmmapf/visualization', on_visualization,
+    def on_diagnostics(msg):
+        for status in msg.status:
+            if status.name not in summary['diagnostics']:
+                summary['diagnostics'].append(status.name)
+
+    node.create_subscription(Image, f'{ns}/hmmapf/debug/cam0/image', on_debug, output_qos())
+    node.create_subscription(MarkerArray, f'{ns}/hmmapf/visualization', on_visualization,
                              output_qos())
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, output_qos())
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and any(
             p.get_subscription_count() == 0 for p in images.values()):
@@ -83,7 +97,7 @@ def main(script):
     # How the tracker subscribes to the images, as the graph reports it.
     summary['image_subscriptions'] = [
         {'node': info.node_name, 'reliability': info.qos_profile.reliability.name.lower()}
-        for info in node.get_subscriptions_info_by_topic(f'/{names[0]}/image_raw')]
+        for info in node.get_subscriptions_info_by_topic(f'{ns}/{names[0]}/image_raw')]
 
     # Render every step's sets before publishing any: a burst then goes out back to back, and
     # no pause for rendering falls between steps. Rendering the 25 sets of 'cam1_stopped'
@@ -173,6 +187,14 @@ SCRIPTS = {
     'best_effort': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'best_effort': True,
         'steps': [('background', 6), ('person', 10)]},
+    # cameras named with a namespace of their own: rig/left/image_raw, ...
+    'rig_names': {
+        'cameras': ['rig/left', 'rig/right'], 'posed': ['rig/left', 'rig/right'],
+        'steps': [('background', 6), ('person', 10)]},
+    # nobody walks: background, then the empty room (a second tracker's input)
+    'empty_room': {
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'],
+        'steps': [('background', 6), ('empty', 10)]},
     # calibration from a rig file: no camera_pose topic at all
     'calibration_file': {
         'cameras': ['cam0', 'cam1'], 'posed': [],
@@ -180,4 +202,4 @@ SCRIPTS = {
 }
 
 if __name__ == '__main__':
-    sys.exit(main(sys.argv[1]))
+    sys.exit(main(*sys.argv[1:3]))

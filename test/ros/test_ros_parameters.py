@@ -80,4 +80,6 @@ def test_values_become_settings_and_bad_ones_are_refused_with_the_reason():
     assert refusal(by_name['sync_slop_s'], 5.0) is not None
     assert 'no such file' in refusal(by_name['model_file'], '/nonexistent.npz',
                                      TrackerNodeSettings())
-    assert refusal(by_name['cameras'], ['rig/left'], TrackerNodeSettings()) is not None
+    assert refusal(by_name['cameras'], ['rig/left', 'cam0'], TrackerNodeSettings()) is None
+    for bad in (['/rig/left'], ['rig//left'], ['rig/'], ['2cam'], ['rig/left-1']):
+        assert 'relative ROS names' in refusal(by_name['cameras'], bad, TrackerNodeSettings())
