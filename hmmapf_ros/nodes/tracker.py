@@ -157,6 +157,7 @@ class TrackerNode(Node):
         self.latency_s = deque(maxlen=300)
         self.processing_s = deque(maxlen=300)
         self.last_status = TrackStatus.WAITING_FOR_BACKGROUND
+        self._markers_shown = False       # the MarkerArray figure is on screen
         self.last_ess = 0.0
         self.last_problem = ''
 
@@ -396,6 +397,11 @@ class TrackerNode(Node):
         estimate = None if frame is None else frame.estimate
         msg = outputs.pose_estimate(result, stamp_ns, self.live.settings.tracker.filter)
         self.pub_estimate.publish(msg)
+        gone = result.status in (TrackStatus.NO_PERSON, TrackStatus.LOST)
+        if gone and self._markers_shown:
+            # No stale figure on screen once the person is gone or the track is lost.
+            self.pub_vis.publish(outputs.clear_markers(stamp_ns))
+            self._markers_shown = False
         if estimate is None:
             return
         self.last_ess = estimate.effective_sample_size
@@ -403,8 +409,10 @@ class TrackerNode(Node):
         self.pub_markers.publish(msg.markers)
         # The visual outputs are built only for someone: they cost more than the others.
         shape = frame.shape or self.shape        # scaled when the body's size is estimated
-        if self.p['publish_visualization'] and self.pub_vis.get_subscription_count() > 0:
+        if not gone and self.p['publish_visualization'] and \
+                self.pub_vis.get_subscription_count() > 0:
             self.pub_vis.publish(outputs.body_markers(estimate, shape, stamp_ns))
+            self._markers_shown = True
         if self.p['publish_debug_images']:
             for cam, (message, camera) in images.items():
                 if cam not in result.cameras_used or \

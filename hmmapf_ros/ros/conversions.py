@@ -179,7 +179,7 @@ def camera_to_messages(camera, stamp_ns=0):
 
 # -- body ----------------------------------------------------------------------------------
 
-def joint_state_to_msg(pose, stamp_ns=0, names=None, frame_id='world'):
+def joint_state_to_msg(pose, stamp_ns=0, names=None, frame_id=''):
     """Return a ``sensor_msgs/JointState`` of a 31-DOF pose.
 
     Parameters
@@ -188,6 +188,9 @@ def joint_state_to_msg(pose, stamp_ns=0, names=None, frame_id='world'):
         (31,) float64: radians, and metres for the pelvis translation (indices 3-5).
     names : sequence of str, optional
         The DOF names (default ``hmmapf_ros.body.DOF_NAMES``).
+    frame_id : str
+        Empty by convention: joint states belong to no frame (robot_state_publisher reads
+        them by name).
 
     Returns
     -------

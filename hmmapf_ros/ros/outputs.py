@@ -1,7 +1,8 @@
 """The tracker node's output messages, built from the live tracker's results.
 
 :func:`pose_estimate` (``hmmapf_ros/PoseEstimate``), :func:`body_markers`
-(``visualization_msgs/MarkerArray``: the cones and a stick figure), :func:`debug_overlay` (a
+(``visualization_msgs/MarkerArray``: the cones and a stick figure; :func:`clear_markers`
+removes them), :func:`debug_overlay` (a
 camera image with the model's outline) and :func:`diagnostic_array`
 (``diagnostic_msgs/DiagnosticArray``). Message packages are imported here, so this module is on
 the ROS side of the house (docs/architecture.md).
@@ -112,6 +113,14 @@ def body_markers(estimate, shape, stamp_ns):
             x, y, z = map(float, estimate.mean_markers[index])
             stick.points.append(Point(x=x, y=y, z=z))
     out.markers.append(stick)
+    return out
+
+
+def clear_markers(stamp_ns):
+    """A MarkerArray that deletes every marker shown (DELETEALL): the track is gone."""
+    out = MarkerArray()
+    out.markers.append(Marker(header=conversions.make_header(stamp_ns, WORLD_FRAME),
+                              action=Marker.DELETEALL))
     return out
 
 

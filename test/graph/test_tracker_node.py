@@ -64,8 +64,12 @@ def test_bad_input_is_logged_and_the_node_carries_on(tmp_path):
     assert alive, 'the tracker died during the bad input'
     assert code == 0, f'SIGINT exit code {code}'
     assert 'Traceback' not in text
-    estimates = [json.loads(line) for line in feeder.stdout.splitlines()][:-1]
+    lines = [json.loads(line) for line in feeder.stdout.splitlines()]
+    estimates, summary = lines[:-1], lines[-1]['summary']
     statuses = [e['status'] for e in estimates]
+    # the figure in RViz is cleared when the person leaves; joint states carry no frame
+    assert summary['visualizations'] >= 1 and summary['vis_cleared'] >= 1
+    assert summary['joint_frame_ids'] == ['']
     # each bad case is named once in the log
     for expected in ("got 'yuv422'", 'the camera expects 320x240', 'K is singular',
                      'must be finite', 'does not decode', 'no /cam2/camera_pose',

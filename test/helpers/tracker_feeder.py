@@ -32,7 +32,7 @@ def main(script, namespace=''):
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
     from hmmapf_ros.msg import PoseEstimate
-    from sensor_msgs.msg import CameraInfo, CompressedImage, Image
+    from sensor_msgs.msg import CameraInfo, CompressedImage, Image, JointState
     from visualization_msgs.msg import MarkerArray
 
     spec = SCRIPTS[script]
@@ -70,15 +70,22 @@ def main(script, namespace=''):
         _, pose = conversions.camera_to_messages(cameras[n])
         poses[n].publish(pose)
     summary = {'debug_images': 0, 'debug_size': None, 'visualizations': 0, 'vis_markers': 0,
-               'diagnostics': []}
+               'vis_cleared': 0, 'diagnostics': [], 'joint_frame_ids': []}
 
     def on_debug(msg):
         summary['debug_images'] += 1
         summary['debug_size'] = [msg.width, msg.height, msg.encoding]
 
     def on_visualization(msg):
+        if any(m.action == m.DELETEALL for m in msg.markers):
+            summary['vis_cleared'] += 1
+            return
         summary['visualizations'] += 1
         summary['vis_markers'] = len(msg.markers)
+
+    def on_joints(msg):
+        if msg.header.frame_id not in summary['joint_frame_ids']:
+            summary['joint_frame_ids'].append(msg.header.frame_id)
 
     def on_diagnostics(msg):
         for status in msg.status:
@@ -89,6 +96,7 @@ def main(script, namespace=''):
     node.create_subscription(MarkerArray, f'{ns}/hmmapf/visualization', on_visualization,
                              output_qos())
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, output_qos())
+    node.create_subscription(JointState, f'{ns}/hmmapf/joint_states', on_joints, output_qos())
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and any(
             p.get_subscription_count() == 0 for p in images.values()):

@@ -205,6 +205,7 @@ def test_joint_state_round_trip_and_reordering(conv, rng):
     msg = conv.joint_state_to_msg(pose, stamp_ns=2 * 10**9 + 1, names=DOF_NAMES)
     assert list(msg.name) == list(DOF_NAMES)
     assert len(msg.velocity) == 0 and len(msg.effort) == 0
+    assert msg.header.frame_id == ''     # joint states belong to no frame (REP convention)
     np.testing.assert_array_equal(conv.msg_to_joint_positions(msg, DOF_NAMES), pose)
     # Any order, with an extra joint, comes back in DOF order.
     order = rng.permutation(31)
