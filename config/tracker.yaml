@@ -10,8 +10,9 @@
     # <cam>/camera_info, <cam>/camera_pose in the node's namespace. (read-only)
     cameras: [cam0, cam1]
     # 'raw' (sensor_msgs/Image on <cam>/image_raw), 'compressed' (sensor_msgs/CompressedImage
-    # on <cam>/image_raw/compressed) or 'auto' (both: whichever a camera publishes). One of:
-    # auto, raw, compressed. (read-only)
+    # on <cam>/image_raw/compressed) or 'auto' (the raw images if anyone publishes them, else
+    # the compressed ones; chosen per camera when its first publisher appears). One of: auto,
+    # raw, compressed. (read-only)
     image_transport: 'auto'
     # Rig YAML (hmmapf_ros/camera_rig) with every camera's pose and intrinsics, for rigs
     # without camera_pose topics; empty: use the topics. (read-only)

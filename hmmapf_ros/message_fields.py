@@ -36,15 +36,89 @@ def _convert(image, encoding, desired):
     return cv2.cvtColor(image, codes[(encoding, desired)])
 
 
+#: Encodings read by conversion to one of :data:`ENCODINGS`: name -> (bytes per pixel, the
+#: OpenCV conversion's name in ``cv2``, what it gives). ROS's ``yuv422`` is UYVY,
+#: ``yuv422_yuy2`` (also written ``yuyv``) is YUYV; ``bayer_<pattern>8`` names the colour of
+#: the first row's first two pixels and the second row's (OpenCV's ``COLOR_Bayer<pattern>``).
+CONVERTED_ENCODINGS = {
+    'bgra8': (4, 'COLOR_BGRA2BGR', 'bgr8'),
+    'rgba8': (4, 'COLOR_RGBA2RGB', 'rgb8'),
+    'yuv422': (2, 'COLOR_YUV2BGR_UYVY', 'bgr8'),
+    'uyvy': (2, 'COLOR_YUV2BGR_UYVY', 'bgr8'),
+    'yuv422_yuy2': (2, 'COLOR_YUV2BGR_YUYV', 'bgr8'),
+    'yuyv': (2, 'COLOR_YUV2BGR_YUYV', 'bgr8'),
+    'bayer_rggb8': (1, 'COLOR_BayerRGGB2BGR', 'bgr8'),
+    'bayer_bggr8': (1, 'COLOR_BayerBGGR2BGR', 'bgr8'),
+    'bayer_gbrg8': (1, 'COLOR_BayerGBRG2BGR', 'bgr8'),
+    'bayer_grbg8': (1, 'COLOR_BayerGRBG2BGR', 'bgr8'),
+}
+READABLE_ENCODINGS = tuple(ENCODINGS) + tuple(CONVERTED_ENCODINGS)
+
+
+def _pixel_rows(msg, encoding, bytes_per_pixel):
+    """The message's pixel bytes as (H, W * bytes_per_pixel) uint8, checked against its size."""
+    height, width, step = int(msg.height), int(msg.width), int(msg.step)
+    if height <= 0 or width <= 0:
+        raise EvidenceError(f'image size must be positive, got {width}x{height}')
+    row = width * bytes_per_pixel
+    if step < row:
+        raise EvidenceError(f'image step {step} is less than width * bytes per pixel = {row}')
+    if encoding in ('yuv422', 'uyvy', 'yuv422_yuy2', 'yuyv') and width % 2:
+        raise EvidenceError(f'a {encoding} image needs an even width, got {width}')
+    data = np.frombuffer(msg.data, dtype=np.uint8)
+    # The last row needs only `row` bytes, not a whole `step`.
+    needed = step * (height - 1) + row
+    if data.size < needed:
+        raise EvidenceError(f'a {width}x{height} {encoding} image with step {step} needs '
+                            f'{needed} bytes of data, got {data.size}')
+    rows = np.lib.stride_tricks.as_strided(data, shape=(height, row), strides=(step, 1))
+    return np.ascontiguousarray(rows)
+
+
+def decode_image_msg(msg):
+    """The pixels of a ``sensor_msgs/Image`` in one of :data:`ENCODINGS`, and which.
+
+    rgb8, bgr8 and mono8 come as they are; bgra8 and rgba8 lose their alpha; yuv422 (UYVY),
+    yuv422_yuy2 / yuyv (YUYV) and the four 8-bit Bayer patterns are converted to bgr8 by
+    OpenCV.
+
+    Returns
+    -------
+    (numpy.ndarray, str)
+        (H, W, 3) or (H, W) uint8 (a C-contiguous copy), and 'rgb8', 'bgr8' or 'mono8'.
+
+    Raises
+    ------
+    EvidenceError
+        For another encoding, or a ``step`` or data length that does not fit the size.
+    """
+    encoding = msg.encoding
+    height, width = int(msg.height), int(msg.width)
+    if encoding in ENCODINGS:
+        channels = ENCODINGS[encoding]
+        rows = _pixel_rows(msg, encoding, channels)
+        return rows.reshape((height, width) if channels == 1 else (height, width, 3)), encoding
+    if encoding not in CONVERTED_ENCODINGS:
+        raise EvidenceError(f'image encoding must be one of {", ".join(READABLE_ENCODINGS)}, '
+                            f'got {encoding!r}')
+    import cv2
+    size, code, gives = CONVERTED_ENCODINGS[encoding]
+    rows = _pixel_rows(msg, encoding, size)
+    shape = (height, width) if size == 1 else (height, width, size)
+    return np.ascontiguousarray(cv2.cvtColor(rows.reshape(shape), getattr(cv2, code))), gives
+
+
 def msg_to_image(msg, desired_encoding=None):
     """Return the pixels of a ``sensor_msgs/Image`` as a numpy array.
 
     Parameters
     ----------
     msg : sensor_msgs.msg.Image
-        rgb8, bgr8 or mono8, rows ``step`` bytes apart (``step`` >= width * channels).
+        Any of :data:`READABLE_ENCODINGS` (:func:`decode_image_msg`), rows ``step`` bytes
+        apart (``step`` >= width * bytes per pixel).
     desired_encoding : str, optional
-        Convert to ``'rgb8'``, ``'bgr8'`` or ``'mono8'``; None keeps the message's encoding.
+        Convert to ``'rgb8'``, ``'bgr8'`` or ``'mono8'``; None keeps the message's encoding
+        when it is one of those (and gives bgr8 or rgb8 for the converted ones).
 
     Returns
     -------
@@ -56,26 +130,7 @@ def msg_to_image(msg, desired_encoding=None):
     EvidenceError
         For another encoding, or a ``step`` or data length that does not fit the size.
     """
-    encoding = msg.encoding
-    if encoding not in ENCODINGS:
-        raise EvidenceError(f'image encoding must be one of {", ".join(ENCODINGS)}, '
-                            f'got {encoding!r}')
-    channels = ENCODINGS[encoding]
-    height, width, step = int(msg.height), int(msg.width), int(msg.step)
-    if height <= 0 or width <= 0:
-        raise EvidenceError(f'image size must be positive, got {width}x{height}')
-    row = width * channels
-    if step < row:
-        raise EvidenceError(f'image step {step} is less than width * channels = {row}')
-    data = np.frombuffer(msg.data, dtype=np.uint8)
-    # The last row needs only `row` bytes, not a whole `step`.
-    needed = step * (height - 1) + row
-    if data.size < needed:
-        raise EvidenceError(f'a {width}x{height} {encoding} image with step {step} needs '
-                            f'{needed} bytes of data, got {data.size}')
-    rows = np.lib.stride_tricks.as_strided(data, shape=(height, row), strides=(step, 1))
-    shape = (height, width) if channels == 1 else (height, width, 3)
-    image = np.ascontiguousarray(rows).reshape(shape)
+    image, encoding = decode_image_msg(msg)
     return _convert(image, encoding, desired_encoding)
 
 

@@ -19,7 +19,8 @@ from hmmapf_ros.bags.dataset_writer import (
     DESCRIPTION_TOPIC, JOINT_STATES_TOPIC, MARKERS_TOPIC)
 from hmmapf_ros.bags.reader import BagReader
 from hmmapf_ros.body import DOF_NAMES, MARKER_NAMES
-from hmmapf_ros.errors import BagError
+from hmmapf_ros.errors import BagError, EvidenceError
+from hmmapf_ros.message_fields import decode_image_msg
 
 IMAGE_TYPE = 'sensor_msgs/msg/Image'
 COMPRESSED_TYPE = 'sensor_msgs/msg/CompressedImage'
@@ -40,7 +41,8 @@ def decode_image(msg, type_name):
     image : numpy.ndarray
         (H, W, 3) or (H, W) uint8.
     encoding : str
-        'rgb8', 'bgr8' or 'mono8'.
+        'rgb8', 'bgr8' or 'mono8' (other raw encodings are converted,
+        :func:`hmmapf_ros.message_fields.decode_image_msg`).
 
     Raises
     ------
@@ -57,17 +59,10 @@ def decode_image(msg, type_name):
             raise BagError(f'compressed image ({msg.format}, {data.size} bytes) does not decode')
         return image, ('mono8' if image.ndim == 2 else 'bgr8')
     if type_name == IMAGE_TYPE:
-        channels = {'rgb8': 3, 'bgr8': 3, 'mono8': 1}.get(msg.encoding)
-        if channels is None:
-            raise BagError(f'image encoding must be rgb8, bgr8 or mono8, got {msg.encoding!r}')
-        height, width, step = int(msg.height), int(msg.width), int(msg.step)
-        data = np.frombuffer(bytes(msg.data), dtype=np.uint8)
-        if step < width * channels or data.size < step * height:
-            raise BagError(f'image data of {data.size} bytes too short for {width}x{height} '
-                           f'{msg.encoding} with step {step}')
-        rows = data[:step * height].reshape(height, step)[:, :width * channels]
-        image = rows.reshape((height, width, channels) if channels == 3 else (height, width))
-        return np.ascontiguousarray(image), str(msg.encoding)
+        try:
+            return decode_image_msg(msg)
+        except EvidenceError as error:
+            raise BagError(str(error)) from None
     raise BagError(f'not an image message type: {type_name}')
 
 

@@ -165,14 +165,10 @@ class TrackerNode(Node):
         # qos_overrides.<topic>.subscription.* parameters can change it.
         camera_qos = camera_input_qos()
         overrides = QoSOverridingOptions.with_default_policies()
+        self.transports = {}            # camera -> 'raw' or 'compressed', once subscribed
         for cam in self.cameras:
-            if p['image_transport'] in ('raw', 'auto'):
-                self.create_subscription(Image, f'{cam}/image_raw', self._image_callback(cam),
-                                         camera_qos, qos_overriding_options=overrides)
-            if p['image_transport'] in ('compressed', 'auto'):
-                self.create_subscription(CompressedImage, f'{cam}/image_raw/compressed',
-                                         self._image_callback(cam), camera_qos,
-                                         qos_overriding_options=overrides)
+            if p['image_transport'] != 'auto':
+                self._subscribe_images(cam, p['image_transport'])
             self.create_subscription(CameraInfo, f'{cam}/camera_info',
                                      self._info_callback(cam), camera_qos,
                                      qos_overriding_options=overrides)
@@ -191,6 +187,9 @@ class TrackerNode(Node):
                                                      out) for cam in self.cameras}
         self.create_timer(p['diagnostics_period_s'], self._publish_diagnostics)
         self.create_timer(0.25, self._update_active_cameras)
+        if p['image_transport'] == 'auto':
+            self._choose_transports()
+            self.create_timer(0.25, self._choose_transports)
 
         # evidence of set n + 1 overlapping the filter step of set n, and the drop rule
         self._pipeline = TwoStagePipeline(self._prepare, self._finish,
@@ -199,6 +198,29 @@ class TrackerNode(Node):
             f'tracking {p["filter"]} {p["n_particles"]} x {p["n_layers"]} with cameras '
             f'{self.cameras} ({p["image_transport"]}); learning the background from '
             f'{p["background_frames"]} frames per camera')
+
+    def _subscribe_images(self, cam, transport):
+        kind, topic = (Image, f'{cam}/image_raw') if transport == 'raw' else \
+            (CompressedImage, f'{cam}/image_raw/compressed')
+        self.create_subscription(kind, topic, self._image_callback(cam), camera_input_qos(),
+                                 qos_overriding_options=QoSOverridingOptions
+                                 .with_default_policies())
+        self.transports[cam] = transport
+
+    def _choose_transports(self):
+        # image_transport auto: subscribe to each camera's raw images if anyone publishes
+        # them, else to its compressed images, once the first publisher of either is seen;
+        # never both, so no frame arrives twice.
+        for cam in self.cameras:
+            if cam in self.transports:
+                continue
+            for transport, topic in (('raw', f'{cam}/image_raw'),
+                                     ('compressed', f'{cam}/image_raw/compressed')):
+                if self.count_publishers(self.resolve_topic_name(topic)) > 0:
+                    self._subscribe_images(cam, transport)
+                    self.get_logger().info(f'{cam}: receiving {transport} images '
+                                           f'({self.resolve_topic_name(topic)})')
+                    break
 
     def stop(self):
         """Stop the worker thread and the evidence threads."""
@@ -334,7 +356,7 @@ class TrackerNode(Node):
         if isinstance(msg, CompressedImage):
             return lambda reduction: (
                 conversions.compressed_to_image(msg, 'rgb8', reduction), 'rgb8', reduction)
-        return lambda reduction: (conversions.msg_to_image(msg), msg.encoding, 1)
+        return lambda reduction: (*conversions.decode_image_msg(msg), 1)
 
     def _prepare(self, synced):
         """Build the set's camera frames and start their evidence; None if none usable."""

@@ -125,7 +125,8 @@ TRACKER_PARAMETERS = (
              array_type='string'),
     _tracker('image_transport', 'image_transport', "'raw' (sensor_msgs/Image on "
              "<cam>/image_raw), 'compressed' (sensor_msgs/CompressedImage on "
-             "<cam>/image_raw/compressed) or 'auto' (both: whichever a camera publishes)",
+             "<cam>/image_raw/compressed) or 'auto' (the raw images if anyone publishes them, "
+             "else the compressed ones; chosen per camera when its first publisher appears)",
              choices=TRANSPORTS),
     _tracker('calibration_file', 'calibration_file', "Rig YAML (hmmapf_ros/camera_rig) with "
              "every camera's pose and intrinsics, for rigs without camera_pose topics; empty: "

@@ -82,7 +82,7 @@ def test_decode_raw_image_with_padded_rows(rng):
     decoded, encoding = decode_image(Msg, 'sensor_msgs/msg/Image')
     np.testing.assert_array_equal(decoded, image)
     assert encoding == 'rgb8'
-    Msg.encoding = 'yuv422'
+    Msg.encoding = '16UC1'         # depth images are not read
     with pytest.raises(BagError, match='encoding'):
         decode_image(Msg, 'sensor_msgs/msg/Image')
 

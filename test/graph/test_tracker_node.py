@@ -67,12 +67,15 @@ def test_bad_input_is_logged_and_the_node_carries_on(tmp_path):
     lines = [json.loads(line) for line in feeder.stdout.splitlines()]
     estimates, summary = lines[:-1], lines[-1]['summary']
     statuses = [e['status'] for e in estimates]
+    # raw and compressed both offered: the raw images only, never both
+    assert summary['raw_subscribers'] == ['hmmapf_tracker']
+    assert summary['compressed_subscribers'] == []
     # the figure in RViz is cleared when the person leaves; joint states carry no frame
     assert summary['visualizations'] >= 1 and summary['vis_cleared'] >= 1
     assert summary['joint_frame_ids'] == ['']
     # each bad case is named once in the log
-    for expected in ("got 'yuv422'", 'the camera expects 320x240', 'K is singular',
-                     'must be finite', 'does not decode', 'no /cam2/camera_pose',
+    for expected in ("got '16UC1'", 'the camera expects 320x240', 'K is singular',
+                     'must be finite', 'no /cam2/camera_pose',
                      "['cam1'] stopped publishing", "['cam1'] publishing again"):
         assert expected in text, f'no warning mentioning {expected!r}'
     # it tracked, lost the person when they left, and re-acquired them
@@ -107,6 +110,31 @@ def test_a_burst_of_sets_is_caught_up_or_dropped_to_the_newest(max_wait_s):
     else:
         assert len(answered) < len(bursts)
         assert set_stamps[16] in stamps and set_stamps[24] in stamps    # each burst's newest
+
+
+def test_compressed_images_are_read_when_no_raw_ones_are_offered(tmp_path):
+    require_built_package()
+    env = isolated_ros_env()
+    log = tmp_path / 'tracker.log'
+    args = [_tracker_exe(), '--ros-args', '-p', 'background_frames:=5', '-p', 'n_particles:=20',
+            '-p', 'evidence_scale:=1.0', '-p', 'init_mode:=auto']
+    with open(log, 'w') as stream:
+        tracker = subprocess.Popen(args, env=env, stdout=stream, stderr=subprocess.STDOUT)
+        try:
+            feeder = subprocess.run([PYTHON, str(HELPERS / 'tracker_feeder.py'),
+                                     'compressed_only'], env=env, capture_output=True,
+                                    text=True, timeout=180)
+        finally:
+            assert _stop(tracker) == 0
+    assert feeder.returncode == 0, feeder.stderr
+    lines = [json.loads(line) for line in feeder.stdout.splitlines()]
+    estimates, summary = lines[:-1], lines[-1]['summary']
+    assert summary['compressed_subscribers'] == ['hmmapf_tracker']
+    assert summary['raw_subscribers'] == []
+    assert sum(e['status'] == 3 and e['n_cameras'] == 2 for e in estimates) >= 4
+    text = log.read_text()
+    assert 'does not decode' in text and 'Traceback' not in text   # the corrupt frames
+    assert any(e['n_cameras'] == 1 and e['has_pose'] for e in estimates)
 
 
 def test_a_camera_publishing_best_effort_feeds_the_tracker():

@@ -54,7 +54,9 @@ def main(script, namespace=''):
     # A camera driver's sensor-data QoS (best effort, keep last 5), or the player's (reliable).
     camera_qos = qos_profile_sensor_data if spec.get('best_effort') else sensor_qos()
     ns = namespace.rstrip('/')
-    images = {n: node.create_publisher(Image, f'{ns}/{n}/image_raw', camera_qos) for n in names}
+    # compressed_only: a camera that offers no raw images at all
+    images = {} if spec.get('compressed_only') else {
+        n: node.create_publisher(Image, f'{ns}/{n}/image_raw', camera_qos) for n in names}
     compressed = {n: node.create_publisher(CompressedImage, f'{ns}/{n}/image_raw/compressed',
                                            camera_qos) for n in names}
     infos = {n: node.create_publisher(CameraInfo, f'{ns}/{n}/camera_info', camera_qos)
@@ -99,7 +101,7 @@ def main(script, namespace=''):
     node.create_subscription(JointState, f'{ns}/hmmapf/joint_states', on_joints, output_qos())
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and any(
-            p.get_subscription_count() == 0 for p in images.values()):
+            p.get_subscription_count() == 0 for p in (images or compressed).values()):
         rclpy.spin_once(node, timeout_sec=0.1)
     time.sleep(1.0)
     # How the tracker subscribes to the images, as the graph reports it.
@@ -131,11 +133,16 @@ def main(script, namespace=''):
                     pose, scene.shape, camera, backgrounds[n])
                 picture = noisy(rng, picture)
                 info, _ = conversions.camera_to_messages(camera, stamp)
-                img = conversions.image_to_msg(picture, 'bgr8', stamp, f'{n}_optical')
-                publisher = images[n]
+                if spec.get('compressed_only'):
+                    img = conversions.image_to_compressed(picture, 'png', 'bgr8', stamp,
+                                                          f'{n}_optical')
+                    publisher = compressed[n]
+                else:
+                    img = conversions.image_to_msg(picture, 'bgr8', stamp, f'{n}_optical')
+                    publisher = images[n]
                 if n == 'cam1':
                     if what == 'wrong_encoding':
-                        img.encoding = 'yuv422'
+                        img.encoding = '16UC1'
                     elif what == 'size_mismatch':
                         img = conversions.image_to_msg(picture[:60, :80].copy(), 'bgr8',
                                                        stamp, f'{n}_optical')
@@ -167,6 +174,10 @@ def main(script, namespace=''):
     end = time.monotonic() + 3.0
     while time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.05)
+    # Which of the first camera's image topics the tracker subscribed to.
+    for key, topic in (('raw_subscribers', f'{ns}/{names[0]}/image_raw'),
+                       ('compressed_subscribers', f'{ns}/{names[0]}/image_raw/compressed')):
+        summary[key] = sorted(i.node_name for i in node.get_subscriptions_info_by_topic(topic))
     for item in received:
         print(json.dumps(item))
     print(json.dumps({'summary': summary}))
@@ -182,7 +193,6 @@ SCRIPTS = {
             ('background', 6), ('person', 4),
             ('wrong_encoding', 2), ('person', 2), ('size_mismatch', 2), ('person', 2),
             ('zero_k', 2), ('person', 2), ('nan_k', 2), ('person', 2),
-            ('corrupt_compressed', 2), ('person', 3),
             ('empty', 3), ('person', 4),
             ('cam1_stopped', 25), ('person', 6),
         ]},
@@ -191,6 +201,10 @@ SCRIPTS = {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'],
         'steps': [('background', 6), ('person', 6), ('burst', 5), ('person', 3),
                   ('burst', 5), ('person', 3)]},
+    # cameras that offer compressed images only (PNG), two of cam1's corrupt
+    'compressed_only': {
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'compressed_only': True,
+        'steps': [('background', 6), ('person', 4), ('corrupt_compressed', 2), ('person', 4)]},
     # a camera driver that publishes with the sensor-data QoS (best effort)
     'best_effort': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'best_effort': True,
