@@ -91,5 +91,15 @@ endforeach()
 install(DIRECTORY config/ DESTINATION share/${PROJECT_NAME}/config)
 install(FILES resource/executables.txt DESTINATION share/${PROJECT_NAME}/resource)
 
+# `colcon test` runs the pytest suite (the tests that need the built package find it through
+# the test environment colcon sets up). scripts/build.sh builds with BUILD_TESTING=OFF and
+# scripts/test.sh runs pytest itself.
+if(BUILD_TESTING)
+  find_package(ament_cmake_pytest REQUIRED)
+  ament_add_pytest_test(hmmapf_ros_pytest "${CMAKE_CURRENT_SOURCE_DIR}/test"
+    WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}"
+    TIMEOUT 1800)
+endif()
+
 ament_export_dependencies(rosidl_default_runtime)
 ament_package()

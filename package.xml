@@ -22,6 +22,7 @@
 
   <exec_depend>rosidl_default_runtime</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
@@ -31,8 +32,16 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- rosdistro's rosdep/python.yaml: pip on Ubuntu noble -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
 
+  <test_depend>ament_cmake_pytest</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <!-- mcap_ros2 (and the mcap library it pulls in) read the bags back in the tests; pip -->
+  <test_depend>mcap-ros2-support</test_depend>
+  <!-- hmmlearn, the reference Baum-Welch of one test, has no rosdep key: pip install hmmlearn
+       (requirements.lock pins it; the test is skipped without it) -->
 
   <member_of_group>rosidl_interface_packages</member_of_group>
 

@@ -56,3 +56,45 @@ def test_the_rules_see_imports():
     found = set(_imports(PACKAGE / 'nodes' / 'tracker.py'))
     assert {'rclpy', 'hmmapf_ros.tracking.live', 'hmmapf_ros.msg'} <= found
     assert _is_ros('sensor_msgs.msg') and not _is_ros('hmmapf_ros.tracking')
+
+
+# The rosdep key that provides each third-party module the package imports (rosdistro's
+# rosdep/python.yaml for the Python ones); hmmlearn has none (pip, documented in package.xml).
+ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'cv2': 'python3-opencv',
+               'yaml': 'python3-yaml', 'rosbags': 'python3-rosbags-pip',
+               'matplotlib': 'python3-matplotlib', 'mcap': 'mcap-ros2-support',
+               'mcap_ros2': 'mcap-ros2-support', 'pytest': 'python3-pytest'}
+NO_ROSDEP_KEY = {'hmmlearn'}
+
+
+def _third_party(paths):
+    import sys
+    paths = list(paths)
+    local = {'hmmapf_ros', 'helpers'} | {p.stem for p in (REPO / 'test').rglob('*.py')}
+    found = set()
+    for path in paths:
+        for name in _imports(path):
+            top = name.split('.')[0]
+            if top not in sys.stdlib_module_names and top not in local:
+                found.add(top)
+    return found
+
+
+def _declared():
+    import xml.etree.ElementTree as ElementTree
+    root = ElementTree.parse(REPO / 'package.xml').getroot()
+    run = {e.text for tag in ('depend', 'exec_depend') for e in root.iter(tag)}
+    return run, run | {e.text for e in root.iter('test_depend')}
+
+
+def test_every_import_is_declared_in_package_xml():
+    run, test = _declared()
+    library = _third_party(PACKAGE.rglob('*.py'))
+    tests = _third_party((REPO / 'test').rglob('*.py')) - NO_ROSDEP_KEY
+    missing = sorted(f'{m} ({ROSDEP_KEYS.get(m, m)})' for m in library
+                     if ROSDEP_KEYS.get(m, m) not in run)
+    assert not missing, f'package.xml lacks exec_depends for {missing}'
+    missing = sorted(f'{m} ({ROSDEP_KEYS.get(m, m)})' for m in tests
+                     if ROSDEP_KEYS.get(m, m) not in test)
+    assert not missing, f'package.xml lacks test_depends for {missing}'
+    assert 'hmmlearn' in (REPO / 'package.xml').read_text()      # the documented exception

@@ -112,3 +112,20 @@ def test_pip_wheel_shares_version_executables_and_data(tmp_path):
         env={k: v for k, v in os.environ.items() if k != 'HMMAPF_NATIVE_LIBRARY'})
     assert check.returncode == 0, check.stderr
     assert check.stdout.strip().startswith(str(unpacked))
+
+
+def test_colcon_test_runs_the_pytest_suite(tmp_path):
+    """With BUILD_TESTING on (a workspace's default), CMake registers the suite for ctest."""
+    require_built_package()
+    cmake = shutil.which('cmake')
+    if cmake is None:
+        pytest.skip('cmake is not installed')
+    configure = subprocess.run(
+        [cmake, '-S', str(REPO), '-B', str(tmp_path), '-DBUILD_TESTING=ON',
+         f'-DPython3_EXECUTABLE={sys.executable}'], capture_output=True, text=True, timeout=300)
+    assert configure.returncode == 0, configure.stdout[-2000:] + configure.stderr[-2000:]
+    listed = subprocess.run(['ctest', '-N', '--test-dir', str(tmp_path)], capture_output=True,
+                            text=True, timeout=60)
+    assert 'hmmapf_ros_pytest' in listed.stdout, listed.stdout
+    registered = (tmp_path / 'CTestTestfile.cmake').read_text()
+    assert '"-m" "pytest"' in registered and f'"{REPO / "test"}"' in registered
