@@ -89,6 +89,7 @@ foreach(_line IN LISTS _exe_lines)
 endforeach()
 
 install(DIRECTORY config/ DESTINATION share/${PROJECT_NAME}/config)
+install(DIRECTORY launch/ DESTINATION share/${PROJECT_NAME}/launch)
 install(FILES resource/executables.txt DESTINATION share/${PROJECT_NAME}/resource)
 
 # `colcon test` runs the pytest suite (the tests that need the built package find it through

@@ -35,6 +35,9 @@
   <!-- rosdistro's rosdep/python.yaml: pip on Ubuntu noble -->
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- launch/*.launch.py -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
 
   <test_depend>ament_cmake_pytest</test_depend>
   <test_depend>python3-pytest</test_depend>

@@ -63,7 +63,8 @@ def test_the_rules_see_imports():
 ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'cv2': 'python3-opencv',
                'yaml': 'python3-yaml', 'rosbags': 'python3-rosbags-pip',
                'matplotlib': 'python3-matplotlib', 'mcap': 'mcap-ros2-support',
-               'mcap_ros2': 'mcap-ros2-support', 'pytest': 'python3-pytest'}
+               'mcap_ros2': 'mcap-ros2-support', 'pytest': 'python3-pytest',
+               'launch': 'launch', 'launch_ros': 'launch_ros'}
 NO_ROSDEP_KEY = {'hmmlearn'}
 
 
@@ -89,7 +90,7 @@ def _declared():
 
 def test_every_import_is_declared_in_package_xml():
     run, test = _declared()
-    library = _third_party(PACKAGE.rglob('*.py'))
+    library = _third_party(list(PACKAGE.rglob('*.py')) + list((REPO / 'launch').glob('*.py')))
     tests = _third_party((REPO / 'test').rglob('*.py')) - NO_ROSDEP_KEY
     missing = sorted(f'{m} ({ROSDEP_KEYS.get(m, m)})' for m in library
                      if ROSDEP_KEYS.get(m, m) not in run)
