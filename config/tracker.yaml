@@ -78,3 +78,6 @@
     diagnostics_period_s: 1.0
     # Seed of the filter's random generator. Range [0, 2147483647]. (read-only)
     seed: 0
+    # Prefix of the link names of the body's URDF, published on robot_description (e.g. left/
+    # for a second tracker). (read-only)
+    frame_prefix: ''

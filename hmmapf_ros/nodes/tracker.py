@@ -33,10 +33,12 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, JointState
+from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from hmmapf_ros.activity.model_file import ActivityModel
 from hmmapf_ros.body import BodyShape, default_body_shape
+from hmmapf_ros.body.urdf import body_urdf
 from hmmapf_ros.camera.rig import load_rig
 from hmmapf_ros.errors import HmmapfError
 from hmmapf_ros.msg import MarkerSet, PoseEstimate
@@ -183,6 +185,11 @@ class TrackerNode(Node):
         self.pub_estimate = self.create_publisher(PoseEstimate, 'hmmapf/estimate', out)
         self.pub_vis = self.create_publisher(MarkerArray, 'hmmapf/visualization', out)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', out)
+        # The body as a URDF for robot_state_publisher and RViz (latched; sent again when the
+        # body's size is estimated).
+        self.pub_description = self.create_publisher(String, 'robot_description', latched_qos())
+        self._described_shape = None
+        self._describe(shape)
         self.pub_debug = {cam: self.create_publisher(Image, f'hmmapf/debug/{cam}/image',
                                                      out) for cam in self.cameras}
         self.create_timer(p['diagnostics_period_s'], self._publish_diagnostics)
@@ -198,6 +205,11 @@ class TrackerNode(Node):
             f'tracking {p["filter"]} {p["n_particles"]} x {p["n_layers"]} with cameras '
             f'{self.cameras} ({p["image_transport"]}); learning the background from '
             f'{p["background_frames"]} frames per camera')
+
+    def _describe(self, shape):
+        if shape is not self._described_shape:
+            self.pub_description.publish(String(data=body_urdf(shape, self.p['frame_prefix'])))
+            self._described_shape = shape
 
     def _subscribe_images(self, cam, transport):
         kind, topic = (Image, f'{cam}/image_raw') if transport == 'raw' else \
@@ -431,6 +443,7 @@ class TrackerNode(Node):
         self.pub_markers.publish(msg.markers)
         # The visual outputs are built only for someone: they cost more than the others.
         shape = frame.shape or self.shape        # scaled when the body's size is estimated
+        self._describe(shape)
         if not gone and self.p['publish_visualization'] and \
                 self.pub_vis.get_subscription_count() > 0:
             self.pub_vis.publish(outputs.body_markers(estimate, shape, stamp_ns))

@@ -70,6 +70,8 @@ class TrackerNodeSettings:
     publish_visualization, publish_debug_images : bool
     diagnostics_period_s : float
     seed : int
+    frame_prefix : str
+        Put before every link name of the body's URDF (``robot_description``), e.g. 'left/'.
     """
 
     cameras: tuple = ('cam0', 'cam1')
@@ -84,6 +86,7 @@ class TrackerNodeSettings:
     publish_debug_images: bool = False
     diagnostics_period_s: float = 1.0
     seed: int = 0
+    frame_prefix: str = ''
 
     def __post_init__(self):
         object.__setattr__(self, 'cameras', tuple(self.cameras))
@@ -109,6 +112,9 @@ class TrackerNodeSettings:
                 raise ConfigError(f'{name} must be a finite number > 0, got {value!r}')
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError(f'seed must be an integer >= 0, got {self.seed!r}')
+        if not isinstance(self.frame_prefix, str) or any(c.isspace() for c in self.frame_prefix):
+            raise ConfigError(f'frame_prefix must be a string without spaces, got '
+                              f'{self.frame_prefix!r}')
 
 
 def _tracker(name, path, description, **kw):
@@ -185,6 +191,8 @@ TRACKER_PARAMETERS = (
     _tracker('diagnostics_period_s', 'diagnostics_period_s', 'Period of /diagnostics (s)',
              range=(0.1, 60.0)),
     _tracker('seed', 'seed', "Seed of the filter's random generator", range=(0, 2**31 - 1)),
+    _tracker('frame_prefix', 'frame_prefix', "Prefix of the link names of the body's URDF, "
+             'published on robot_description (e.g. left/ for a second tracker)'),
 )
 
 

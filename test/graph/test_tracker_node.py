@@ -146,6 +146,9 @@ def test_a_camera_publishing_best_effort_feeds_the_tracker():
     estimates, summary = lines[:-1], lines[-1]['summary']
     assert {'node': 'hmmapf_tracker', 'reliability': 'best_effort'} in \
         summary['image_subscriptions']
+    # the body's URDF, latched, with the 31 JointState names as its moving joints
+    assert summary['descriptions'] >= 1 and summary['description_joints'] == 31
+    assert summary['description_root'] == 'world'
     tracked = [e for e in estimates if e['status'] == 3]
     assert len(tracked) >= 5 and all(e['n_cameras'] == 2 for e in tracked)
 
@@ -156,7 +159,8 @@ def test_two_trackers_in_their_own_namespaces_run_side_by_side():
     env = isolated_ros_env()
     common = ['-p', 'background_frames:=5', '-p', 'n_particles:=20', '-p', 'init_mode:=auto',
               '-p', 'diagnostics_period_s:=0.2']
-    trackers = [subprocess.Popen([_tracker_exe(), '--ros-args', '-r', f'__ns:=/{side}'] + common,
+    trackers = [subprocess.Popen([_tracker_exe(), '--ros-args', '-r', f'__ns:=/{side}',
+                                  '-p', f'frame_prefix:={side}/'] + common,
                                  env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                 for side in ('left', 'right')]
     try:
@@ -178,6 +182,8 @@ def test_two_trackers_in_their_own_namespaces_run_side_by_side():
     assert right and not any(e['status'] == 3 or e['has_pose'] for e in right)
     names = lines['left'][-1]['summary']['diagnostics']
     assert '/left/hmmapf_tracker: tracking' in names and '/right/hmmapf_tracker: tracking' in names
+    assert lines['left'][-1]['summary']['description_root'] == 'left/world'
+    assert lines['right'][-1]['summary']['description_root'] == 'right/world'
     subscribers = lines['left'][-1]['summary']['image_subscriptions']
     assert subscribers == [{'node': 'hmmapf_tracker', 'reliability': 'best_effort'}]
 

@@ -33,6 +33,7 @@ def main(script, namespace=''):
     from geometry_msgs.msg import PoseStamped
     from hmmapf_ros.msg import PoseEstimate
     from sensor_msgs.msg import CameraInfo, CompressedImage, Image, JointState
+    from std_msgs.msg import String
     from visualization_msgs.msg import MarkerArray
 
     spec = SCRIPTS[script]
@@ -72,7 +73,8 @@ def main(script, namespace=''):
         _, pose = conversions.camera_to_messages(cameras[n])
         poses[n].publish(pose)
     summary = {'debug_images': 0, 'debug_size': None, 'visualizations': 0, 'vis_markers': 0,
-               'vis_cleared': 0, 'diagnostics': [], 'joint_frame_ids': []}
+               'vis_cleared': 0, 'diagnostics': [], 'joint_frame_ids': [],
+               'descriptions': 0, 'description_joints': 0, 'description_root': None}
 
     def on_debug(msg):
         summary['debug_images'] += 1
@@ -84,6 +86,13 @@ def main(script, namespace=''):
             return
         summary['visualizations'] += 1
         summary['vis_markers'] = len(msg.markers)
+
+    def on_description(msg):
+        import xml.etree.ElementTree as ElementTree
+        root = ElementTree.fromstring(msg.data)
+        summary['descriptions'] += 1
+        summary['description_joints'] = sum(j.get('type') != 'fixed' for j in root.iter('joint'))
+        summary['description_root'] = next(root.iter('link')).get('name')
 
     def on_joints(msg):
         if msg.header.frame_id not in summary['joint_frame_ids']:
@@ -99,6 +108,7 @@ def main(script, namespace=''):
                              output_qos())
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, output_qos())
     node.create_subscription(JointState, f'{ns}/hmmapf/joint_states', on_joints, output_qos())
+    node.create_subscription(String, f'{ns}/robot_description', on_description, latched_qos())
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and any(
             p.get_subscription_count() == 0 for p in (images or compressed).values()):
