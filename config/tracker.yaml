@@ -78,6 +78,10 @@
     diagnostics_period_s: 1.0
     # Seed of the filter's random generator. Range [0, 2147483647]. (read-only)
     seed: 0
-    # Prefix of the link names of the body's URDF, published on robot_description (e.g. left/
-    # for a second tracker). (read-only)
+    # Prefix of the link names of the body's URDF, published on robot_description, and of the
+    # frames on /tf (e.g. left/ for a second tracker). (read-only)
     frame_prefix: ''
+    # Broadcast the body's part and marker frames on /tf (world -> <frame_prefix>pelvis, ...);
+    # turn off when robot_state_publisher publishes them from robot_description and
+    # hmmapf/joint_states.
+    publish_tf: true

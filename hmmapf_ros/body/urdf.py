@@ -14,8 +14,8 @@ RobotModel display and tf2 lookups see the tracked body. The tree:
   the midpoint of two of them (``torso_top`` on the pelvis and ``chest`` on the chest), as in
   the body model, so it has no frame of its own.
 
-Links are named ``<prefix><part>`` (``pelvis``, ``left_thigh``, ..., ``chest``, the clavicles,
-``head``); intermediate links between
+The root link is the world frame (``world``); the others are named ``<prefix><part>``
+(``pelvis``, ``left_thigh``, ..., ``chest``, the clavicles, ``head``); intermediate links between
 the revolute joints of one body joint are ``<prefix><dof>_link``. Cones are drawn as cylinders
 of the mean radius (visual only). Pure Python: no ROS needed.
 """
@@ -126,16 +126,19 @@ def _cone_visual(shape, index):
             f'</material>\n    </visual>')
 
 
-def body_urdf(shape, prefix='', name='hmmapf_body'):
+def body_urdf(shape, prefix='', name='hmmapf_body', world_frame='world'):
     """The URDF (XML text) of a body shape.
 
     Parameters
     ----------
     shape : hmmapf_ros.body.BodyShape
     prefix : str
-        Put before every link name (e.g. 'left/'), as the node's ``frame_prefix`` does for TF.
+        Put before every link name but the root (e.g. 'left/'), as the node's
+        ``frame_prefix`` does for TF.
     name : str
         The robot's name.
+    world_frame : str
+        The root link: the world frame the pelvis translation is measured in.
 
     Returns
     -------
@@ -144,13 +147,12 @@ def body_urdf(shape, prefix='', name='hmmapf_body'):
     L = np.asarray(shape.lengths_m, dtype=np.float64)
     visuals = {CONE_LINKS[c]: _cone_visual(shape, i) for i, c in enumerate(CONE_NAMES)}
     p = prefix
-    parts = ['<?xml version="1.0"?>', f'<robot name={quoteattr(name)}>',
-             _link(f'{p}world')]
+    parts = ['<?xml version="1.0"?>', f'<robot name={quoteattr(name)}>', _link(world_frame)]
     # The floating pelvis: x, y, z along the world's axes, then E = Rz Rx Ry.
     chain = [('pelvis_tx', 'prismatic', (1, 0, 0)), ('pelvis_ty', 'prismatic', (0, 1, 0)),
              ('pelvis_tz', 'prismatic', (0, 0, 1)), ('pelvis_rz', 'revolute', (0, 0, 1)),
              ('pelvis_rx', 'revolute', (1, 0, 0)), ('pelvis_ry', 'revolute', (0, 1, 0))]
-    parent = f'{p}world'
+    parent = world_frame
     for k, (dof, kind, axis) in enumerate(chain):
         child = f'{p}pelvis' if k == len(chain) - 1 else f'{p}{dof}_link'
         parts.append(_link(child, visuals.get('pelvis') if child == f'{p}pelvis' else None))
@@ -177,3 +179,28 @@ def body_urdf(shape, prefix='', name='hmmapf_body'):
                             xyz=position(L)))
     parts.append('</robot>')
     return '\n'.join(parts) + '\n'
+
+
+def part_frames(geometry, prefix=''):
+    """The frames the tracker broadcasts on TF: each body part and each marker, in the world.
+
+    Parameters
+    ----------
+    geometry : hmmapf_ros.body.BodyGeometry
+        The posed body of one pose (:func:`hmmapf_ros.body.forward_kinematics`).
+    prefix : str
+        As :func:`body_urdf`'s.
+
+    Returns
+    -------
+    list of (str, numpy.ndarray (3, 3), numpy.ndarray (3,))
+        ``(frame, R_world_frame, t_world_frame)``: the 10 part links of :func:`body_urdf`
+        (same names, same poses) and ``<prefix>marker_<name>`` at each of the 15 markers,
+        aligned with the world.
+    """
+    from hmmapf_ros.body.kinematics import MARKER_NAMES
+    frames = [(f'{prefix}{CONE_LINKS[c]}', geometry.R_world_part[0, i],
+               geometry.t_world_part[0, i]) for i, c in enumerate(CONE_NAMES)]
+    frames += [(f'{prefix}marker_{m}', np.eye(3), geometry.markers[0, k])
+               for k, m in enumerate(MARKER_NAMES)]
+    return frames

@@ -34,11 +34,12 @@ from rclpy.node import Node
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, JointState
 from std_msgs.msg import String
+from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from hmmapf_ros.activity.model_file import ActivityModel
-from hmmapf_ros.body import BodyShape, default_body_shape
-from hmmapf_ros.body.urdf import body_urdf
+from hmmapf_ros.body import BodyShape, default_body_shape, forward_kinematics
+from hmmapf_ros.body.urdf import body_urdf, part_frames
 from hmmapf_ros.camera.rig import load_rig
 from hmmapf_ros.errors import HmmapfError
 from hmmapf_ros.msg import MarkerSet, PoseEstimate
@@ -46,7 +47,7 @@ from hmmapf_ros.nodes._startup import report_bad_ros_arguments, wants_help
 from hmmapf_ros.ros import conversions, outputs
 from hmmapf_ros.ros.node_parameters import TRACKER_PARAMETERS, TrackerNodeSettings
 from hmmapf_ros.ros.parameters import apply_values, declare, refusal, with_value
-from hmmapf_ros.ros.qos import camera_input_qos, latched_qos, output_qos, sensor_qos
+from hmmapf_ros.ros.qos import camera_input_qos, latched_qos, output_qos, sensor_qos, tf_qos
 from hmmapf_ros.ros.sync import ApproximateTimeSynchronizer, SyncSettings, Throttle
 from hmmapf_ros.tracking import TrackStatus
 from hmmapf_ros.tracking.live import CameraFrame, LiveSettings, LiveTracker
@@ -188,6 +189,7 @@ class TrackerNode(Node):
         # The body as a URDF for robot_state_publisher and RViz (latched; sent again when the
         # body's size is estimated).
         self.pub_description = self.create_publisher(String, 'robot_description', latched_qos())
+        self.pub_tf = self.create_publisher(TFMessage, '/tf', tf_qos())
         self._described_shape = None
         self._describe(shape)
         self.pub_debug = {cam: self.create_publisher(Image, f'hmmapf/debug/{cam}/image',
@@ -441,6 +443,10 @@ class TrackerNode(Node):
         self.last_ess = estimate.effective_sample_size
         self.pub_joints.publish(conversions.joint_state_to_msg(estimate.mean_pose, stamp_ns))
         self.pub_markers.publish(msg.markers)
+        if not gone and self.p['publish_tf']:
+            geometry = forward_kinematics(estimate.mean_pose, frame.shape or self.shape)
+            self.pub_tf.publish(outputs.transforms(
+                part_frames(geometry, self.p['frame_prefix']), stamp_ns))
         # The visual outputs are built only for someone: they cost more than the others.
         shape = frame.shape or self.shape        # scaled when the body's size is estimated
         self._describe(shape)

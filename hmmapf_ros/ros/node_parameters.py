@@ -71,7 +71,11 @@ class TrackerNodeSettings:
     diagnostics_period_s : float
     seed : int
     frame_prefix : str
-        Put before every link name of the body's URDF (``robot_description``), e.g. 'left/'.
+        Put before every link name of the body's URDF (``robot_description``) and every frame
+        the tracker broadcasts, e.g. 'left/'.
+    publish_tf : bool
+        Broadcast the body's part and marker frames on /tf (off when robot_state_publisher
+        turns the joint states into TF instead).
     """
 
     cameras: tuple = ('cam0', 'cam1')
@@ -87,6 +91,7 @@ class TrackerNodeSettings:
     diagnostics_period_s: float = 1.0
     seed: int = 0
     frame_prefix: str = ''
+    publish_tf: bool = True
 
     def __post_init__(self):
         object.__setattr__(self, 'cameras', tuple(self.cameras))
@@ -192,7 +197,11 @@ TRACKER_PARAMETERS = (
              range=(0.1, 60.0)),
     _tracker('seed', 'seed', "Seed of the filter's random generator", range=(0, 2**31 - 1)),
     _tracker('frame_prefix', 'frame_prefix', "Prefix of the link names of the body's URDF, "
-             'published on robot_description (e.g. left/ for a second tracker)'),
+             'published on robot_description, and of the frames on /tf (e.g. left/ for a second '
+             'tracker)'),
+    _tracker('publish_tf', 'publish_tf', "Broadcast the body's part and marker frames on /tf "
+             '(world -> <frame_prefix>pelvis, ...); turn off when robot_state_publisher '
+             'publishes them from robot_description and hmmapf/joint_states', read_only=False),
 )
 
 

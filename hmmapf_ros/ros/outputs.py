@@ -2,7 +2,7 @@
 
 :func:`pose_estimate` (``hmmapf_ros/PoseEstimate``), :func:`body_markers`
 (``visualization_msgs/MarkerArray``: the cones and a stick figure; :func:`clear_markers`
-removes them), :func:`debug_overlay` (a
+removes them), :func:`transforms` (``tf2_msgs/TFMessage``), :func:`debug_overlay` (a
 camera image with the model's outline) and :func:`diagnostic_array`
 (``diagnostic_msgs/DiagnosticArray``). Message packages are imported here, so this module is on
 the ROS side of the house (docs/architecture.md).
@@ -11,8 +11,9 @@ the ROS side of the house (docs/architecture.md).
 from dataclasses import dataclass
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point
+from geometry_msgs.msg import Point, TransformStamped
 import numpy as np
+from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import Marker, MarkerArray
 
 from hmmapf_ros.body import CONE_NAMES, DOF_NAMES, forward_kinematics, MARKER_NAMES
@@ -113,6 +114,32 @@ def body_markers(estimate, shape, stamp_ns):
             x, y, z = map(float, estimate.mean_markers[index])
             stick.points.append(Point(x=x, y=y, z=z))
     out.markers.append(stick)
+    return out
+
+
+def transforms(frames, stamp_ns, parent=WORLD_FRAME):
+    """A tf2_msgs/TFMessage of ``(frame, R, t)`` poses in ``parent``.
+
+    Parameters
+    ----------
+    frames : sequence of (str, numpy.ndarray (3, 3), numpy.ndarray (3,))
+        E.g. :func:`hmmapf_ros.body.urdf.part_frames`.
+    stamp_ns : int
+    parent : str
+
+    Returns
+    -------
+    tf2_msgs.msg.TFMessage
+    """
+    header = conversions.make_header(stamp_ns, parent)
+    out = TFMessage()
+    for name, rotation, translation in frames:
+        item = TransformStamped(header=header, child_frame_id=name)
+        (item.transform.translation.x, item.transform.translation.y,
+         item.transform.translation.z) = map(float, translation)
+        (item.transform.rotation.x, item.transform.rotation.y, item.transform.rotation.z,
+         item.transform.rotation.w) = map(float, matrix_to_quaternion(rotation))
+        out.transforms.append(item)
     return out
 
 

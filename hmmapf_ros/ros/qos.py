@@ -7,6 +7,7 @@
 | ``/<cam>/camera_pose``, ``/dataset/description`` | reliable | transient local | keep last 1 |
 | ``/clock`` | best effort | volatile | keep last 1 |
 | tracker outputs, ``/diagnostics`` | reliable | volatile | keep last 10 |
+| ``/tf`` | reliable | volatile | keep last 100 (tf2's) |
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -63,6 +64,13 @@ def output_qos():
     return QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE,
                       history=HistoryPolicy.KEEP_LAST, depth=10)
+
+
+def tf_qos():
+    """Return the QoS of ``/tf``: reliable, volatile, keep last 100, as tf2's broadcasters."""
+    return QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE,
+                      history=HistoryPolicy.KEEP_LAST, depth=100)
 
 
 def is_latched_topic(topic):

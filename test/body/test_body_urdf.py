@@ -9,7 +9,7 @@ import pytest
 
 from hmmapf_ros.body import BodyShape, CONE_NAMES, default_body_shape, DOF_NAMES, \
     forward_kinematics, MARKER_NAMES
-from hmmapf_ros.body.urdf import body_urdf, CONE_LINKS, matrix_to_rpy
+from hmmapf_ros.body.urdf import body_urdf, CONE_LINKS, matrix_to_rpy, part_frames
 
 
 def _rotation(axis, angle):
@@ -90,10 +90,31 @@ def test_urdf_forward_kinematics_reproduces_the_markers_and_part_frames(shape, r
             np.testing.assert_allclose(t, truth.t_world_part[0, i], rtol=0, atol=1e-9)
 
 
+def test_the_broadcast_frames_are_the_urdfs(shape, rng):
+    """part_frames (what the tracker sends on TF) agrees with the URDF's own frames."""
+    pose = rng.uniform(-1.0, 1.0, size=31)
+    frames, _ = _urdf_frames(body_urdf(shape, prefix='p/'), dict(zip(DOF_NAMES, pose)))
+    truth = forward_kinematics(pose, shape)
+    broadcast = part_frames(truth, prefix='p/')
+    assert len(broadcast) == 25
+    for name, R, t in broadcast:
+        if name.startswith('p/marker_'):
+            marker = name[len('p/marker_'):]
+            np.testing.assert_allclose(t, truth.markers[0, MARKER_NAMES.index(marker)],
+                                       atol=1e-12)
+            np.testing.assert_array_equal(R, np.eye(3))
+            if marker != 'thorax':
+                np.testing.assert_allclose(t, frames[name][1], rtol=0, atol=1e-9)
+        else:
+            np.testing.assert_allclose(R, frames[name][0], rtol=0, atol=1e-9)
+            np.testing.assert_allclose(t, frames[name][1], rtol=0, atol=1e-9)
+
+
 def test_prefix_and_rpy_known_answers(shape):
     text = body_urdf(shape, prefix='left/')
     root = ElementTree.fromstring(text)
-    assert all(link.get('name').startswith('left/') for link in root.iter('link'))
+    names = [link.get('name') for link in root.iter('link')]
+    assert names[0] == 'world' and all(n.startswith('left/') for n in names[1:])
     assert matrix_to_rpy(np.eye(3)) == (0.0, 0.0, 0.0)
     for rpy in ((0.3, -0.2, 1.1), (-2.0, 0.4, -0.5), (0.0, np.pi / 2, 0.7)):
         np.testing.assert_allclose(_rpy(*matrix_to_rpy(_rpy(*rpy))), _rpy(*rpy), atol=1e-12)

@@ -149,6 +149,8 @@ def test_a_camera_publishing_best_effort_feeds_the_tracker():
     # the body's URDF, latched, with the 31 JointState names as its moving joints
     assert summary['descriptions'] >= 1 and summary['description_joints'] == 31
     assert summary['description_root'] == 'world'
+    # and the body's frames on /tf for tf2 lookups (where is the head?)
+    assert 'head' in summary['tf_frames'] and summary['tf_parents'] == ['world']
     tracked = [e for e in estimates if e['status'] == 3]
     assert len(tracked) >= 5 and all(e['n_cameras'] == 2 for e in tracked)
 
@@ -182,8 +184,13 @@ def test_two_trackers_in_their_own_namespaces_run_side_by_side():
     assert right and not any(e['status'] == 3 or e['has_pose'] for e in right)
     names = lines['left'][-1]['summary']['diagnostics']
     assert '/left/hmmapf_tracker: tracking' in names and '/right/hmmapf_tracker: tracking' in names
-    assert lines['left'][-1]['summary']['description_root'] == 'left/world'
-    assert lines['right'][-1]['summary']['description_root'] == 'right/world'
+    # each URDF hangs its own prefixed links from the shared world frame
+    assert lines['left'][-1]['summary']['description_root'] == 'world'
+    # the left body's 10 parts and 15 markers on /tf, under its prefix; none from the right
+    tf = lines['left'][-1]['summary']
+    assert tf['tf_parents'] == ['world'] and len(tf['tf_frames']) == 25
+    assert all(f.startswith('left/') for f in tf['tf_frames'])
+    assert {'left/pelvis', 'left/head', 'left/marker_right_ankle'} <= set(tf['tf_frames'])
     subscribers = lines['left'][-1]['summary']['image_subscriptions']
     assert subscribers == [{'node': 'hmmapf_tracker', 'reliability': 'best_effort'}]
 

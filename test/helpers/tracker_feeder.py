@@ -23,7 +23,7 @@ sys.path.insert(0, __file__.rsplit('/', 2)[0])
 from helpers.cone_scenes import ConeScene, noisy, textured_background  # noqa: E402
 from hmmapf_ros.render.cone_raster import render_cone_image  # noqa: E402
 from hmmapf_ros.ros import conversions  # noqa: E402
-from hmmapf_ros.ros.qos import latched_qos, output_qos, sensor_qos  # noqa: E402
+from hmmapf_ros.ros.qos import latched_qos, output_qos, sensor_qos, tf_qos  # noqa: E402
 
 PERIOD_S = 0.06
 
@@ -34,6 +34,7 @@ def main(script, namespace=''):
     from hmmapf_ros.msg import PoseEstimate
     from sensor_msgs.msg import CameraInfo, CompressedImage, Image, JointState
     from std_msgs.msg import String
+    from tf2_msgs.msg import TFMessage
     from visualization_msgs.msg import MarkerArray
 
     spec = SCRIPTS[script]
@@ -74,7 +75,8 @@ def main(script, namespace=''):
         poses[n].publish(pose)
     summary = {'debug_images': 0, 'debug_size': None, 'visualizations': 0, 'vis_markers': 0,
                'vis_cleared': 0, 'diagnostics': [], 'joint_frame_ids': [],
-               'descriptions': 0, 'description_joints': 0, 'description_root': None}
+               'descriptions': 0, 'description_joints': 0, 'description_root': None,
+               'tf_frames': [], 'tf_parents': []}
 
     def on_debug(msg):
         summary['debug_images'] += 1
@@ -94,6 +96,13 @@ def main(script, namespace=''):
         summary['description_joints'] = sum(j.get('type') != 'fixed' for j in root.iter('joint'))
         summary['description_root'] = next(root.iter('link')).get('name')
 
+    def on_tf(msg):
+        for item in msg.transforms:
+            if item.child_frame_id not in summary['tf_frames']:
+                summary['tf_frames'].append(item.child_frame_id)
+            if item.header.frame_id not in summary['tf_parents']:
+                summary['tf_parents'].append(item.header.frame_id)
+
     def on_joints(msg):
         if msg.header.frame_id not in summary['joint_frame_ids']:
             summary['joint_frame_ids'].append(msg.header.frame_id)
@@ -109,6 +118,7 @@ def main(script, namespace=''):
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, output_qos())
     node.create_subscription(JointState, f'{ns}/hmmapf/joint_states', on_joints, output_qos())
     node.create_subscription(String, f'{ns}/robot_description', on_description, latched_qos())
+    node.create_subscription(TFMessage, '/tf', on_tf, tf_qos())
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and any(
             p.get_subscription_count() == 0 for p in (images or compressed).values()):
