@@ -14,9 +14,12 @@
     # the compressed ones; chosen per camera when its first publisher appears). One of: auto,
     # raw, compressed. (read-only)
     image_transport: 'auto'
-    # Rig YAML (hmmapf_ros/camera_rig) with every camera's pose and intrinsics, for rigs
-    # without camera_pose topics; empty: use the topics. (read-only)
+    # Rig YAML (hmmapf_ros/camera_rig) with every camera's pose and intrinsics; empty: each
+    # camera's pose from TF (world_frame -> its camera_info frame_id), else from its
+    # camera_pose topic. (read-only)
     calibration_file: ''
+    # The world frame: cameras' poses are looked up in it on /tf_static and /tf. (read-only)
+    world_frame: 'world'
     # Activity model (.npz); empty: the shipped unknown-subject walking model. (read-only)
     model_file: ''
     # Body shape YAML; empty: the shipped default shape, scaled to the person's size at

@@ -3,8 +3,9 @@
 A dataset bag is a rosbag2 directory (``metadata.yaml`` version 9 and one ``.mcap`` file with
 zstd-compressed chunks) written with rosbags, so no ROS installation is needed. In time order:
 
-* at :data:`DATASET_EPOCH_NS`: ``/dataset/description`` (``std_msgs/String``, YAML) and every
-  ``/<cam>/camera_pose`` (``geometry_msgs/PoseStamped``, frame ``world``), once;
+* at :data:`DATASET_EPOCH_NS`: ``/dataset/description`` (``std_msgs/String``, YAML), every
+  ``/<cam>/camera_pose`` (``geometry_msgs/PoseStamped``, frame ``world``), and ``/tf_static``
+  (``tf2_msgs/TFMessage``: ``world -> <cam>_optical`` for every camera, the same poses), once;
 * frame ``k`` (0-based, background frames included) at ``DATASET_EPOCH_NS + round((k + 1) *
   1e9 / fps)``: per camera the image (``/<cam>/image_raw/compressed``, ``sensor_msgs/
   CompressedImage`` with format ``png`` or ``jpeg``; or ``/<cam>/image_raw``, ``rgb8``) and its
@@ -32,6 +33,7 @@ WORLD_FRAME = 'world'
 DESCRIPTION_TOPIC = '/dataset/description'
 MARKERS_TOPIC = '/ground_truth/markers'
 JOINT_STATES_TOPIC = '/ground_truth/joint_states'
+TF_STATIC_TOPIC = '/tf_static'
 
 
 def frame_stamp_ns(index, fps):
@@ -179,6 +181,21 @@ class DatasetBagWriter:
         return types['geometry_msgs/msg/PoseStamped'](
             header=self._header(stamp_ns, WORLD_FRAME), pose=pose)
 
+    def _tf_static(self, stamp_ns):
+        types = self._store.types
+        transforms = []
+        for camera in self.cameras:
+            position, q = camera.pose_fields()
+            transforms.append(types['geometry_msgs/msg/TransformStamped'](
+                header=self._header(stamp_ns, WORLD_FRAME),
+                child_frame_id=f'{camera.name}_optical',
+                transform=types['geometry_msgs/msg/Transform'](
+                    translation=types['geometry_msgs/msg/Vector3'](
+                        x=float(position[0]), y=float(position[1]), z=float(position[2])),
+                    rotation=types['geometry_msgs/msg/Quaternion'](
+                        x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])))))
+        return types['tf2_msgs/msg/TFMessage'](transforms=transforms)
+
     # ------------------------------------------------------------------ life cycle
 
     def open(self):
@@ -205,7 +222,8 @@ class DatasetBagWriter:
             image, info, pose = camera_topics(cam.name, self.settings.compression)
             topics += [(pose, 'geometry_msgs/msg/PoseStamped'), (image, image_type),
                        (info, 'sensor_msgs/msg/CameraInfo')]
-        topics += [(MARKERS_TOPIC, 'hmmapf_ros/msg/MarkerSet'),
+        topics += [(TF_STATIC_TOPIC, 'tf2_msgs/msg/TFMessage'),
+                   (MARKERS_TOPIC, 'hmmapf_ros/msg/MarkerSet'),
                    (JOINT_STATES_TOPIC, 'sensor_msgs/msg/JointState')]
         for topic, msgtype in topics:
             self._connections[topic] = writer.add_connection(topic, msgtype,
@@ -216,6 +234,7 @@ class DatasetBagWriter:
         for cam in self.cameras:
             self._write(camera_topics(cam.name, self.settings.compression)[2],
                         self._pose(cam, DATASET_EPOCH_NS), DATASET_EPOCH_NS)
+        self._write(TF_STATIC_TOPIC, self._tf_static(DATASET_EPOCH_NS), DATASET_EPOCH_NS)
         return self
 
     def write_frame(self, index, images, pose=None, markers=None):

@@ -40,14 +40,17 @@ from visualization_msgs.msg import MarkerArray
 from hmmapf_ros.activity.model_file import ActivityModel
 from hmmapf_ros.body import BodyShape, default_body_shape, forward_kinematics
 from hmmapf_ros.body.urdf import body_urdf, part_frames
+from hmmapf_ros.camera import matrix_to_quaternion
 from hmmapf_ros.camera.rig import load_rig
+from hmmapf_ros.camera.transforms import TransformTree
 from hmmapf_ros.errors import HmmapfError
 from hmmapf_ros.msg import MarkerSet, PoseEstimate
 from hmmapf_ros.nodes._startup import report_bad_ros_arguments, wants_help
 from hmmapf_ros.ros import conversions, outputs
 from hmmapf_ros.ros.node_parameters import TRACKER_PARAMETERS, TrackerNodeSettings
 from hmmapf_ros.ros.parameters import apply_values, declare, refusal, with_value
-from hmmapf_ros.ros.qos import camera_input_qos, latched_qos, output_qos, sensor_qos, tf_qos
+from hmmapf_ros.ros.qos import (
+    camera_input_qos, latched_qos, output_qos, sensor_qos, tf_qos, tf_static_qos)
 from hmmapf_ros.ros.sync import ApproximateTimeSynchronizer, SyncSettings, Throttle
 from hmmapf_ros.tracking import TrackStatus
 from hmmapf_ros.tracking.live import CameraFrame, LiveSettings, LiveTracker
@@ -177,6 +180,10 @@ class TrackerNode(Node):
                                      qos_overriding_options=overrides)
             self.create_subscription(PoseStamped, f'{cam}/camera_pose',
                                      self._pose_callback(cam), latched_qos())
+        # Camera extrinsics may come from TF: the optical frames' poses in world_frame.
+        self.tf_tree = TransformTree()
+        self.create_subscription(TFMessage, '/tf_static', self._on_tf, tf_static_qos())
+        self.create_subscription(TFMessage, '/tf', self._on_tf, tf_qos())
         if p['init_mode'] == 'ground_truth':
             self.create_subscription(JointState, 'ground_truth/joint_states',
                                      self._on_ground_truth, sensor_qos())
@@ -210,7 +217,8 @@ class TrackerNode(Node):
 
     def _describe(self, shape):
         if shape is not self._described_shape:
-            self.pub_description.publish(String(data=body_urdf(shape, self.p['frame_prefix'])))
+            self.pub_description.publish(String(data=body_urdf(
+                shape, self.p['frame_prefix'], world_frame=self.p['world_frame'])))
             self._described_shape = shape
 
     def _subscribe_images(self, cam, transport):
@@ -269,9 +277,10 @@ class TrackerNode(Node):
 
     def _pose_callback(self, cam):
         def callback(msg):
-            if msg.header.frame_id not in ('world', ''):
+            if msg.header.frame_id not in (self.p['world_frame'], ''):
                 self._warn(('frame', cam), f'{cam}/camera_pose is in frame '
-                           f'{msg.header.frame_id!r}, expected "world": ignored')
+                           f'{msg.header.frame_id!r}, expected {self.p["world_frame"]!r}: '
+                           f'ignored')
                 return
             self.poses[cam] = msg
         return callback
@@ -345,15 +354,20 @@ class TrackerNode(Node):
                        f'{type(error).__name__}: {error}')
 
     def _camera(self, cam, info):
+        """The camera of a frame: from the calibration file, else the pose of its optical frame
+        (camera_info.header.frame_id) in world_frame on TF, else its camera_pose topic."""
         if cam in self.file_cameras:
             return self.file_cameras[cam]
-        pose = self.poses.get(cam)
+        pose, source = self._tf_pose(info.header.frame_id), 'tf'
+        if pose is None:
+            pose, source = self.poses.get(cam), 'topic'
         if pose is None:
             topic = self.resolve_topic_name(f'{cam}/camera_pose')
-            self._warn(('pose', cam), f'no {topic} yet (transient local): {cam} is left out '
-                       f'until it arrives')
+            self._warn(('pose', cam), f'no {topic} yet (transient local) and no transform '
+                       f'{self.p["world_frame"]} -> {info.header.frame_id or "(no frame_id)"} '
+                       f'on /tf_static or /tf: {cam} is left out until one arrives')
             return None
-        key = (tuple(info.k), tuple(info.d), info.width, info.height,
+        key = (tuple(info.k), tuple(info.d), info.width, info.height, source,
                pose.pose.position.x, pose.pose.position.y, pose.pose.position.z,
                pose.pose.orientation.x, pose.pose.orientation.y, pose.pose.orientation.z,
                pose.pose.orientation.w)
@@ -362,6 +376,27 @@ class TrackerNode(Node):
             cached = (key, conversions.camera_from_messages(cam, info, pose))
             self.camera_cache[cam] = cached
         return cached[1]
+
+    def _tf_pose(self, frame_id):
+        """PoseStamped of ``frame_id`` in world_frame from the TF tree, or None if unknown."""
+        if not frame_id or frame_id.lstrip('/') not in self.tf_tree.frames():
+            return None
+        try:
+            rotation, translation = self.tf_tree.lookup(self.p['world_frame'], frame_id)
+        except HmmapfError:
+            return None
+        return conversions.fields_to_pose_stamped(translation, matrix_to_quaternion(rotation),
+                                                  0, self.p['world_frame'])
+
+    def _on_tf(self, msg):
+        for item in msg.transforms:
+            t, q = item.transform.translation, item.transform.rotation
+            try:
+                self.tf_tree.set(item.header.frame_id, item.child_frame_id,
+                                 [t.x, t.y, t.z], [q.x, q.y, q.z, q.w])
+            except HmmapfError as error:
+                self._warn(('tf', item.child_frame_id), f'transform {item.header.frame_id} -> '
+                           f'{item.child_frame_id} ignored: {error}')
 
     @staticmethod
     def _decoder(msg):
@@ -431,12 +466,13 @@ class TrackerNode(Node):
     def _publish(self, result, stamp_ns, images):
         frame = result.frame
         estimate = None if frame is None else frame.estimate
-        msg = outputs.pose_estimate(result, stamp_ns, self.live.settings.tracker.filter)
+        world = self.p['world_frame']
+        msg = outputs.pose_estimate(result, stamp_ns, self.live.settings.tracker.filter, world)
         self.pub_estimate.publish(msg)
         gone = result.status in (TrackStatus.NO_PERSON, TrackStatus.LOST)
         if gone and self._markers_shown:
             # No stale figure on screen once the person is gone or the track is lost.
-            self.pub_vis.publish(outputs.clear_markers(stamp_ns))
+            self.pub_vis.publish(outputs.clear_markers(stamp_ns, world))
             self._markers_shown = False
         if estimate is None:
             return
@@ -446,13 +482,13 @@ class TrackerNode(Node):
         if not gone and self.p['publish_tf']:
             geometry = forward_kinematics(estimate.mean_pose, frame.shape or self.shape)
             self.pub_tf.publish(outputs.transforms(
-                part_frames(geometry, self.p['frame_prefix']), stamp_ns))
+                part_frames(geometry, self.p['frame_prefix']), stamp_ns, world))
         # The visual outputs are built only for someone: they cost more than the others.
         shape = frame.shape or self.shape        # scaled when the body's size is estimated
         self._describe(shape)
         if not gone and self.p['publish_visualization'] and \
                 self.pub_vis.get_subscription_count() > 0:
-            self.pub_vis.publish(outputs.body_markers(estimate, shape, stamp_ns))
+            self.pub_vis.publish(outputs.body_markers(estimate, shape, stamp_ns, world))
             self._markers_shown = True
         if self.p['publish_debug_images']:
             for cam, (message, camera) in images.items():

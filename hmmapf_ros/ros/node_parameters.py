@@ -76,6 +76,8 @@ class TrackerNodeSettings:
     publish_tf : bool
         Broadcast the body's part and marker frames on /tf (off when robot_state_publisher
         turns the joint states into TF instead).
+    world_frame : str
+        The frame the cameras' poses are looked up in on TF (and the body is tracked in).
     """
 
     cameras: tuple = ('cam0', 'cam1')
@@ -92,6 +94,7 @@ class TrackerNodeSettings:
     seed: int = 0
     frame_prefix: str = ''
     publish_tf: bool = True
+    world_frame: str = 'world'
 
     def __post_init__(self):
         object.__setattr__(self, 'cameras', tuple(self.cameras))
@@ -117,6 +120,9 @@ class TrackerNodeSettings:
                 raise ConfigError(f'{name} must be a finite number > 0, got {value!r}')
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError(f'seed must be an integer >= 0, got {self.seed!r}')
+        if not isinstance(self.world_frame, str) or not self.world_frame.strip('/') or \
+                any(c.isspace() for c in self.world_frame):
+            raise ConfigError(f'world_frame must name a frame, got {self.world_frame!r}')
         if not isinstance(self.frame_prefix, str) or any(c.isspace() for c in self.frame_prefix):
             raise ConfigError(f'frame_prefix must be a string without spaces, got '
                               f'{self.frame_prefix!r}')
@@ -140,8 +146,10 @@ TRACKER_PARAMETERS = (
              "else the compressed ones; chosen per camera when its first publisher appears)",
              choices=TRANSPORTS),
     _tracker('calibration_file', 'calibration_file', "Rig YAML (hmmapf_ros/camera_rig) with "
-             "every camera's pose and intrinsics, for rigs without camera_pose topics; empty: "
-             'use the topics'),
+             "every camera's pose and intrinsics; empty: each camera's pose from TF (world_frame "
+             '-> its camera_info frame_id), else from its camera_pose topic'),
+    _tracker('world_frame', 'world_frame', "The world frame: cameras' poses are looked up in "
+             'it on /tf_static and /tf'),
     _tracker('model_file', 'model_file', 'Activity model (.npz); empty: the shipped '
              'unknown-subject walking model'),
     _tracker('body_shape_file', 'body_shape_file', "Body shape YAML; empty: the shipped default "

@@ -29,7 +29,7 @@ STICK_EDGES = ((0, 1), (0, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (1, 8), (
                (9, 10), (1, 11), (11, 12), (12, 13), (0, 14))
 
 
-def pose_estimate(result, stamp_ns, filter_settings):
+def pose_estimate(result, stamp_ns, filter_settings, world_frame=WORLD_FRAME):
     """The PoseEstimate of one processed set.
 
     Parameters
@@ -38,6 +38,8 @@ def pose_estimate(result, stamp_ns, filter_settings):
     stamp_ns : int
         The set's stamp.
     filter_settings : hmmapf_ros.filters.FilterSettings
+    world_frame : str
+        The world frame the estimate is in.
 
     Returns
     -------
@@ -46,7 +48,7 @@ def pose_estimate(result, stamp_ns, filter_settings):
     frame = result.frame
     estimate = None if frame is None else frame.estimate
     msg = PoseEstimate()
-    msg.header = conversions.make_header(stamp_ns, WORLD_FRAME)
+    msg.header = conversions.make_header(stamp_ns, world_frame)
     msg.status = TrackStatus(result.status).code
     msg.reinitialisations = 0 if frame is None else frame.reinitialisations
     msg.filter = filter_settings.kind
@@ -57,9 +59,10 @@ def pose_estimate(result, stamp_ns, filter_settings):
         msg.joint_names = list(DOF_NAMES)
         msg.joint_positions = estimate.mean_pose.tolist()
         msg.best_joint_positions = estimate.best_pose.tolist()
-        msg.markers = conversions.markers_to_msg(MARKER_NAMES, estimate.mean_markers, stamp_ns)
+        msg.markers = conversions.markers_to_msg(MARKER_NAMES, estimate.mean_markers, stamp_ns,
+                                                 world_frame)
         msg.best_markers = conversions.markers_to_msg(MARKER_NAMES, estimate.best_markers,
-                                                      stamp_ns)
+                                                      stamp_ns, world_frame)
         msg.effective_sample_size = estimate.effective_sample_size
         msg.best_log_weight = float(estimate.best_log_weight)
         msg.mean_log_weight = float(estimate.mean_log_weight)
@@ -73,7 +76,7 @@ def pose_estimate(result, stamp_ns, filter_settings):
     return msg
 
 
-def body_markers(estimate, shape, stamp_ns):
+def body_markers(estimate, shape, stamp_ns, frame=WORLD_FRAME):
     """The estimate as RViz markers: one cylinder per cone and a stick figure of the markers.
 
     Parameters
@@ -86,7 +89,7 @@ def body_markers(estimate, shape, stamp_ns):
     -------
     visualization_msgs.msg.MarkerArray
     """
-    header = conversions.make_header(stamp_ns, WORLD_FRAME)
+    header = conversions.make_header(stamp_ns, frame)
     geometry = forward_kinematics(estimate.mean_pose, shape)
     lengths = shape.cone_axis_lengths_m
     out = MarkerArray()
@@ -143,10 +146,10 @@ def transforms(frames, stamp_ns, parent=WORLD_FRAME):
     return out
 
 
-def clear_markers(stamp_ns):
+def clear_markers(stamp_ns, frame=WORLD_FRAME):
     """A MarkerArray that deletes every marker shown (DELETEALL): the track is gone."""
     out = MarkerArray()
-    out.markers.append(Marker(header=conversions.make_header(stamp_ns, WORLD_FRAME),
+    out.markers.append(Marker(header=conversions.make_header(stamp_ns, frame),
                               action=Marker.DELETEALL))
     return out
 

@@ -8,11 +8,12 @@
 | ``/clock`` | best effort | volatile | keep last 1 |
 | tracker outputs, ``/diagnostics`` | reliable | volatile | keep last 10 |
 | ``/tf`` | reliable | volatile | keep last 100 (tf2's) |
+| ``/tf_static`` | reliable | transient local | keep last 100 (tf2's) |
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-LATCHED_TOPICS = ('/dataset/description',)
+LATCHED_TOPICS = ('/dataset/description', '/tf_static')
 LATCHED_SUFFIXES = ('/camera_pose',)
 
 
@@ -70,6 +71,13 @@ def tf_qos():
     """Return the QoS of ``/tf``: reliable, volatile, keep last 100, as tf2's broadcasters."""
     return QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE,
+                      history=HistoryPolicy.KEEP_LAST, depth=100)
+
+
+def tf_static_qos():
+    """Return the QoS of ``/tf_static``: reliable, transient local, keep last 100 (tf2's)."""
+    return QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL,
                       history=HistoryPolicy.KEEP_LAST, depth=100)
 
 

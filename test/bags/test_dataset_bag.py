@@ -68,7 +68,8 @@ def _decode(msg):
 
 
 def _stamp(msg):
-    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+    header = msg.transforms[0].header if hasattr(msg, 'transforms') else msg.header
+    return header.stamp.sec * 10**9 + header.stamp.nanosec
 
 
 @pytest.mark.parametrize('compression', ['png', 'jpeg', 'none'])
@@ -85,7 +86,7 @@ def test_bag_reads_back_with_rosbags(tmp_path, reference, compression):
     counts = {}
     for topic, _, _ in messages:
         counts[topic] = counts.get(topic, 0) + 1
-    expected = {'/dataset/description': 1, '/ground_truth/markers': N_PERSON,
+    expected = {'/dataset/description': 1, '/tf_static': 1, '/ground_truth/markers': N_PERSON,
                 '/ground_truth/joint_states': N_PERSON}
     for cam in rig.cameras:
         expected.update({f'/{cam.name}/camera_pose': 1,
@@ -94,9 +95,9 @@ def test_bag_reads_back_with_rosbags(tmp_path, reference, compression):
     assert counts == expected
 
     # Static messages first, at the epoch; then frames in time order.
-    assert [t for t, _, _ in messages[:3]] == ['/dataset/description', '/cam0/camera_pose',
-                                              '/cam2/camera_pose']
-    assert all(ts == DATASET_EPOCH_NS for _, ts, _ in messages[:3])
+    assert [t for t, _, _ in messages[:4]] == ['/dataset/description', '/cam0/camera_pose',
+                                              '/cam2/camera_pose', '/tf_static']
+    assert all(ts == DATASET_EPOCH_NS for _, ts, _ in messages[:4])
     times = [ts for _, ts, _ in messages]
     assert times == sorted(times)
     for topic, timestamp, msg in messages[1:]:
@@ -111,9 +112,19 @@ def test_bag_reads_back_with_rosbags(tmp_path, reference, compression):
     by_topic = {}
     for topic, timestamp, msg in messages:
         by_topic.setdefault(topic, []).append((timestamp, msg))
+    tf_static = {t.child_frame_id: t for t in by_topic['/tf_static'][0][1].transforms}
+    assert sorted(tf_static) == sorted(f'{cam.name}_optical' for cam in rig.cameras)
     for cam_index, cam in enumerate(rig.cameras):
         pose = by_topic[f'/{cam.name}/camera_pose'][0][1]
         assert pose.header.frame_id == 'world'
+        # the same pose on /tf_static, as world -> <cam>_optical
+        tf = tf_static[f'{cam.name}_optical']
+        assert tf.header.frame_id == 'world'
+        assert [tf.transform.translation.x, tf.transform.translation.y,
+                tf.transform.translation.z] == [pose.pose.position.x, pose.pose.position.y,
+                                                pose.pose.position.z]
+        assert [tf.transform.rotation.x, tf.transform.rotation.w] == [
+            pose.pose.orientation.x, pose.pose.orientation.w]
         images = by_topic[f'/{cam.name}/image_raw{suffix}']
         infos = by_topic[f'/{cam.name}/camera_info']
         for k, ((t_img, image), (t_info, info)) in enumerate(zip(images, infos)):
@@ -164,8 +175,7 @@ def test_bag_reads_back_with_mcap(tmp_path):
     for schema, channel, message, ros_msg in decoded:
         topics[channel.topic] = topics.get(channel.topic, 0) + 1
         if channel.topic != '/dataset/description':
-            stamp = ros_msg.header.stamp.sec * 10**9 + ros_msg.header.stamp.nanosec
-            assert message.log_time == stamp
+            assert message.log_time == _stamp(ros_msg)
         if channel.topic == '/cam2/image_raw/compressed':
             image = cv2.imdecode(np.frombuffer(ros_msg.data, np.uint8), cv2.IMREAD_COLOR)
             assert image.shape == (120, 160, 3) and ros_msg.format == 'png'
@@ -243,7 +253,7 @@ def test_cli_writes_a_bag_and_a_contact_sheet(tmp_path, capsys):
     assert 'MiB' in out.out and 'frame 3/3' in out.err
     image = cv2.imread(str(sheet))
     assert image.shape == (240, 320, 3)   # 2 x 2 tiles of 160 x 120
-    assert len(_read_rosbags(bag)) == 1 + 4 * (1 + 2 * 3) + 2 * 2
+    assert len(_read_rosbags(bag)) == 1 + 1 + 4 * (1 + 2 * 3) + 2 * 2      # + /tf_static
     # Bad input: an unknown trial, an existing output directory.
     assert main(['--trial', 'nope', '--out', str(tmp_path / 'x'), '--quiet']) == 2
     assert main(['--trial', 'synthetic', '--out', str(bag), '--quiet', '--frames', '1',

@@ -20,9 +20,11 @@ def test_every_message_deserialises_with_rclpy(tmp_path):
     from hmmapf_ros.msg import MarkerSet
     from sensor_msgs.msg import CameraInfo, Image, JointState
     from std_msgs.msg import String
+    from tf2_msgs.msg import TFMessage
     types = {'std_msgs/msg/String': String, 'geometry_msgs/msg/PoseStamped': PoseStamped,
              'sensor_msgs/msg/Image': Image, 'sensor_msgs/msg/CameraInfo': CameraInfo,
-             'hmmapf_ros/msg/MarkerSet': MarkerSet, 'sensor_msgs/msg/JointState': JointState}
+             'hmmapf_ros/msg/MarkerSet': MarkerSet, 'sensor_msgs/msg/JointState': JointState,
+             'tf2_msgs/msg/TFMessage': TFMessage}
 
     bag = tmp_path / 'bag'
     render_dataset_bag(synthetic_walk_trial(10), load_rig('rig_1cam.yaml').scaled(0.25), bag,
@@ -42,4 +44,6 @@ def test_every_message_deserialises_with_rclpy(tmp_path):
                 assert len(msg.names) == len(msg.positions) == 15
             if schema.name == 'sensor_msgs/msg/JointState':
                 assert len(msg.name) == len(msg.position) == 31
+            if schema.name == 'tf2_msgs/msg/TFMessage':
+                assert [t.child_frame_id for t in msg.transforms] == ['cam0_optical']
     assert seen == set(types)

@@ -195,6 +195,18 @@ def test_two_trackers_in_their_own_namespaces_run_side_by_side():
     assert subscribers == [{'node': 'hmmapf_tracker', 'reliability': 'best_effort'}]
 
 
+def test_camera_extrinsics_come_from_tf_static_in_the_world_frame():
+    """No camera_pose topic, no rig file: each optical frame's pose in world_frame on TF."""
+    require_built_package()
+    args = [_tracker_exe(), '--ros-args', '-p', 'world_frame:=map', '-p', 'background_frames:=5',
+            '-p', 'n_particles:=20', '-p', 'init_mode:=auto']
+    lines = _feed(args, 'tf_extrinsics')
+    estimates, summary = lines[:-1], lines[-1]['summary']
+    tracked = [e for e in estimates if e['status'] == 3]
+    assert len(tracked) >= 5 and all(e['n_cameras'] == 2 for e in tracked)
+    assert summary['tf_parents'] == ['map']          # the body's frames in that world frame
+
+
 def test_camera_names_may_hold_a_namespace():
     require_built_package()
     args = [_tracker_exe(), '--ros-args', '-p', 'cameras:=[rig/left, rig/right]',

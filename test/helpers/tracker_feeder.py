@@ -73,6 +73,21 @@ def main(script, namespace=''):
     for n in spec['posed']:           # e.g. cam2 never gets a camera_pose
         _, pose = conversions.camera_to_messages(cameras[n])
         poses[n].publish(pose)
+    if spec.get('tf_parent'):         # the cameras' optical frames on /tf_static instead
+        from geometry_msgs.msg import TransformStamped
+        from hmmapf_ros.ros.qos import tf_static_qos
+        tf_static = node.create_publisher(TFMessage, '/tf_static', tf_static_qos())
+        message = TFMessage()
+        for n in names:
+            position, orientation = cameras[n].pose_fields()
+            item = TransformStamped(child_frame_id=f'{n}_optical')
+            item.header.frame_id = spec['tf_parent']
+            (item.transform.translation.x, item.transform.translation.y,
+             item.transform.translation.z) = map(float, position)
+            (item.transform.rotation.x, item.transform.rotation.y, item.transform.rotation.z,
+             item.transform.rotation.w) = map(float, orientation)
+            message.transforms.append(item)
+        tf_static.publish(message)
     summary = {'debug_images': 0, 'debug_size': None, 'visualizations': 0, 'vis_markers': 0,
                'vis_cleared': 0, 'diagnostics': [], 'joint_frame_ids': [],
                'descriptions': 0, 'description_joints': 0, 'description_root': None,
@@ -232,6 +247,10 @@ SCRIPTS = {
     # cameras named with a namespace of their own: rig/left/image_raw, ...
     'rig_names': {
         'cameras': ['rig/left', 'rig/right'], 'posed': ['rig/left', 'rig/right'],
+        'steps': [('background', 6), ('person', 10)]},
+    # extrinsics from TF only: the optical frames in 'map' on /tf_static, no camera_pose
+    'tf_extrinsics': {
+        'cameras': ['cam0', 'cam1'], 'posed': [], 'tf_parent': 'map',
         'steps': [('background', 6), ('person', 10)]},
     # nobody walks: background, then the empty room (a second tracker's input)
     'empty_room': {
