@@ -83,11 +83,14 @@ class SetWork:
     synced : hmmapf_ros.ros.sync.SyncedSet
     messages : dict
         camera -> (image message, Camera), for the debug overlay.
+    time_jumps : int
+        Jumps back in time seen when the set was prepared (a new one restarts the track).
     """
 
     evidence: object
     synced: object
     messages: dict
+    time_jumps: int = 0
 
 
 class TrackerNode(Node):
@@ -157,7 +160,9 @@ class TrackerNode(Node):
         self._sync_dirty = True
         self.ground_truth = deque(maxlen=600)   # (stamp_ns, pose)
         self.throttle = Throttle(5.0)
-        self.stats = {'sets': 0, 'processed': 0, 'errors': 0}
+        self.stats = {'sets': 0, 'processed': 0, 'errors': 0, 'time_jumps': 0}
+        self._sync_jumps_seen = 0
+        self._jumps_handled = 0
         self.in_times = deque(maxlen=300)
         self.out_times = deque(maxlen=300)
         self.latency_s = deque(maxlen=300)
@@ -300,6 +305,14 @@ class TrackerNode(Node):
             return
         stamp = conversions.time_to_ns(msg.header.stamp)
         synced = self._sync.add(cam, topic, stamp, msg)
+        if self._sync.jumps > self._sync_jumps_seen:
+            self._sync_jumps_seen = self._sync.jumps
+            self.stats['time_jumps'] += 1
+            jump_cam, jump_topic, before, after = self._sync.last_jump
+            self.get_logger().warning(
+                f'time jumped back on {jump_cam}/{jump_topic}: stamp {after} ns after {before} '
+                f'ns (a bag looped or replayed, a driver restarted, a clock reset); starting '
+                f'the synchroniser and the track again (the background is kept)')
         if synced is None:
             return
         self.stats['sets'] += 1
@@ -309,6 +322,7 @@ class TrackerNode(Node):
 
     def _rebuild_sync(self):
         self._sync_dirty = False
+        self._sync_jumps_seen = 0
         self._sync = (ApproximateTimeSynchronizer(
             self.active, ('image', 'camera_info'),
             self.settings[SyncSettings]) if self.active else None)
@@ -427,11 +441,15 @@ class TrackerNode(Node):
             messages[cam] = (items['image'], camera)
         if not frames:
             return None
-        return SetWork(self.live.prepare(frames), synced, messages)
+        return SetWork(self.live.prepare(frames), synced, messages, self.stats['time_jumps'])
 
     def _finish(self, prepared):
         """Run the filter step of a prepared set and publish its outputs."""
         work, synced = prepared.work, prepared.work.synced
+        if work.time_jumps > self._jumps_handled:
+            # The first set after a jump back: the track starts again (worker thread only).
+            self._jumps_handled = work.time_jumps
+            self.live.tracker.reset()
         result = self.live.finish(work.evidence, initial_pose=self._initial_pose(
             synced.stamp_ns))
         for cam, problem in result.problems:
@@ -515,6 +533,7 @@ class TrackerNode(Node):
                                   else float('nan')),
             sets=self.stats['sets'], processed=self.stats['processed'],
             dropped=self._pipeline.dropped, errors=self.stats['errors'],
+            time_jumps=self.stats['time_jumps'],
             effective_sample_size=self.last_ess, cameras=tuple(self.cameras),
             active=tuple(self.active), images_received=bool(self.last_heard),
             images_recent_s=(now - max(self.last_heard.values()) if self.last_heard

@@ -192,6 +192,8 @@ class TrackerHealth:
     latency_s, processing_latency_s : float
         Medians (NaN before any output).
     sets, processed, dropped, errors : int
+    time_jumps : int
+        Jumps back in time in the input stamps (each restarts the synchroniser and the track).
     effective_sample_size : float
     cameras, active : tuple of str
         Every configured camera, and those publishing.
@@ -210,6 +212,7 @@ class TrackerHealth:
     processed: int
     dropped: int
     errors: int
+    time_jumps: int
     effective_sample_size: float
     cameras: tuple
     active: tuple
@@ -248,6 +251,7 @@ def diagnostic_array(health, stamp, node_name='/hmmapf_tracker'):
               'processing_latency_ms': f'{health.processing_latency_s * 1000:.1f}',
               'sets': str(health.sets), 'processed': str(health.processed),
               'dropped_sets': str(health.dropped), 'errors': str(health.errors),
+              'time_jumps': str(health.time_jumps),
               'effective_sample_size': f'{health.effective_sample_size:.2f}',
               'track_status': str(health.status), 'cameras_active': ','.join(health.active),
               'last_problem': health.last_problem}

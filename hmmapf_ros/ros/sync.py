@@ -40,11 +40,17 @@ class SyncSettings:
     stall_after_s : float
         A stream whose newest stamp is older than the newest stamp of any stream by more than
         this (seconds, > 0) is reported as lagging.
+    jump_back_s : float
+        A message stamped more than this (seconds, > 0) before its stream's last one is a jump
+        back in time (a bag looped or replayed, a driver restarted, a clock reset), not a late
+        message: the synchroniser starts again from it (:attr:`ApproximateTimeSynchronizer.
+        jumps`). Closer, it is a late message and is refused.
     """
 
     slop_s: float = 0.005
     queue_size: int = 10
     stall_after_s: float = 1.0
+    jump_back_s: float = 0.5
 
     def __post_init__(self):
         if not (isinstance(self.slop_s, (int, float)) and 0.0 <= self.slop_s < float('inf')):
@@ -52,10 +58,10 @@ class SyncSettings:
         if isinstance(self.queue_size, bool) or not isinstance(self.queue_size, int) or \
                 self.queue_size < 1:
             raise ConfigError(f'queue_size must be an integer >= 1, got {self.queue_size!r}')
-        if not (isinstance(self.stall_after_s, (int, float)) and
-                0.0 < self.stall_after_s < float('inf')):
-            raise ConfigError(f'stall_after_s must be a finite number > 0, '
-                              f'got {self.stall_after_s!r}')
+        for name in ('stall_after_s', 'jump_back_s'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0.0 < value < float('inf')):
+                raise ConfigError(f'{name} must be a finite number > 0, got {value!r}')
 
 
 class SyncedSet(NamedTuple):
@@ -200,6 +206,9 @@ class ApproximateTimeSynchronizer:
         self._last = dict.fromkeys(self._keys)
         self._n_sets = 0
         self._last_set_stamp = None
+        #: Jumps back in time seen so far, and the last as (camera, topic, from_ns, to_ns).
+        self.jumps = 0
+        self.last_jump = None
 
     def add(self, camera, topic, stamp_ns, item):
         """Add one message; return the set it completes, or None.
@@ -229,6 +238,12 @@ class ApproximateTimeSynchronizer:
                               f'{list(self.cameras)}, topics {list(self.topics)}')
         stamp_ns = int(stamp_ns)
         self._received[key] += 1
+        last = self._last[key]
+        if last is not None and stamp_ns < last - int(round(self.settings.jump_back_s * NS_PER_S)):
+            # Time went back: start again from this message (every stream's state is stale).
+            self.reset()
+            self.jumps += 1
+            self.last_jump = (camera, topic, last, stamp_ns)
         if self._last[key] is None or stamp_ns > self._last[key]:
             self._last[key] = stamp_ns
         floor = self._floor[key]

@@ -207,6 +207,31 @@ def test_camera_extrinsics_come_from_tf_static_in_the_world_frame():
     assert summary['tf_parents'] == ['map']          # the body's frames in that world frame
 
 
+def test_a_replayed_input_whose_stamps_jump_back_is_tracked_again(tmp_path):
+    require_built_package()
+    env = isolated_ros_env()
+    log = tmp_path / 'tracker.log'
+    args = [_tracker_exe(), '--ros-args', '-p', 'background_frames:=5', '-p', 'n_particles:=20',
+            '-p', 'init_mode:=auto']
+    with open(log, 'w') as stream:
+        tracker = subprocess.Popen(args, env=env, stdout=stream, stderr=subprocess.STDOUT)
+        try:
+            feeder = subprocess.run([PYTHON, str(HELPERS / 'tracker_feeder.py'), 'replayed'],
+                                    env=env, capture_output=True, text=True, timeout=180)
+        finally:
+            assert _stop(tracker) == 0
+    assert feeder.returncode == 0, feeder.stderr
+    estimates = [json.loads(line) for line in feeder.stdout.splitlines()][:-1]
+    first = 1_000_000_000_000
+    # each pass's person sets are stamped 7..14 sets after the start
+    person = {first + 50_000_000 * k for k in range(7, 15)}
+    tracked = [e['stamp'] for e in estimates if e['status'] == 3 and e['stamp'] in person]
+    pass_two = tracked[tracked.index(max(tracked)) + 1:] if tracked else []
+    assert len(tracked) >= 8 and len(pass_two) >= 3, tracked      # tracked in both passes
+    text = log.read_text()
+    assert text.count('time jumped back') == 1 and 'Traceback' not in text
+
+
 def test_camera_names_may_hold_a_namespace():
     require_built_package()
     args = [_tracker_exe(), '--ros-args', '-p', 'cameras:=[rig/left, rig/right]',

@@ -154,6 +154,9 @@ def main(script, namespace=''):
     steps = []
     for what, n_frames in spec['steps']:
         sets = []
+        if what == 'rewind':              # the input starts again from its first stamp
+            stamp, frame = 1_000_000_000_000, 0
+            continue
         for _ in range(n_frames):
             stamp += 50_000_000
             person = what not in ('background', 'empty')
@@ -252,6 +255,11 @@ SCRIPTS = {
     'tf_extrinsics': {
         'cameras': ['cam0', 'cam1'], 'posed': [], 'tf_parent': 'map',
         'steps': [('background', 6), ('person', 10)]},
+    # a bag played twice with its recorded stamps: the stamps jump back to the start
+    'replayed': {
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'],
+        'steps': [('background', 6), ('person', 8), ('rewind', 0), ('background', 6),
+                  ('person', 8)]},
     # nobody walks: background, then the empty room (a second tracker's input)
     'empty_room': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'],

@@ -198,3 +198,27 @@ def test_throttle():
     assert throttle.ready(0.5, key='cam1') and not throttle.ready(1.0, key='cam1')
     with pytest.raises(ConfigError):
         Throttle(0)
+
+
+def test_a_jump_back_in_time_starts_the_synchroniser_again():
+    """A looped bag or restarted driver: stamps go back by more than jump_back_s."""
+    sync = _sync(slop_s=0.0, jump_back_s=0.5)
+    sets = []
+    for stamp in (10_000, 10_050, 10_100):                       # ms
+        for cam in CAMS:
+            for topic in TOPICS:
+                got = sync.add(cam, topic, stamp * 10**6, (cam, topic, stamp))
+                if got is not None:
+                    sets.append(got.stamp_ns // 10**6)
+    # a message 30 ms late is refused as late, not a jump
+    assert sync.add('cam0', 'image', 10_070 * 10**6, 'late') is None and sync.jumps == 0
+    for stamp in (1_000, 1_050):                                  # the bag starts again
+        for cam in CAMS:
+            for topic in TOPICS:
+                got = sync.add(cam, topic, stamp * 10**6, (cam, topic, stamp))
+                if got is not None:
+                    sets.append(got.stamp_ns // 10**6)
+    assert sets == [10_000, 10_050, 10_100, 1_000, 1_050]
+    assert sync.jumps == 1 and sync.last_jump[2:] == (10_100 * 10**6, 1_000 * 10**6)
+    with pytest.raises(ConfigError, match='jump_back_s'):
+        SyncSettings(jump_back_s=0.0)
