@@ -11,22 +11,8 @@ find_package(geometry_msgs REQUIRED)
 find_package(sensor_msgs REQUIRED)
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
 
-# The ROS 2 Jazzy PyPI wheels export include directories of the machine that built them
-# (/opt/python/...), which CMake refuses for imported targets. Drop the entries that do not
-# exist here; the real headers come from this interpreter's include dir and numpy.
-get_property(_imported_targets DIRECTORY PROPERTY IMPORTED_TARGETS)
-foreach(_target IN LISTS _imported_targets)
-  get_target_property(_dirs ${_target} INTERFACE_INCLUDE_DIRECTORIES)
-  if(_dirs)
-    set(_kept "")
-    foreach(_dir IN LISTS _dirs)
-      if(_dir MATCHES "^\\$<" OR EXISTS "${_dir}")
-        list(APPEND _kept "${_dir}")
-      endif()
-    endforeach()
-    set_target_properties(${_target} PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${_kept}")
-  endif()
-endforeach()
+include("${CMAKE_CURRENT_SOURCE_DIR}/cmake/pypi_wheels.cmake")
+hmmapf_drop_missing_include_dirs()
 
 file(GLOB _msg_files RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} CONFIGURE_DEPENDS msg/*.msg)
 rosidl_generate_interfaces(${PROJECT_NAME}
@@ -34,21 +20,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   DEPENDENCIES std_msgs geometry_msgs sensor_msgs
 )
 
-# rosidl_generator_py puts the interpreter's and numpy's include directories on the PUBLIC
-# interface of our generated library. With the project-local .venv inside the source tree,
-# CMake refuses to export them (they are "prefixed in the source directory"), and installed
-# consumers never need them: keep them for the build only.
-set(_py_lib ${PROJECT_NAME}__rosidl_generator_py)
-get_target_property(_py_dirs ${_py_lib} INTERFACE_INCLUDE_DIRECTORIES)
-set(_py_dirs_build_only "")
-foreach(_dir IN LISTS _py_dirs)
-  if(_dir MATCHES "^\\$<")
-    list(APPEND _py_dirs_build_only "${_dir}")
-  else()
-    list(APPEND _py_dirs_build_only "$<BUILD_INTERFACE:${_dir}>")
-  endif()
-endforeach()
-set_target_properties(${_py_lib} PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${_py_dirs_build_only}")
+hmmapf_build_only_python_includes(${PROJECT_NAME}__rosidl_generator_py)
 
 # The Python library, installed into the package rosidl generates (hmmapf_ros.msg lives there).
 install(DIRECTORY ${PROJECT_NAME}/

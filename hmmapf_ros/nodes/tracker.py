@@ -497,16 +497,19 @@ class TrackerNode(Node):
         self.last_ess = estimate.effective_sample_size
         self.pub_joints.publish(conversions.joint_state_to_msg(estimate.mean_pose, stamp_ns))
         self.pub_markers.publish(msg.markers)
-        if not gone and self.p['publish_tf']:
-            geometry = forward_kinematics(estimate.mean_pose, frame.shape or self.shape)
-            self.pub_tf.publish(outputs.transforms(
-                part_frames(geometry, self.p['frame_prefix']), stamp_ns, world))
-        # The visual outputs are built only for someone: they cost more than the others.
         shape = frame.shape or self.shape        # scaled when the body's size is estimated
         self._describe(shape)
-        if not gone and self.p['publish_visualization'] and \
-                self.pub_vis.get_subscription_count() > 0:
-            self.pub_vis.publish(outputs.body_markers(estimate, shape, stamp_ns, world))
+        # The body posed once for both TF and RViz; the visual outputs are built only for
+        # someone: they cost more than the others.
+        show = not gone and self.p['publish_visualization'] and \
+            self.pub_vis.get_subscription_count() > 0
+        send_tf = not gone and self.p['publish_tf']
+        geometry = forward_kinematics(estimate.mean_pose, shape) if show or send_tf else None
+        if send_tf:
+            self.pub_tf.publish(outputs.transforms(
+                part_frames(geometry, self.p['frame_prefix']), stamp_ns, world))
+        if show:
+            self.pub_vis.publish(outputs.body_markers(estimate, shape, stamp_ns, world, geometry))
             self._markers_shown = True
         if self.p['publish_debug_images']:
             for cam, (message, camera) in images.items():

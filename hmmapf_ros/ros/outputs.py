@@ -76,7 +76,7 @@ def pose_estimate(result, stamp_ns, filter_settings, world_frame=WORLD_FRAME):
     return msg
 
 
-def body_markers(estimate, shape, stamp_ns, frame=WORLD_FRAME):
+def body_markers(estimate, shape, stamp_ns, frame=WORLD_FRAME, geometry=None):
     """The estimate as RViz markers: one cylinder per cone and a stick figure of the markers.
 
     Parameters
@@ -84,13 +84,17 @@ def body_markers(estimate, shape, stamp_ns, frame=WORLD_FRAME):
     estimate : hmmapf_ros.filters.Estimate
     shape : hmmapf_ros.body.BodyShape
     stamp_ns : int
+    frame : str
+    geometry : hmmapf_ros.body.BodyGeometry, optional
+        The posed mean pose, if already computed (else it is, here).
 
     Returns
     -------
     visualization_msgs.msg.MarkerArray
     """
     header = conversions.make_header(stamp_ns, frame)
-    geometry = forward_kinematics(estimate.mean_pose, shape)
+    if geometry is None:
+        geometry = forward_kinematics(estimate.mean_pose, shape)
     lengths = shape.cone_axis_lengths_m
     out = MarkerArray()
     for i, _name in enumerate(CONE_NAMES):
