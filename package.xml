@@ -37,14 +37,16 @@
   <!-- rosdistro's rosdep/python.yaml: pip on Ubuntu noble -->
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- The mcap library writes and checks every bag (chunk CRCs, crash-safe flushing); rosdep
+       has no key for it alone, so it comes with mcap-ros2-support (pip), which the tests also
+       use to read bags back -->
+  <exec_depend>mcap-ros2-support</exec_depend>
   <!-- launch/*.launch.py -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
 
   <test_depend>ament_cmake_pytest</test_depend>
   <test_depend>python3-pytest</test_depend>
-  <!-- mcap_ros2 (and the mcap library it pulls in) read the bags back in the tests; pip -->
-  <test_depend>mcap-ros2-support</test_depend>
   <!-- hmmlearn, the reference Baum-Welch of one test, has no rosdep key: pip install hmmlearn
        (requirements.lock pins it; the test is skipped without it) -->
 

@@ -46,3 +46,14 @@
     # (waited for with wait_for_subscribers_s), e.g. a recorder's /ground_truth/markers.
     # (read-only)
     wait_for_topics: []
+    # A chunk of the bag that fails its CRC: false stops with exit status 1 naming its byte
+    # offset, log time and topics; true skips it with that warning and plays the rest.
+    # (read-only)
+    skip_corrupt: false
+    # Report every recorded stretch of at least this many seconds without a message before
+    # playing, and say so when waiting through one; 0 reports none. Range [0.0, 1000000000.0].
+    # (read-only)
+    max_gap_s: 5.0
+    # Play on at once across the gaps of max_gap_s or more instead of waiting them out (/clock
+    # still jumps by the gap). (read-only)
+    skip_gaps: false

@@ -13,3 +13,10 @@
     topics: []
     # Seconds to record; 0 records until interrupted. Range [0.0, 1000000000.0]. (read-only)
     duration_s: 0.0
+    # A chunk whose first message is this many seconds old is written out and synced: a
+    # recorder killed at any moment loses at most this (plus 0.1 s); 0 writes chunks only when
+    # full. Range [0.0, 3600.0]. (read-only)
+    flush_period_s: 1.0
+    # Uncompressed bytes at which a chunk is written out. Range [1024, 1073741824].
+    # (read-only)
+    chunk_bytes: 1048576

@@ -1,7 +1,8 @@
 """Writing synthetic datasets as rosbag2 MCAP bags (docs/interfaces.md, "Dataset bags").
 
 A dataset bag is a rosbag2 directory (``metadata.yaml`` version 9 and one ``.mcap`` file with
-zstd-compressed chunks) written with rosbags, so no ROS installation is needed. In time order:
+zstd-compressed chunks, each with its CRC) written with rosbags and the mcap library
+(:mod:`hmmapf_ros.bags.mcap_storage`), so no ROS installation is needed. In time order:
 
 * at :data:`DATASET_EPOCH_NS`: ``/dataset/description`` (``std_msgs/String``, YAML), every
   ``/<cam>/camera_pose`` (``geometry_msgs/PoseStamped``, frame ``world``), and ``/tf_static``
@@ -200,19 +201,18 @@ class DatasetBagWriter:
 
     def open(self):
         """Create the bag and write the description and camera poses."""
-        from rosbags.rosbag2 import StoragePlugin, Writer
-        from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
         from rosbags.rosbag2.errors import WriterError
+        from hmmapf_ros.bags.mcap_storage import rosbag2_writer, StorageSettings
         from hmmapf_ros.bags.types import project_typestore
         from hmmapf_ros.body import DOF_NAMES, MARKER_NAMES
         self._dof_names = list(DOF_NAMES)
         self._marker_names = list(MARKER_NAMES)
         self._store = project_typestore()
         try:
-            writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
-            writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+            # Chunks closed by size only: a dataset is written in one go, not recorded live.
+            writer = rosbag2_writer(self.path, StorageSettings(flush_period_s=0.0))
             writer.open()
-        except WriterError as exc:
+        except (WriterError, OSError) as exc:
             raise BagError(f'cannot create dataset bag {self.path}: {exc}') from None
         self._writer = writer
         topics = [(DESCRIPTION_TOPIC, 'std_msgs/msg/String')]

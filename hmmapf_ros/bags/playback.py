@@ -96,6 +96,15 @@ class PlayerSettings:
     wait_for_topics : tuple of str
         Published (after remapping) topic names that must also have a subscriber before
         playing, e.g. a recorder's ground truth.
+    skip_corrupt : bool
+        Skip a chunk that fails its CRC (with a warning naming its byte offset, time and
+        topics) instead of stopping with exit status 1.
+    max_gap_s : float
+        A recorded stretch of at least this many seconds without a message is reported before
+        playing, and the player says so when it waits through one (0: no gap is reported).
+    skip_gaps : bool
+        Play on at once across such a gap instead of waiting it out (the wall time between the
+        message before and after it is dropped; /clock still jumps by the gap).
     """
 
     bag: str = ''
@@ -109,6 +118,9 @@ class PlayerSettings:
     publish_clock: bool = True
     wait_for_subscribers_s: float = 0.0
     wait_for_topics: tuple = ()
+    skip_corrupt: bool = False
+    max_gap_s: float = 5.0
+    skip_gaps: bool = False
 
     def __post_init__(self):
         if not isinstance(self.bag, str) or not self.bag.strip():
@@ -116,7 +128,7 @@ class PlayerSettings:
                               f'got {self.bag!r}')
         if not (isinstance(self.rate, (int, float)) and 0.0 < self.rate < float('inf')):
             raise ConfigError(f'rate must be a finite factor > 0, got {self.rate!r}')
-        for name in ('start_offset_s', 'duration_s', 'wait_for_subscribers_s'):
+        for name in ('start_offset_s', 'duration_s', 'wait_for_subscribers_s', 'max_gap_s'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0.0 <= value < float('inf')):
                 raise ConfigError(f'{name} must be a finite number >= 0, got {value!r}')
@@ -133,6 +145,8 @@ class PlayerSettings:
         if len(set(self.topics)) != len(self.topics):
             raise ConfigError(f'topics lists a topic twice: {list(self.topics)}')
         parse_remaps(self.remap)
+        if self.skip_gaps and not self.max_gap_s > 0.0:
+            raise ConfigError('skip_gaps needs max_gap_s > 0 (the length of a gap to skip)')
 
     @property
     def remaps(self):
@@ -161,7 +175,7 @@ class Due(NamedTuple):
     preamble: bool
 
 
-def playback_schedule(reader, settings, topics=None, latched_topics=()):
+def playback_schedule(reader, settings, topics=None, latched_topics=(), on_corrupt=None):
     """Yield the messages of one pass of playback with the wall time they are due.
 
     Parameters
@@ -175,11 +189,15 @@ def playback_schedule(reader, settings, topics=None, latched_topics=()):
         Bag topics published transient local: when the window starts after the bag's start,
         the last message of each of them before the window is played first, at offset 0 (so a
         tracker still receives the camera poses that dataset bags hold at their start).
+    on_corrupt : callable, optional
+        Given to :meth:`BagReader.messages`: called with a description of each corrupt chunk,
+        which is skipped (None: a corrupt chunk raises BagError).
 
     Yields
     ------
     Due
-        In log-time order (the preamble first).
+        In log-time order (the preamble first). With ``settings.skip_gaps``, every gap of at
+        least ``settings.max_gap_s`` between two messages is taken out of the wall offsets.
     """
     topics = list(topics if topics is not None else settings.topics) or None
     start_ns, stop_ns = reader.time_window_ns(settings.start_offset_s, settings.duration_s)
@@ -192,8 +210,17 @@ def playback_schedule(reader, settings, topics=None, latched_topics=()):
             last[message.topic] = message
         for message in sorted(last.values(), key=lambda m: m.log_time_ns):
             yield Due(0.0, message, True)
-    for message in reader.messages(topics=topics, start_ns=start_ns, stop_ns=stop_ns):
-        yield Due((message.log_time_ns - start_ns) * 1e-9 / settings.rate, message, False)
+    skipped_ns = 0
+    previous_ns = None
+    gap_ns = settings.max_gap_s * 1e9
+    for message in reader.messages(topics=topics, start_ns=start_ns, stop_ns=stop_ns,
+                                   on_corrupt=on_corrupt):
+        if settings.skip_gaps and previous_ns is not None and \
+                message.log_time_ns - previous_ns >= gap_ns:
+            skipped_ns += message.log_time_ns - previous_ns
+        previous_ns = message.log_time_ns
+        yield Due((message.log_time_ns - start_ns - skipped_ns) * 1e-9 / settings.rate, message,
+                  False)
 
 
 class Restamper:

@@ -8,9 +8,14 @@ from the bag's own type definitions (its MCAP schemas, ``ros2msg`` or ``ros2idl`
 types this package has never heard of still read. Types the bag does not define fall back to the
 ROS 2 Jazzy definitions and this package's ``msg/`` files.
 
-Every failure (missing path, not a bag, truncated or corrupt file, a type whose definition is
-nowhere to be found) raises :class:`hmmapf_ros.errors.BagError` whose message names the file
-and says what is wrong; no exception of the underlying libraries escapes.
+What the bag holds is read from the MCAP file's own summary (its CRC checked); ``metadata.yaml``
+is only compared with it (:func:`metadata_disagreements`). Messages are read chunk by chunk, each
+checked against its CRC; a corrupt chunk raises, or is skipped and reported if the caller asks
+(:meth:`BagReader.messages`, ``on_corrupt``).
+
+Every failure (missing path, not a bag, truncated, unfinished or corrupt file, a type whose
+definition is nowhere to be found) raises :class:`hmmapf_ros.errors.BagError` whose message
+names the file and says what is wrong; no exception of the underlying libraries escapes.
 """
 
 from dataclasses import dataclass
@@ -116,6 +121,79 @@ def _dependency_closure(fielddefs, names):
     return seen
 
 
+def _offers_transient_local(channel_metadata):
+    """Return True if an MCAP channel's rosbag2 QoS metadata offers transient-local durability.
+
+    ``offered_qos_profiles`` is YAML: a list of profiles whose ``durability`` is a name
+    (metadata version 9) or rmw's number, 1 for transient local (version 8 and older).
+    """
+    import yaml
+    text = (channel_metadata or {}).get('offered_qos_profiles', '')
+    try:
+        profiles = yaml.safe_load(text) if text else []
+    except yaml.YAMLError:
+        return False
+    return any(isinstance(p, dict) and p.get('durability') in ('transient_local', 1)
+               for p in profiles or [] if isinstance(profiles, list))
+
+
+def metadata_disagreements(metadata_path, reader):
+    """Compare a bag's ``metadata.yaml`` with what its MCAP file holds.
+
+    Parameters
+    ----------
+    metadata_path : pathlib.Path
+    reader : BagReader
+        Open on the same bag (its figures come from the MCAP summary).
+
+    Returns
+    -------
+    list of str
+        One line per disagreement (start time, duration, message counts, topics and their
+        types), or one saying why the file cannot be read; empty if they agree.
+    """
+    import yaml
+    name = metadata_path
+    try:
+        info = yaml.safe_load(metadata_path.read_text())['rosbag2_bagfile_information']
+        start = int(info['starting_time']['nanoseconds_since_epoch'])
+        duration = int(info['duration']['nanoseconds'])
+        count = int(info['message_count'])
+        listed = {t['topic_metadata']['name']: (t['topic_metadata']['type'],
+                                                int(t['message_count']))
+                  for t in info['topics_with_message_count']}
+    except Exception as error:  # noqa: BLE001 - any malformed file is one warning
+        return [f'{name} cannot be read ({_describe(error)}); the MCAP file is used as it is']
+    found = []
+    if reader.message_count and start != reader.start_time_ns:
+        found.append(f'{name}: starting time {start} ns, but the first message is logged at '
+                     f'{reader.start_time_ns} ns ({(start - reader.start_time_ns) * 1e-9:+.3f} '
+                     f's)')
+    actual = reader.end_time_ns - reader.start_time_ns
+    if reader.message_count and abs(duration - actual) > 1_000_000:
+        found.append(f'{name}: duration {duration * 1e-9:.3f} s, but the messages span '
+                     f'{actual * 1e-9:.3f} s')
+    if count != reader.message_count:
+        found.append(f'{name}: {count} messages, but the MCAP file holds '
+                     f'{reader.message_count}')
+    topics = reader.topics
+    for topic in sorted(set(listed) | set(topics)):
+        if topic not in topics:
+            found.append(f'{name}: lists topic {topic}, which the MCAP file does not hold')
+        elif topic not in listed:
+            found.append(f'{name}: does not list topic {topic} ({topics[topic].type_name}, '
+                         f'{topics[topic].message_count} messages)')
+        else:
+            type_name, n = listed[topic]
+            if type_name != topics[topic].type_name:
+                found.append(f'{name}: {topic} is {type_name}, but the MCAP file stores '
+                             f'{topics[topic].type_name}')
+            if n != topics[topic].message_count:
+                found.append(f'{name}: {topic} has {n} messages, but the MCAP file holds '
+                             f'{topics[topic].message_count}')
+    return [line + '; the MCAP file is trusted' for line in found]
+
+
 def _local_typestore():
     from hmmapf_ros.bags.types import project_typestore
     return project_typestore()
@@ -124,16 +202,31 @@ def _local_typestore():
 class BagReader:
     """A rosbag2 MCAP bag opened for reading (a context manager).
 
+    What the bag holds (topics, types, counts, start and end) is read from the MCAP file's own
+    summary, whose CRC is checked; ``metadata.yaml``, where there is one, is only compared with
+    it and every disagreement is listed in :attr:`warnings` (the file is trusted). Messages are
+    read chunk by chunk, each checked against its CRC (:mod:`hmmapf_ros.bags.mcap_file`).
+
     Parameters
     ----------
     path : str or os.PathLike
-        A bag directory (``metadata.yaml`` and ``.mcap`` files) or a bare ``.mcap`` file.
+        A bag directory (``metadata.yaml`` and one ``.mcap`` file; the metadata may be missing)
+        or a bare ``.mcap`` file.
 
     Raises
     ------
     BagError
-        On opening, if the path is missing, is not a bag, is truncated or corrupt, or holds a
-        topic whose type is defined neither in the bag nor in ROS 2 Jazzy nor in this package.
+        On opening, if the path is missing, is not a bag, is truncated, unfinished (no MCAP
+        footer: see ``python -m hmmapf_ros.cli.recover_bag``) or corrupt, or holds a topic whose
+        type is defined neither in the bag nor in ROS 2 Jazzy nor in this package.
+
+    Attributes
+    ----------
+    warnings : list of str
+        What ``metadata.yaml`` says that the MCAP file does not (start time, counts, types, a
+        file it cannot be parsed), one line each.
+    corrupt_chunks : list of hmmapf_ros.bags.mcap_file.CorruptChunk
+        The chunks :meth:`messages` skipped (with ``on_corrupt``).
 
     Examples
     --------
@@ -144,87 +237,105 @@ class BagReader:
 
     def __init__(self, path):
         self.path = Path(path)
-        self._reader = None
+        self.file_path = None
+        self._stream = None
+        self._size = 0
+        self._summary = None
         self._topics = {}
-        self._connections = {}
+        self._channels = {}
         self._typestore = None
         self._header_first = {}
+        self._start_ns = self._end_ns = 0
+        self.warnings = []
+        self.corrupt_chunks = []
 
     # -- opening -------------------------------------------------------------------------
 
     def open(self):
-        """Open the bag and read its index and type definitions.
+        """Open the bag and read its summary and type definitions.
 
         Returns
         -------
         BagReader
             ``self``.
         """
-        if self._reader is not None:
+        from hmmapf_ros.bags.mcap_file import McapFileError, read_summary
+        if self._stream is not None:
             return self
         path = self.path
         if not path.exists():
             raise BagError(f'bag {path}: no such file or directory')
+        metadata = None
         if path.is_dir():
-            if not (path / 'metadata.yaml').is_file():
-                # A recording that ended without writing its metadata: read its one file.
-                files = sorted(path.glob('*.mcap'))
-                if len(files) != 1:
-                    raise BagError(f'bag {path}: not a rosbag2 bag directory (no metadata.yaml'
-                                   f', and {len(files)} .mcap files instead of one)')
-                path = files[0]
+            files = sorted(path.glob('*.mcap'))
+            if len(files) != 1:
+                what = 'metadata.yaml' if (path / 'metadata.yaml').is_file() else \
+                    'no metadata.yaml'
+                raise BagError(f'bag {path}: not a rosbag2 MCAP bag directory ({what}, and '
+                               f'{len(files)} .mcap files instead of one)')
+            if (path / 'metadata.yaml').is_file():
+                metadata = path / 'metadata.yaml'
+            path = files[0]
         elif path.suffix != '.mcap':
             raise BagError(f'bag {path}: not a bag (expected a bag directory or a .mcap file)')
+        self.file_path = path
         try:
-            from rosbags.rosbag2 import Reader
-            reader = Reader(path)
-            reader.open()
-        except BagError:
-            raise
-        except Exception as error:  # noqa: BLE001 - any library failure is a bad bag
-            raise BagError(f'bag {path}: cannot be read, the file is truncated, corrupt or '
-                           f'not a rosbag2 MCAP bag ({_describe(error)})') from None
-        self._reader = reader
+            stream = open(path, 'rb')
+        except OSError as error:
+            raise BagError(f'bag {self.path}: cannot be opened ({error.strerror})') from None
+        try:
+            self._size = path.stat().st_size
+            summary = read_summary(stream, self._size)
+            if summary is None or summary.statistics is None:
+                raise McapFileError('the file has no summary statistics (not written by a '
+                                    'rosbag2 MCAP writer)')
+        except McapFileError as error:
+            stream.close()
+            hint = (f'; `python -m hmmapf_ros.cli.recover_bag {self.path}` salvages its complete '
+                    f'chunks' if error.unfinished else '')
+            raise BagError(f'bag {self.path}: cannot be read, {error}{hint}') from None
+        self._stream, self._summary = stream, summary
         try:
             self._index()
+            if metadata is not None:
+                self.warnings = metadata_disagreements(metadata, self)
         except BaseException:
             self.close()
             raise
         return self
 
     def _index(self):
-        from rosbags.interfaces import MessageDefinitionFormat
         from rosbags.typesys import get_typestore, Stores
         path = self.path
-        formats = {MessageDefinitionFormat.MSG: 'ros2msg', MessageDefinitionFormat.IDL: 'ros2idl'}
-        try:
-            connections = list(self._reader.connections)
-            counts = {}
-            for connection in connections:
-                counts[connection.topic] = counts.get(connection.topic, 0) + connection.msgcount
-            bag_types = {}
-            topics = {}
-            for connection in connections:
-                fmt = formats.get(connection.msgdef.format, '')
-                if fmt and connection.msgtype not in bag_types:
-                    try:
-                        bag_types.update(_types_from_definition(
-                            fmt, connection.msgdef.data, connection.msgtype))
-                    except Exception as error:  # noqa: BLE001
-                        raise BagError(f'bag {path}: the definition of {connection.msgtype} '
-                                       f'(topic {connection.topic}) cannot be parsed '
-                                       f'({_describe(error)})') from None
-                durability = [getattr(q, 'durability', None)
-                              for q in getattr(connection.ext, 'offered_qos_profiles', [])]
-                topics[connection.topic] = TopicInfo(
-                    name=connection.topic, type_name=connection.msgtype,
-                    message_count=counts[connection.topic], definition_format=fmt,
-                    transient_local=any(getattr(d, 'name', '') == 'TRANSIENT_LOCAL'
-                                        for d in durability))
-        except BagError:
-            raise
-        except Exception as error:  # noqa: BLE001
-            raise BagError(f'bag {path}: corrupt index or metadata ({_describe(error)})') from None
+        summary = self._summary
+        statistics = summary.statistics
+        counts = statistics.channel_message_counts
+        bag_types = {}
+        topics = {}
+        for channel_id, channel in sorted(summary.channels.items()):
+            schema = summary.schemas.get(channel.schema_id)
+            if schema is None or not schema.name:
+                raise BagError(f'bag {path}: topic {channel.topic} has no message type (its '
+                               f'channel has no schema)')
+            type_name = schema.name
+            fmt = schema.encoding if schema.encoding in ('ros2msg', 'ros2idl') and \
+                schema.data else ''
+            if fmt and type_name not in bag_types:
+                try:
+                    bag_types.update(_types_from_definition(
+                        fmt, schema.data.decode(), type_name))
+                except Exception as error:  # noqa: BLE001
+                    raise BagError(f'bag {path}: the definition of {type_name} (topic '
+                                   f'{channel.topic}) cannot be parsed '
+                                   f'({_describe(error)})') from None
+            known = topics.get(channel.topic)
+            count = counts.get(channel_id, 0) + (known.message_count if known else 0)
+            topics[channel.topic] = TopicInfo(
+                name=channel.topic, type_name=type_name, message_count=count,
+                definition_format=fmt or (known.definition_format if known else ''),
+                transient_local=_offers_transient_local(channel.metadata) or bool(
+                    known and known.transient_local))
+            self._channels.setdefault(channel.topic, set()).add(channel_id)
 
         local = _local_typestore()
         missing = sorted({t.type_name for t in topics.values()} - set(bag_types))
@@ -245,18 +356,15 @@ class BagReader:
                            f'({_describe(error)})') from None
         self._typestore = store
         self._topics = dict(sorted(topics.items()))
-        self._connections = {}
-        for connection in connections:
-            self._connections.setdefault(connection.topic, []).append(connection)
+        if statistics.message_count:
+            self._start_ns = statistics.message_start_time
+            self._end_ns = statistics.message_end_time
 
     def close(self):
         """Close the bag (harmless if it is not open)."""
-        reader, self._reader = self._reader, None
-        if reader is not None:
-            try:
-                reader.close()
-            except Exception:  # noqa: BLE001, S110 - closing a broken file: nothing to report
-                pass
+        stream, self._stream = self._stream, None
+        if stream is not None:
+            stream.close()
 
     def __enter__(self):
         return self.open()
@@ -266,7 +374,7 @@ class BagReader:
         return False
 
     def _require_open(self):
-        if self._reader is None:
+        if self._stream is None:
             raise BagError(f'bag {self.path}: not open (use BagReader as a context manager or '
                            f'call open())')
 
@@ -288,13 +396,13 @@ class BagReader:
     def start_time_ns(self):
         """int: the log time of the first message, in nanoseconds (0 for an empty bag)."""
         self._require_open()
-        return self._reader.start_time if self.message_count else 0
+        return self._start_ns
 
     @property
     def end_time_ns(self):
         """int: the log time of the last message, in nanoseconds (0 for an empty bag)."""
         self._require_open()
-        return self._reader.end_time - 1 if self.message_count else 0
+        return self._end_ns
 
     @property
     def duration_s(self):
@@ -306,6 +414,26 @@ class BagReader:
         """rosbags Typestore of the bag's types (its own definitions first)."""
         self._require_open()
         return self._typestore
+
+    def gaps(self, min_gap_s):
+        """Return the stretches of at least ``min_gap_s`` without a message.
+
+        Parameters
+        ----------
+        min_gap_s : float
+            > 0.
+
+        Returns
+        -------
+        list of tuple of int
+            ``(last_ns_before, first_ns_after)`` per gap, in time order, from the file's
+            message indexes (no message is decoded).
+        """
+        from hmmapf_ros.bags.mcap_file import message_times
+        self._require_open()
+        times = message_times(self._stream, self._size, self._summary)
+        limit = min_gap_s * 1e9
+        return [(a, b) for a, b in zip(times, times[1:]) if b - a >= limit]
 
     # -- messages -----------------------------------------------------------------------
 
@@ -335,8 +463,8 @@ class BagReader:
         return start, stop
 
     def messages(self, topics=None, start_offset_s=0.0, duration_s=0.0, start_ns=None,
-                 stop_ns=None):
-        """Iterate over messages in log-time order.
+                 stop_ns=None, on_corrupt=None):
+        """Iterate over messages in log-time order (equal times in file order).
 
         Parameters
         ----------
@@ -346,6 +474,9 @@ class BagReader:
             The time window relative to the bag's first message (see :meth:`time_window_ns`).
         start_ns, stop_ns : int, optional
             An absolute window ``[start_ns, stop_ns)`` instead (overrides the relative one).
+        on_corrupt : callable, optional
+            Called with a one-line description of each corrupt chunk, which is then skipped
+            (and added to :attr:`corrupt_chunks`). Without it a corrupt chunk raises BagError.
 
         Yields
         ------
@@ -355,46 +486,55 @@ class BagReader:
         Raises
         ------
         BagError
-            For an unknown topic, or if the file turns out corrupt while reading.
+            For an unknown topic, or a corrupt chunk (its byte offset, log-time range and
+            topics in the message) when ``on_corrupt`` is not given.
         """
+        from hmmapf_ros.bags.mcap_file import iter_messages, McapFileError
         self._require_open()
-        connections = self._select(topics)
+        selected = self._select(topics)
         if start_ns is None and stop_ns is None:
             start_ns, stop_ns = self.time_window_ns(start_offset_s, duration_s)
-        if not connections:
+        if not selected:
             return
+        channels = self._summary.channels
+        by_id = {cid: (channels[cid].topic, self._topics[channels[cid].topic].type_name)
+                 for topic in selected for cid in self._channels[topic]}
         whole = start_ns <= self.start_time_ns and stop_ns is None
-        counts = dict.fromkeys((c.topic for c in connections), 0)
+        counts = dict.fromkeys(selected, 0)
+        skipped = []
+
+        def corrupt(chunk):
+            skipped.append(chunk)
+            self.corrupt_chunks.append(chunk)
+            on_corrupt(f'bag {self.path}: {chunk.describe(self.start_time_ns)}; skipped')
+
         try:
-            for connection, log_time_ns, data in self._reader.messages(
-                    connections, start=start_ns, stop=stop_ns):
-                counts[connection.topic] += 1
-                yield BagMessage(connection.topic, connection.msgtype, log_time_ns, bytes(data))
-            # A damaged record inside a chunk can make the storage reader skip messages
-            # silently: the index's counts tell.
-            short = [f'{topic} ({counts[topic]} of {self._topics[topic].message_count})'
-                     for topic in counts if whole and
-                     counts[topic] != self._topics[topic].message_count]
-            if short:
-                raise BagError(f'bag {self.path}: corrupt data: fewer messages than its index '
-                               f'lists on {", ".join(short)}')
-        except BagError:
-            raise
-        except GeneratorExit:
-            raise
-        except Exception as error:  # noqa: BLE001
-            raise BagError(f'bag {self.path}: corrupt data while reading messages '
-                           f'({_describe(error)})') from None
+            for channel_id, log_time_ns, data in iter_messages(
+                    self._stream, self._size, self._summary, set(by_id), start_ns, stop_ns,
+                    corrupt if on_corrupt is not None else None, self.start_time_ns):
+                topic, type_name = by_id[channel_id]
+                counts[topic] += 1
+                yield BagMessage(topic, type_name, log_time_ns, bytes(data))
+        except McapFileError as error:
+            raise BagError(f'bag {self.path}: corrupt data: {error}') from None
+        # A chunk that decodes but lost records would be caught by its CRC; the counts of the
+        # summary tell of anything else.
+        short = [f'{topic} ({counts[topic]} of {self._topics[topic].message_count})'
+                 for topic in counts if whole and not skipped and
+                 counts[topic] != self._topics[topic].message_count]
+        if short:
+            raise BagError(f'bag {self.path}: corrupt data: other numbers of messages than '
+                           f'its summary lists on {", ".join(short)}')
 
     def _select(self, topics):
         if not topics:
-            return [c for group in self._connections.values() for c in group]
-        topics = list(topics)
-        unknown = [t for t in topics if t not in self._connections]
+            return list(self._topics)
+        topics = list(dict.fromkeys(topics))
+        unknown = [t for t in topics if t not in self._topics]
         if unknown:
             raise BagError(f'bag {self.path}: no topic {", ".join(unknown)} in the bag (it has '
-                           f'{", ".join(self._connections) or "no topics"})')
-        return [c for t in dict.fromkeys(topics) for c in self._connections[t]]
+                           f'{", ".join(self._topics) or "no topics"})')
+        return topics
 
     def deserialize(self, message):
         """Deserialise a message into a rosbags message object.

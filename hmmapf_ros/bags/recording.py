@@ -11,9 +11,10 @@ topics (``/topic`` to take the type from the ROS graph, or ``/topic:pkg/msg/Type
 to record.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from hmmapf_ros.bags.mcap_storage import rosbag2_writer, StorageSettings
 from hmmapf_ros.errors import BagError, ConfigError
 
 
@@ -74,11 +75,15 @@ class RecorderSettings:
         Entries ``'/topic'`` or ``'/topic:pkg/msg/Type'`` (see :func:`parse_topic_spec`).
     duration_s : float
         Seconds to record, >= 0; 0 records until interrupted.
+    storage : hmmapf_ros.bags.mcap_storage.StorageSettings
+        Chunk size and flush period: a recorder killed at any moment loses at most the
+        messages of the last ``storage.flush_period_s`` (1 s) plus 0.1 s (the node's loop).
     """
 
     out: str = ''
     topics: tuple = ()
     duration_s: float = 0.0
+    storage: StorageSettings = field(default_factory=StorageSettings)
 
     def __post_init__(self):
         if not self.out:
@@ -114,12 +119,20 @@ def check_output_path(path):
     """
     import os
     path = Path(path)
-    if path.exists():
-        raise BagError(f'cannot create bag {path}: it exists already (the recorder never '
-                       f'overwrites)')
-    parent = path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
+    try:
+        if path.exists():
+            raise BagError(f'cannot create bag {path}: it exists already (the recorder never '
+                           f'overwrites)')
+        parent = path.parent
+        while not parent.exists() and parent != parent.parent:
+            parent = parent.parent
+        limit = os.pathconf(parent, 'PC_NAME_MAX') if parent.is_dir() else 255
+    except OSError as error:   # ENAMETOOLONG, EACCES on a parent, ...
+        raise BagError(f'cannot create bag {path}: {error.strerror}') from None
+    too_long = [part for part in path.parts if len(os.fsencode(part)) > limit]
+    if too_long or len(os.fsencode(str(path.resolve()))) + len(path.name) + 6 > 4095:
+        raise BagError(f'cannot create bag {path}: the name is too long (at most {limit} bytes '
+                       f'a component, 4095 in all with its .mcap file)')
     if not parent.is_dir():
         raise BagError(f'cannot create bag {path}: {parent} is not a directory')
     if not os.access(parent, os.W_OK | os.X_OK):
@@ -135,8 +148,9 @@ class BagRecorder:
         The bag directory to create (it must not exist).
     typestore : rosbags Typestore, optional
         Where the types' definitions come from (default: ROS 2 Jazzy plus this package's).
-    compress : bool
-        zstd-compress the MCAP chunks (default True).
+    storage : hmmapf_ros.bags.mcap_storage.StorageSettings, optional
+        Chunk size, flush period (the most a crash loses) and compression; default
+        ``StorageSettings()``: 1 MiB, 1 s, zstd.
 
     Raises
     ------
@@ -144,10 +158,10 @@ class BagRecorder:
         From :meth:`open` if the bag cannot be created.
     """
 
-    def __init__(self, path, typestore=None, compress=True):
+    def __init__(self, path, typestore=None, storage=None):
         self.path = Path(path)
         self._typestore = typestore
-        self._compress = compress
+        self.storage_settings = storage or StorageSettings()
         self._writer = None
         self._connections = {}
         self.counts = {}
@@ -162,16 +176,12 @@ class BagRecorder:
         """
         if self._writer is not None:
             return self
-        from rosbags.rosbag2 import StoragePlugin, Writer
-        from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
         check_output_path(self.path)
         if self._typestore is None:
             from hmmapf_ros.bags.types import project_typestore
             self._typestore = project_typestore()
         try:
-            writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
-            if self._compress:
-                writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+            writer = rosbag2_writer(self.path, self.storage_settings)
             writer.open()
         except Exception as error:  # noqa: BLE001 - WriterError, OSError: say which file
             text = str(error).strip() or type(error).__name__
@@ -243,6 +253,16 @@ class BagRecorder:
             raise BagError(f'bag {self.path}: write to {topic}, which is not being recorded')
         self._writer.write(connection, int(log_time_ns), bytes(data))
         self.counts[topic] += 1
+
+    def flush_due(self):
+        """Write the open chunk out if its first message is ``flush_period_s`` old.
+
+        A recorder calls this from a timer so that the bound of :class:`StorageSettings` holds
+        when messages stop arriving. Returns True if a chunk was written.
+        """
+        if self._writer is None:
+            return False
+        return self._writer.storage.flush_due()
 
     @property
     def is_open(self):

@@ -66,7 +66,7 @@ def check_parameter(name, value):
     try:
         if name == 'rate' and not value > 0.0:
             return f'rate must be > 0, got {value}'
-        if name in ('start_offset_s', 'duration_s', 'wait_for_subscribers_s') and (
+        if name in ('start_offset_s', 'duration_s', 'wait_for_subscribers_s', 'max_gap_s') and (
                 not value >= 0.0):
             return f'{name} must be >= 0, got {value}'
         if name == 'stamp_mode' and value not in STAMP_MODES:
@@ -212,9 +212,12 @@ class Player:
             f'playing {reader.path}: {len(self.publishers)} topics, bag span '
             f'{reader.duration_s:.3f} s, rate {settings.rate:g}, stamp_mode '
             f'{settings.stamp_mode}' + (', loop' if settings.loop else ''))
+        for line in reader.warnings:
+            self.log.warning(line)
         if settings.start_offset_s > reader.duration_s:
             self.log.warning(f'start_offset_s {settings.start_offset_s:g} s is beyond the end '
                              f'of the bag ({reader.duration_s:.3f} s after its start)')
+        self._report_gaps(reader)
         self._wait_for_subscribers()
         restamper = None
         if settings.stamp_mode == 'now':
@@ -244,6 +247,22 @@ class Player:
         self._summary('done')
         return EXIT_OK
 
+    def _report_gaps(self, reader):
+        """Warn of every recorded gap of at least max_gap_s inside the played window."""
+        settings = self.settings
+        if not settings.max_gap_s > 0.0:
+            return
+        start_ns, stop_ns = reader.time_window_ns(settings.start_offset_s, settings.duration_s)
+        for before, after in reader.gaps(settings.max_gap_s):
+            if after <= start_ns or (stop_ns is not None and before >= stop_ns):
+                continue
+            self.log.warning(
+                f'the bag has no message for {(after - before) * 1e-9:.3f} s from '
+                f'{(before - reader.start_time_ns) * 1e-9:.3f} s after its start' +
+                (': skipped (skip_gaps)' if settings.skip_gaps else
+                 f': the player waits {(after - before) * 1e-9 / settings.rate:.3f} s there '
+                 f'(skip_gaps:=true plays on at once)'))
+
     def _play_pass(self, reader, topics, restamper):
         """Play the window once; return the number of messages published."""
         from hmmapf_ros.bags.playback import playback_schedule
@@ -253,9 +272,14 @@ class Player:
         first_ns = None
         n_published = 0
         self._bag_time_s_pass = 0.0
-        for due in playback_schedule(reader, self.settings, topics, self.latched):
+        on_corrupt = self.log.warning if self.settings.skip_corrupt else None
+        for due in playback_schedule(reader, self.settings, topics, self.latched,
+                                     on_corrupt=on_corrupt):
             message = due.message
             delay = pass_start + due.wall_offset_s - time.monotonic()
+            if self.settings.max_gap_s > 0.0 and delay >= self.settings.max_gap_s:
+                self.log.info(f'waiting {delay:.3f} s for the next message (bag time '
+                              f'{(message.log_time_ns - reader.start_time_ns) * 1e-9:.3f} s)')
             while delay > 0:
                 time.sleep(min(delay, 0.05))
                 delay = pass_start + due.wall_offset_s - time.monotonic()

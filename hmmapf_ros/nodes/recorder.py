@@ -222,7 +222,7 @@ def main(argv=None):
         except (ParameterException, ConfigError, TypeError) as error:
             node.get_logger().error(f'bad parameter: {error}')
             return EXIT_BAD_PARAMETERS
-        bag = BagRecorder(settings.out)
+        bag = BagRecorder(settings.out, storage=settings.storage)
         recorder = Recorder(node, settings, bag)
         try:
             recorder.check_explicit_types()
@@ -250,6 +250,8 @@ def main(argv=None):
                 executor.spin_once(timeout_sec=min(0.1, left))
             else:
                 executor.spin_once(timeout_sec=0.1)
+            # The bound of StorageSettings.flush_period_s also when no message arrives.
+            bag.flush_due()
     except (KeyboardInterrupt, ExternalShutdownException):
         status = EXIT_OK
     except Exception:  # noqa: BLE001

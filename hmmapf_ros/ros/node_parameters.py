@@ -252,6 +252,14 @@ PLAYER_PARAMETERS = (
     _player('wait_for_topics', 'Other published topics (after remapping) that must also have a '
             'subscriber before playing (waited for with wait_for_subscribers_s), e.g. a '
             "recorder's /ground_truth/markers", array_type='string'),
+    _player('skip_corrupt', 'A chunk of the bag that fails its CRC: false stops with exit '
+            'status 1 naming its byte offset, log time and topics; true skips it with that '
+            'warning and plays the rest'),
+    _player('max_gap_s', 'Report every recorded stretch of at least this many seconds without '
+            'a message before playing, and say so when waiting through one; 0 reports none',
+            range=(0.0, 1e9)),
+    _player('skip_gaps', 'Play on at once across the gaps of max_gap_s or more instead of '
+            'waiting them out (/clock still jumps by the gap)'),
 )
 
 RECORDER_PARAMETERS = (
@@ -261,6 +269,12 @@ RECORDER_PARAMETERS = (
                   'the graph) or "/topic:pkg/msg/Type"', array_type='string', required=True),
     ParameterSpec('duration_s', RecorderSettings, 'duration_s', 'Seconds to record; 0 records '
                   'until interrupted', range=(0.0, 1e9)),
+    ParameterSpec('flush_period_s', RecorderSettings, 'storage.flush_period_s', 'A chunk whose '
+                  'first message is this many seconds old is written out and synced: a '
+                  'recorder killed at any moment loses at most this (plus 0.1 s); 0 writes '
+                  'chunks only when full', range=(0.0, 3600.0)),
+    ParameterSpec('chunk_bytes', RecorderSettings, 'storage.chunk_bytes', 'Uncompressed bytes at '
+                  'which a chunk is written out', range=(1024, 1 << 30)),
 )
 
 _PREAMBLE = '''Parameters of the {node} node:

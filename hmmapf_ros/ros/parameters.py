@@ -142,19 +142,23 @@ def apply_values(settings, specs, values):
 
 
 def build(root, specs, values):
-    """``root(**...)`` from the values of the specs that set its (top-level) fields.
+    """``root(**...)`` from the values of the specs that set its top-level fields, then the
+    specs of nested fields (``'storage.flush_period_s'``) applied with :func:`apply_values`.
 
     Raises
     ------
     ConfigError
         The settings refuse the values.
     """
-    kwargs = {}
+    kwargs, nested = {}, []
     for spec in specs:
         if spec.root is root and spec.name in values:
+            if '.' in spec.path:
+                nested.append(spec)
+                continue
             value = values[spec.name]
             kwargs[spec.path] = tuple(value) if isinstance(value, list) else value
-    return root(**kwargs)
+    return apply_values(root(**kwargs), nested, values)
 
 
 def refusal(spec, value, settings=None):

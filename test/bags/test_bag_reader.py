@@ -5,6 +5,7 @@ import zlib
 
 import numpy as np
 import pytest
+import yaml
 
 from helpers.bags import (CUSTOM_TYPE, image_pixels, T0_NS, write_mcap_without_schemas,
                           write_test_bag)
@@ -117,7 +118,7 @@ def test_missing_path(tmp_path):
 
 
 def test_directory_that_is_not_a_bag(tmp_path):
-    with pytest.raises(BagError, match=r'not a rosbag2 bag directory \(no metadata.yaml, '
+    with pytest.raises(BagError, match=r'not a rosbag2 MCAP bag directory \(no metadata.yaml, '
                                        r'and 0 .mcap files instead of one\)'):
         _open_and_read(tmp_path)
 
@@ -135,7 +136,7 @@ def test_file_that_is_not_mcap(tmp_path):
         _open_and_read(path)
     fake = tmp_path / 'fake.mcap'
     fake.write_bytes(b'this is not an mcap file at all' * 10)
-    with pytest.raises(BagError, match=r'fake.mcap: cannot be read.*truncated, corrupt'):
+    with pytest.raises(BagError, match=r'fake.mcap: cannot be read, not an MCAP file'):
         _open_and_read(fake)
 
 
@@ -158,34 +159,64 @@ def test_corrupt_chunk_data(tmp_path):
     chunk_data = data.index(zstd_magic)
     data[chunk_data:chunk_data + 16] = b'\xff' * 16
     mcap.write_bytes(bytes(data))
-    with pytest.raises(BagError, match=rf'bag {bag.path}: corrupt data while reading'):
+    with pytest.raises(BagError, match=rf'bag {bag.path}: corrupt data: the chunk at byte \d+ '
+                                       rf'\(log time .* /cam0/image_raw.*\) is corrupt'):
         _open_and_read(bag.path)
 
 
 def test_corrupt_record_length(tmp_path):
+    # A bag written by rosbags itself: its chunks carry no CRC, so only the records' own
+    # structure can tell.
     bag = write_test_bag(tmp_path / 'bag', n_frames=2, compressed=False, bare_mcap=True)
     data = bytearray(bag.path.read_bytes())
     # The first chunk record (opcode 0x06) after the 8-byte magic and the header record.
     header_length = int.from_bytes(data[9:17], 'little')
     chunk = 8 + 9 + header_length
     assert data[chunk] == 0x06
-    # Its first inner record: after start, end, uncompressed size, crc, '' and compressed size.
+    # Its records start after start, end, uncompressed size, crc, '' and compressed size;
+    # the first message record (opcode 0x05) gets a length far beyond the chunk.
     record = chunk + 9 + 8 + 8 + 8 + 4 + 4 + 8
+    while data[record] != 0x05:
+        record += 9 + int.from_bytes(data[record + 1:record + 9], 'little')
     data[record + 1:record + 9] = (2**40).to_bytes(8, 'little')
     bag.path.write_bytes(bytes(data))
     with pytest.raises(BagError, match=rf'bag {bag.path}: (cannot be read|corrupt)'):
         _open_and_read(bag.path)
 
 
-def test_corrupt_metadata(tmp_path, bag):
+def test_metadata_that_disagrees_is_reported_and_the_file_trusted(tmp_path, bag):
     copy = tmp_path / 'badmeta'
     shutil.copytree(bag.path, copy)
-    (copy / 'metadata.yaml').write_text('rosbag2_bagfile_information: {version: 9}\n')
-    with pytest.raises(BagError, match=rf'bag {copy}: cannot be read'):
-        _open_and_read(copy)
-    (copy / 'metadata.yaml').write_text(': : [ not yaml')
-    with pytest.raises(BagError, match=rf'bag {copy}: cannot be read'):
-        _open_and_read(copy)
+    expected = [(m[0], m[2]) for m in bag.messages]
+    meta = copy / 'metadata.yaml'
+    original = meta.read_text()
+    info = yaml.safe_load(original)
+    block = info['rosbag2_bagfile_information']
+    block['starting_time']['nanoseconds_since_epoch'] += 10**17
+    block['message_count'] += 3
+    first = block['topics_with_message_count'][0]
+    first['topic_metadata']['type'] = 'std_msgs/msg/Empty'
+    first['message_count'] += 3
+    meta.write_text(yaml.safe_dump(info))
+    with BagReader(copy) as reader:
+        assert reader.start_time_ns == bag.messages[0][2]
+        assert [(m.topic, m.log_time_ns) for m in reader.messages()] == expected
+        text = '\n'.join(reader.warnings)
+    topic = first['topic_metadata']['name']
+    assert 'starting time' in text and '+100000000.000 s' in text
+    assert f'{len(expected) + 3} messages, but the MCAP file holds {len(expected)}' in text
+    assert f'{topic} is std_msgs/msg/Empty, but the MCAP file stores' in text
+    assert all(line.endswith('the MCAP file is trusted') for line in reader.warnings)
+    assert len(reader.warnings) == 4
+    for broken in ('rosbag2_bagfile_information: {version: 9}\n', ': : [ not yaml'):
+        meta.write_text(broken)
+        with BagReader(copy) as reader:
+            assert [(m.topic, m.log_time_ns) for m in reader.messages()] == expected
+            assert len(reader.warnings) == 1 and 'metadata.yaml cannot be read' in \
+                reader.warnings[0]
+    meta.write_text(original)
+    with BagReader(copy) as reader:
+        assert reader.warnings == []
 
 
 def test_type_without_definition(tmp_path):

@@ -223,7 +223,7 @@ def test_truncated_and_corrupt_bags_fail_cleanly(tmp_path, bag):
     data[start:start + 16] = b'\xff' * 16
     mcap.write_bytes(bytes(data))
     _assert_clean_failure(_run_player(f'bag:={small.path}'), 1,
-                          f'bag {small.path}: corrupt data while reading')
+                          f'bag {small.path}: corrupt data: the chunk at byte')
     _assert_clean_failure(_run_player(f'bag:={tmp_path / "missing"}'), 1,
                           'missing: no such file or directory')
 
@@ -289,3 +289,65 @@ def test_a_type_defined_differently_in_the_bag_is_skipped(tmp_path):
     assert ('skipping /ground_truth/markers: the bag defines hmmapf_ros/msg/MarkerSet '
             'differently from the installed type') in result.stderr
     assert '/chatter 1' in result.stderr
+
+
+def _recorded_bag(path, stamps_ns, chunk_bytes=4096):
+    """A bag of std_msgs/String '<k>' on /count at the given log times, several chunks."""
+    from hmmapf_ros.bags.mcap_storage import StorageSettings
+    from hmmapf_ros.bags.recording import BagRecorder
+    from hmmapf_ros.bags.types import project_typestore
+    store = project_typestore()
+    string = store.types['std_msgs/msg/String']
+    with BagRecorder(path, storage=StorageSettings(chunk_bytes=chunk_bytes, fsync=False)) as bag:
+        bag.add_topic('/count', 'std_msgs/msg/String')
+        for k, stamp in enumerate(stamps_ns):
+            bag.write('/count', stamp, store.serialize_cdr(string(data=f'{k}' + 'x' * 300),
+                                                           'std_msgs/msg/String'))
+    return path
+
+
+def test_corrupt_chunks_metadata_and_gaps_are_reported_and_never_waited_on(tmp_path):
+    from mcap.reader import make_reader
+    require_built_package()
+    t0 = 1_700_000_000 * 10**9
+    bag = _recorded_bag(tmp_path / 'chunks', [t0 + k * 2_000_000 for k in range(200)])
+    mcap = next(bag.glob('*.mcap'))
+    with open(mcap, 'rb') as stream:
+        chunks = sorted(make_reader(stream).get_summary().chunk_indexes,
+                        key=lambda c: c.chunk_start_offset)
+    bad = chunks[2]
+    data = bytearray(mcap.read_bytes())
+    data[bad.chunk_start_offset + bad.chunk_length // 2] ^= 0x40
+    mcap.write_bytes(bytes(data))
+    _assert_clean_failure(_run_player(f'bag:={bag}'), 1,
+                          f'corrupt data: the chunk at byte {bad.chunk_start_offset} (log time ')
+    result = _run_player(f'bag:={bag}', 'skip_corrupt:=true')
+    assert result.returncode == 0, result.stderr
+    assert f'the chunk at byte {bad.chunk_start_offset} ' in result.stderr
+    assert 'is corrupt' in result.stderr and '; skipped' in result.stderr
+    lost = sum(1 for k in range(200)
+               if bad.message_start_time <= t0 + k * 2_000_000 <= bad.message_end_time)
+    assert f'done: {200 - lost} messages' in result.stderr, result.stderr
+
+    # metadata.yaml that moves the start 1e8 s (about 3 years): the file is trusted, no wait.
+    shifted = _recorded_bag(tmp_path / 'shifted', [t0 + k * 10_000_000 for k in range(20)])
+    meta = shifted / 'metadata.yaml'
+    meta.write_text(meta.read_text().replace(str(t0), str(t0 + 10**17)))
+    started = time.monotonic()
+    result = _run_player(f'bag:={shifted}')
+    assert result.returncode == 0 and time.monotonic() - started < 20, result.stderr
+    assert 'starting time' in result.stderr and 'the MCAP file is trusted' in result.stderr
+    assert 'done: 20 messages' in result.stderr
+
+    # A recorded gap of 2 s: reported before playing; skipped with skip_gaps.
+    gap = _recorded_bag(tmp_path / 'gap', [t0 + k * 10_000_000 for k in range(10)] +
+                        [t0 + 2_090_000_000 + k * 10_000_000 for k in range(10)], 1 << 20)
+    result = _run_player(f'bag:={gap}', 'max_gap_s:=1.0')
+    assert result.returncode == 0, result.stderr
+    assert 'the bag has no message for 2.000 s from 0.090 s after its start' in result.stderr
+    assert 'waiting 1.9' in result.stderr or 'waiting 2.0' in result.stderr, result.stderr
+    started = time.monotonic()
+    result = _run_player(f'bag:={gap}', 'max_gap_s:=1.0', 'skip_gaps:=true')
+    assert result.returncode == 0 and 'skipped (skip_gaps)' in result.stderr, result.stderr
+    assert 'waiting' not in result.stderr
+    assert 'done: 20 messages' in result.stderr

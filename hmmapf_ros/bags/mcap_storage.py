@@ -1,0 +1,187 @@
+"""The MCAP storage every bag of this package is written with: chunk CRCs, bounded loss on a crash.
+
+rosbags' :class:`~rosbags.rosbag2.Writer` writes the rosbag2 side of a bag (``metadata.yaml``,
+the message definitions, type hashes and QoS profiles); the ``.mcap`` file itself is written by
+:class:`CheckedMcapStorage` with the ``mcap`` library's writer instead of rosbags' own, because
+that one stores a CRC of 0 for every chunk (so corruption goes unnoticed) and keeps up to 1 MiB
+of messages in memory until the bag is closed (so a killed recorder loses them).
+
+Here every chunk carries the CRC-32 of its uncompressed records and the summary section carries
+its own CRC (MCAP specification, Chunk and Footer records); :class:`hmmapf_ros.bags.reader.
+BagReader` checks both. A chunk is closed and written out, with ``fsync``, once it holds
+:attr:`StorageSettings.chunk_bytes` of records or its first message is
+:attr:`StorageSettings.flush_period_s` old, whichever comes first; :meth:`CheckedMcapStorage.
+flush_due` lets a timer close it when no further message arrives. A process killed at any moment
+therefore leaves an MCAP file whose complete chunks hold every message written more than
+``flush_period_s`` (plus the timer's period) before the kill; ``python -m
+hmmapf_ros.cli.recover_bag`` turns such a file back into a complete bag.
+"""
+
+from dataclasses import dataclass
+import os
+import time
+
+from hmmapf_ros.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class StorageSettings:
+    """How a bag's MCAP file is written.
+
+    Attributes
+    ----------
+    chunk_bytes : int
+        Uncompressed bytes of records at which a chunk is closed (>= 1024). rosbag2's MCAP
+        plugin and rosbags use 1 MiB.
+    flush_period_s : float
+        A chunk whose first message was written this many seconds ago (wall time) is closed,
+        written and synced at the next write or :meth:`CheckedMcapStorage.flush_due`; 0 closes
+        chunks by size only. This is the most a crash can lose (plus the period of the timer
+        that calls ``flush_due``).
+    compress : bool
+        zstd-compress each chunk.
+    fsync : bool
+        ``os.fsync`` the file after each closed chunk, so the bound also holds for a crash of
+        the machine, not only of the process.
+    """
+
+    chunk_bytes: int = 1 << 20
+    flush_period_s: float = 1.0
+    compress: bool = True
+    fsync: bool = True
+
+    def __post_init__(self):
+        if not (isinstance(self.chunk_bytes, int) and self.chunk_bytes >= 1024):
+            raise ConfigError(f'chunk_bytes must be an integer >= 1024, got {self.chunk_bytes!r}')
+        if not self.flush_period_s >= 0.0:
+            raise ConfigError(f'flush_period_s must be >= 0 (0 = chunks closed by size only), '
+                              f'got {self.flush_period_s}')
+
+
+class CheckedMcapStorage:
+    """A rosbags storage writer (``StorageWriter`` protocol) over the ``mcap`` library's writer.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The bag directory (rosbags creates it); the file is ``<path>/<path.name>.mcap``.
+    compression : rosbags.rosbag2.enums.CompressionMode
+        Ignored: :attr:`StorageSettings.compress` decides (rosbags passes STORAGE or NONE).
+    settings : StorageSettings
+    clock : callable, optional
+        Monotonic seconds (default :func:`time.monotonic`); tests pass their own.
+    """
+
+    def __init__(self, path, compression=None, settings=None, clock=time.monotonic):
+        from mcap.writer import CompressionType, Writer
+        del compression
+        self.settings = settings or StorageSettings()
+        self.path = path / f'{path.name}.mcap'
+        self._clock = clock
+        self._file = self.path.open('xb')
+        self._writer = Writer(
+            self._file, chunk_size=self.settings.chunk_bytes,
+            compression=CompressionType.ZSTD if self.settings.compress else CompressionType.NONE,
+            enable_crcs=True)
+        from hmmapf_ros import __version__
+        self._writer.start(profile='ros2', library=f'hmmapf_ros-{__version__}')
+        self._schemas = {}
+        self._channels = {}
+        self._pending_since = None
+        self.flushes = 0
+
+    def add_msgtype(self, connection):
+        """Store the message definition of ``connection``'s type (once per type)."""
+        from rosbags.interfaces import MessageDefinitionFormat
+        encoding = 'ros2idl' if connection.msgdef.format == MessageDefinitionFormat.IDL \
+            else 'ros2msg'
+        self._schemas[connection.msgtype] = self._writer.register_schema(
+            name=connection.msgtype, encoding=encoding,
+            data=connection.msgdef.data.encode())
+
+    def add_connection(self, connection, offered_qos_profiles):
+        """Add a channel for ``connection`` with rosbag2's ``offered_qos_profiles`` metadata."""
+        self._channels[connection.id] = self._writer.register_channel(
+            topic=connection.topic, message_encoding=connection.ext.serialization_format,
+            schema_id=self._schemas[connection.msgtype],
+            metadata={'offered_qos_profiles': offered_qos_profiles})
+
+    def write(self, connection, timestamp, data):
+        """Add one message (log and publish time ``timestamp``) and flush if one is due."""
+        now = self._clock()
+        if self._pending_since is None:
+            self._pending_since = now
+        self._writer.add_message(self._channels[connection.id], log_time=int(timestamp),
+                                 data=bytes(data), publish_time=int(timestamp))
+        self.flush_due(now)
+
+    def flush_due(self, now=None):
+        """Close and write the open chunk if its first message is ``flush_period_s`` old.
+
+        Returns
+        -------
+        bool
+            True if a chunk was written.
+        """
+        period = self.settings.flush_period_s
+        if self._pending_since is None or period <= 0.0:
+            return False
+        now = self._clock() if now is None else now
+        if now - self._pending_since < period:
+            return False
+        self.flush()
+        return True
+
+    def flush(self):
+        """Close the open chunk (if it holds a message), write it and sync the file."""
+        self._writer.flush()
+        if self.settings.fsync:
+            os.fsync(self._file.fileno())
+        self._pending_since = None
+        self.flushes += 1
+
+    def close(self, version, metadata):
+        """Write the last chunk, rosbag2's metadata record, the summary and the footer."""
+        del version
+        self._writer.add_metadata('rosbag2', {'serialized_metadata': metadata})
+        self._writer.finish()
+        self._file.flush()
+        if self.settings.fsync:
+            os.fsync(self._file.fileno())
+        self._file.close()
+
+    def abort(self):
+        """Close the file without a summary (what a crash leaves, minus the open chunk)."""
+        try:
+            self._writer.flush()
+        finally:
+            self._file.close()
+
+
+def rosbag2_writer(path, settings=None):
+    """Return an unopened rosbags rosbag2 ``Writer`` (version 9) storing into CheckedMcapStorage.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The bag directory to create.
+    settings : StorageSettings, optional
+
+    Returns
+    -------
+    rosbags.rosbag2.Writer
+        Its ``storage`` attribute, once opened, is the :class:`CheckedMcapStorage`.
+    """
+    from pathlib import Path
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+    settings = settings or StorageSettings()
+
+    class _Writer(Writer):
+        STORAGE_PLUGINS = {StoragePlugin.MCAP: lambda p, c: CheckedMcapStorage(p, c, settings)}
+
+    writer = _Writer(Path(path), version=9, storage_plugin=StoragePlugin.MCAP)
+    if settings.compress:
+        # Recorded in metadata.yaml as rosbag2 does for storage-level (per chunk) compression.
+        writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    return writer
