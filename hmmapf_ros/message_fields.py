@@ -236,6 +236,20 @@ def pose_to_fields(pose):
     return position, np.array([q.x, q.y, q.z, q.w], dtype=np.float64)
 
 
+def calibration_key(camera_info, pose):
+    """Return a hashable key of everything in a CameraInfo and pose that a Camera is built from.
+
+    Two messages with equal keys give the same :func:`camera_from_messages`; any change (image
+    size, distortion model or coefficients, K, R, P, the pose) changes the key, so a cache of
+    cameras by key never serves a stale calibration.
+    """
+    fields = camera_info_to_fields(camera_info)
+    position, orientation = pose_to_fields(pose)
+    return (fields['width'], fields['height'], fields['distortion_model'],
+            *(tuple(fields[k].tolist()) for k in ('d', 'k', 'r', 'p')),
+            tuple(position.tolist()), tuple(orientation.tolist()))
+
+
 def camera_from_messages(name, camera_info, pose):
     """Return a :class:`hmmapf_ros.camera.Camera` of a CameraInfo and its camera_pose.
 

@@ -247,6 +247,16 @@ class ActivityModel:
             raise ConfigError('joint limits must be non-NaN with lower <= upper')
         if not np.all(np.isfinite(self.noise_std)) or np.any(self.noise_std < 0):
             raise ConfigError('noise_std must be finite and >= 0')
+        # One standard deviation of a frame's change: more than half a turn of a joint or a
+        # metre of the pelvis is no walking model (the shipped ones: < 0.3 rad, < 0.05 m).
+        rotations = np.delete(np.arange(N_DOF), [3, 4, 5])
+        implausible = [f'{i}: {self.noise_std[i]:.3g} rad' for i in rotations
+                       if self.noise_std[i] > np.pi] + [
+            f'{i}: {self.noise_std[i]:.3g} m' for i in (3, 4, 5) if self.noise_std[i] > 1.0]
+        if implausible:
+            raise ConfigError(f'noise_std is implausible for a frame of walking (at most pi rad '
+                              f'for a rotation, 1 m for the pelvis position): DOF '
+                              f'{", ".join(implausible)}')
         if not np.isfinite(self.noise_fps) or self.noise_fps <= 0:
             raise ConfigError(f'noise_fps must be > 0, got {self.noise_fps!r}')
         object.__setattr__(self, 'noise_fps', float(self.noise_fps))

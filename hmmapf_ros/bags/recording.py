@@ -130,7 +130,9 @@ def check_output_path(path):
     except OSError as error:   # ENAMETOOLONG, EACCES on a parent, ...
         raise BagError(f'cannot create bag {path}: {error.strerror}') from None
     too_long = [part for part in path.parts if len(os.fsencode(part)) > limit]
-    if too_long or len(os.fsencode(str(path.resolve()))) + len(path.name) + 6 > 4095:
+    mcap_name = len(os.fsencode(path.name)) + len('.mcap')     # <name>/<name>.mcap
+    if too_long or mcap_name > limit or \
+            len(os.fsencode(str(path.absolute()))) + mcap_name + 1 > 4095:
         raise BagError(f'cannot create bag {path}: the name is too long (at most {limit} bytes '
                        f'a component, 4095 in all with its .mcap file)')
     if not parent.is_dir():

@@ -159,9 +159,15 @@ def ensure_dataset(args, out_dir):
                 return bag, True
         except ValueError:
             pass
-    shutil.rmtree(bag, ignore_errors=True)
-    partial = out_dir / f'{bag.name}.partial'
-    shutil.rmtree(partial, ignore_errors=True)
+    if bag.exists():
+        _say(f'removing {bag}: an interrupted or other rendering (no matching demo_key.json)')
+        shutil.rmtree(bag, ignore_errors=True)
+    # Rendered under its final name in a staging directory, so that its .mcap file (named
+    # after the bag directory) is <bag name>.mcap once moved into place.
+    staging = out_dir / f'.{bag.name}.rendering'
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    partial = staging / bag.name
     _say(f'rendering the demo bag: trial {args.trial}, {args.frames} frames after '
          f'{args.background_frames} empty-room frames, rig {rig_path.name}, JPEG')
     status = render_dataset.main([
@@ -169,11 +175,12 @@ def ensure_dataset(args, out_dir):
         '--frames', str(args.frames), '--background-frames', str(args.background_frames),
         '--seed', str(args.seed), '--compression', 'jpeg', '--quiet'])
     if status != 0:
-        shutil.rmtree(partial, ignore_errors=True)
+        shutil.rmtree(staging, ignore_errors=True)
         raise DemoError(f'rendering the demo bag failed (render_dataset exit status {status})')
     # The key is written last: a bag without it is an interrupted rendering, never reused.
     (partial / 'demo_key.json').write_text(json.dumps(key, indent=1, sort_keys=True) + '\n')
     partial.rename(bag)
+    staging.rmdir()
     return bag, False
 
 
@@ -527,7 +534,9 @@ def main(argv=None):
         n_sets = int(description['n_frames'])
         _say(('reusing' if reused else 'rendered') + f' {bag}')
         run_dir = out_dir / 'run'
-        shutil.rmtree(run_dir, ignore_errors=True)
+        if run_dir.exists():
+            _say(f'replacing {run_dir} (the outputs of the previous demo run)')
+            shutil.rmtree(run_dir, ignore_errors=True)
         run_dir.mkdir(parents=True)
         recorded, (play_s, play_start_ns) = run_pipeline(bag, run_dir, cameras, args, n_sets,
                                                          span_s)

@@ -106,6 +106,8 @@ def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, flush=True))
     try:
+        from hmmapf_ros.output_paths import check_output_file
+        check_output_file(args.out, '--out')
         settings = TrainingSettings(
             eta=args.eta, n_states=args.n_states, max_iter=args.max_iter, tol=args.tol,
             reg_covar=args.reg_covar, limit_margin_rad=float(np.deg2rad(args.limit_margin_deg)),

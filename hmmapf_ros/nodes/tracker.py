@@ -381,10 +381,7 @@ class TrackerNode(Node):
                        f'{self.p["world_frame"]} -> {info.header.frame_id or "(no frame_id)"} '
                        f'on /tf_static or /tf: {cam} is left out until one arrives')
             return None
-        key = (tuple(info.k), tuple(info.d), info.width, info.height, source,
-               pose.pose.position.x, pose.pose.position.y, pose.pose.position.z,
-               pose.pose.orientation.x, pose.pose.orientation.y, pose.pose.orientation.z,
-               pose.pose.orientation.w)
+        key = (source, conversions.calibration_key(info, pose))
         cached = self.camera_cache.get(cam)
         if cached is None or cached[0] != key:
             cached = (key, conversions.camera_from_messages(cam, info, pose))

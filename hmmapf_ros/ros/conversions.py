@@ -14,7 +14,8 @@ import numpy as np
 
 from hmmapf_ros.errors import CalibrationError, ConfigError, EvidenceError
 from hmmapf_ros.message_fields import (  # noqa: F401 - re-exported readers
-    _compressed_kind, _convert, _dof_names, camera_from_messages, camera_info_to_fields,
+    _compressed_kind, _convert, _dof_names, calibration_key, camera_from_messages,
+    camera_info_to_fields,
     compressed_to_image, CONVERTED_ENCODINGS, DECODE_REDUCTIONS, decode_image_msg, ENCODINGS,
     msg_to_image, msg_to_joint_positions, msg_to_markers, NS_PER_S, pose_to_fields,
     READABLE_ENCODINGS, time_to_ns)

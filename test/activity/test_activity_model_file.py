@@ -204,3 +204,17 @@ def test_a_version_1_file_is_converted_to_heading_frame_noise(saved, tmp_path):
     model.save(tmp_path / 'again.npz')
     assert int(_arrays(tmp_path / 'again.npz')['format_version']) == FORMAT_VERSION
     assert ActivityModel.load(tmp_path / 'again.npz').format_version_read == FORMAT_VERSION
+
+
+@pytest.mark.parametrize('dof, value, unit', [(3, 1e300, 'm'), (10, 4.0, 'rad'), (5, 2.5, 'm')])
+def test_implausible_noise_is_refused_at_load_with_the_reason(saved, tmp_path, dof, value,
+                                                              unit):
+    arrays = _arrays(saved)
+    noise = arrays['noise_std'].copy()
+    noise[dof] = value
+    arrays['noise_std'] = noise
+    arrays['checksum'] = np.array(_checksum(arrays))     # a consistent file, absurd contents
+    bad = tmp_path / 'noisy.npz'
+    np.savez_compressed(bad, **arrays)
+    with pytest.raises(ModelFileError, match=rf'noise_std is implausible.*DOF {dof}: .* {unit}'):
+        ActivityModel.load(bad)

@@ -66,3 +66,16 @@ def test_train_model_known_subject_and_selection(rng, tmp_path, capsys):
     assert main(['--dataset', str(tmp_path / 'none.npz'), '--out', str(bad)]) == 2
     assert main(['--dataset', str(data), '--out', str(bad), '--trials', '99_01']) == 2
     assert not bad.exists()
+
+
+def test_train_model_refuses_an_unwritable_out_before_training(rng, tmp_path, capsys):
+    data = tmp_path / 'walk.npz'
+    _write_dataset(data, rng)
+    args = ['--dataset', str(data), '--eta', '3', '--n-states', '4', '--max-iter', '4']
+    for out, reason in ((tmp_path, 'is a directory'),
+                        (tmp_path / 'no' / 'such' / 'model.npz', 'does not exist'),
+                        (tmp_path / ('m' * 300 + '.npz'), 'too long')):
+        assert main(args + ['--out', str(out)]) == 2
+        captured = capsys.readouterr()
+        assert reason in captured.err, captured.err
+        assert 'training the' not in captured.out       # refused before any work

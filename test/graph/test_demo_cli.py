@@ -42,11 +42,15 @@ def test_demo_runs_end_to_end_and_reuses_its_bag(tmp_path):
     assert (out / 'run' / 'summary.txt').read_text().strip() in text
     bags = sorted(p for p in out.glob('dataset_07_01_*') if p.is_dir())
     assert len(bags) == 1
+    # The finished bag's file carries the bag's name, and nothing of the staging is left.
+    assert [p.name for p in bags[0].glob('*.mcap')] == [f'{bags[0].name}.mcap']
+    assert sorted(p.name for p in out.iterdir() if p.name.startswith('.')) == []
 
     # The same configuration again: the bag is reused, not rendered.
     again = _demo(*TINY, '--out', str(out), '--init', 'auto', '--filter', 'apf')
     assert again.returncode == 0, again.stdout + again.stderr
     assert 'reusing' in again.stdout and 'rendering' not in again.stdout
+    assert f'replacing {out / "run"} (the outputs of the previous demo run)' in again.stdout
     assert 'filter apf, initialisation automatic' in again.stdout
     assert sorted(p for p in out.glob('dataset_07_01_*') if p.is_dir()) == bags
 

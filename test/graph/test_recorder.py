@@ -52,6 +52,10 @@ def test_output_path_checks(tmp_path):
         check_output_path(tmp_path / 'file' / 'bag')
     with pytest.raises(BagError, match='is not a directory'):
         BagRecorder(tmp_path / 'file' / 'bag').open()
+    for too_long in (tmp_path / ('b' * 300), tmp_path / ('d' * 300) / 'bag',
+                     tmp_path / 'ok' / ('b' * 252)):     # the .mcap file's name is longer still
+        with pytest.raises(BagError, match='too long'):
+            BagRecorder(too_long).open()
 
 
 def test_bag_recorder_stores_bytes_and_log_times(tmp_path, rng):

@@ -239,3 +239,31 @@ def test_time_round_trip(conv):
         conv.ns_to_time(-1)
     with pytest.raises(ConfigError, match='integer nanoseconds'):
         conv.ns_to_time(1.5)
+
+
+def test_calibration_key_changes_with_every_field_a_camera_is_built_from(conv):
+    import copy
+    from sensor_msgs.msg import CameraInfo
+    from geometry_msgs.msg import PoseStamped
+    info = CameraInfo(width=640, height=480, distortion_model='plumb_bob')
+    info.d = [0.1, 0.0, 0.0, 0.0, 0.0]
+    info.k = [500.0, 0, 320, 0, 500.0, 240, 0, 0, 1]
+    pose = PoseStamped()
+    pose.pose.orientation.w = 1.0
+    key = conv.calibration_key(info, pose)
+    assert conv.calibration_key(copy.deepcopy(info), copy.deepcopy(pose)) == key
+    hash(key)
+
+    def changed(edit):
+        other_info, other_pose = copy.deepcopy(info), copy.deepcopy(pose)
+        edit(other_info, other_pose)
+        return conv.calibration_key(other_info, other_pose) != key
+
+    assert changed(lambda i, p: setattr(i, 'distortion_model', 'equidistant'))
+    assert changed(lambda i, p: setattr(i, 'width', 320))
+    assert changed(lambda i, p: setattr(i, 'd', [0.1, 0.0, 0.0, 0.0, 0.01]))
+    assert changed(lambda i, p: i.k.__setitem__(0, 501.0))
+    assert changed(lambda i, p: i.p.__setitem__(0, 1.0))
+    assert changed(lambda i, p: i.r.__setitem__(0, 1.0))
+    assert changed(lambda i, p: setattr(p.pose.position, 'x', 0.5))
+    assert changed(lambda i, p: setattr(p.pose.orientation, 'z', 0.1))
