@@ -73,6 +73,11 @@
     sync_slop_s: 0.005
     # A camera silent for this long is left out until it returns (s). Range [0.05, 600.0].
     camera_timeout_s: 1.0
+    # "stamp": each image pairs with the camera_info of the same stamp (within sync_slop_s; a
+    # camera whose camera_info is stamped further off is warned about, naming the offset).
+    # "arrival": only the images are synchronised and each uses the latest camera_info of its
+    # camera, for drivers that stamp the two differently. One of: stamp, arrival. (read-only)
+    camera_info_pairing: 'stamp'
     # Publish hmmapf/visualization (MarkerArray) while it has a subscriber.
     publish_visualization: true
     # Publish hmmapf/debug/<cam>/image with the model overlaid while it has a subscriber.

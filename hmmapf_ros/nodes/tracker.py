@@ -51,7 +51,8 @@ from hmmapf_ros.ros.node_parameters import TRACKER_PARAMETERS, TrackerNodeSettin
 from hmmapf_ros.ros.parameters import apply_values, declare, refusal, with_value
 from hmmapf_ros.ros.qos import (
     camera_input_qos, latched_qos, output_qos, sensor_qos, tf_qos, tf_static_qos)
-from hmmapf_ros.ros.sync import ApproximateTimeSynchronizer, SyncSettings, Throttle
+from hmmapf_ros.ros.sync import ApproximateTimeSynchronizer, StampOffsets, SyncSettings, \
+    Throttle
 from hmmapf_ros.tracking import TrackStatus
 from hmmapf_ros.tracking.live import CameraFrame, LiveSettings, LiveTracker
 from hmmapf_ros.tracking.scheduler import QueueSettings, TwoStagePipeline
@@ -153,6 +154,8 @@ class TrackerNode(Node):
 
         self.poses = {}                 # camera -> latest PoseStamped
         self.camera_cache = {}          # camera -> (key, Camera)
+        self.latest_info = {}           # camera -> CameraInfo (camera_info_pairing 'arrival')
+        self._offsets = StampOffsets(0.0)
         self.last_heard = {}            # camera -> monotonic time of the last image
         self.first_image = None         # monotonic time of the first image of any camera
         self.active = list(self.cameras)    # cameras in the synchroniser
@@ -277,6 +280,9 @@ class TrackerNode(Node):
 
     def _info_callback(self, cam):
         def callback(msg):
+            if self.p['camera_info_pairing'] == 'arrival':
+                self.latest_info[cam] = msg
+                return
             self._add(cam, 'camera_info', msg)
         return callback
 
@@ -304,9 +310,11 @@ class TrackerNode(Node):
         if self._sync is None or cam not in self.active:
             return
         stamp = conversions.time_to_ns(msg.header.stamp)
+        self._offsets.add(cam, topic, stamp)
         synced = self._sync.add(cam, topic, stamp, msg)
         if self._sync.jumps > self._sync_jumps_seen:
             self._sync_jumps_seen = self._sync.jumps
+            self._offsets.reset()
             self.stats['time_jumps'] += 1
             jump_cam, jump_topic, before, after = self._sync.last_jump
             self.get_logger().warning(
@@ -323,9 +331,11 @@ class TrackerNode(Node):
     def _rebuild_sync(self):
         self._sync_dirty = False
         self._sync_jumps_seen = 0
+        topics = ('image',) if self.p['camera_info_pairing'] == 'arrival' else (
+            'image', 'camera_info')
+        self._offsets = StampOffsets(self.settings[SyncSettings].slop_s)
         self._sync = (ApproximateTimeSynchronizer(
-            self.active, ('image', 'camera_info'),
-            self.settings[SyncSettings]) if self.active else None)
+            self.active, topics, self.settings[SyncSettings]) if self.active else None)
 
     def _update_active_cameras(self):
         # Every camera starts active; one that has sent no image for camera_timeout_s (or
@@ -349,6 +359,12 @@ class TrackerNode(Node):
             self.active = heard
             self._sync_dirty = True
         elif self._sync is not None:
+            for cam, offset_ns in self._offsets.mismatched().items():
+                self._warn(('info_offset', cam), f'{cam}: camera_info is stamped '
+                           f'{offset_ns * 1e-6:+.1f} ms from its image, beyond sync_slop_s '
+                           f'({self.settings[SyncSettings].slop_s * 1e3:g} ms): no set of '
+                           f'the rig completes. Fix the driver\'s stamps, or set '
+                           f'camera_info_pairing:=arrival (or a larger sync_slop_s)')
             diag = self._sync.diagnostics()
             if diag.missing or diag.lagging:
                 streams = ', '.join(self.resolve_topic_name(f'{c}/{t}')
@@ -425,8 +441,13 @@ class TrackerNode(Node):
             if cam not in synced.items:
                 continue
             items = synced.items[cam]
+            info = items.get('camera_info', self.latest_info.get(cam))
+            if info is None:
+                self._warn(('info', cam), f'{cam}: no camera_info yet: frame at '
+                           f'{synced.stamp_ns} ns skipped')
+                continue
             try:
-                camera = self._camera(cam, items['camera_info'])
+                camera = self._camera(cam, info)
             except HmmapfError as error:
                 self._warn(('input', cam), f'{cam}: frame at {synced.stamp_ns} ns '
                            f'skipped: {error}')

@@ -28,6 +28,7 @@ from hmmapf_ros.ros.sync import SyncSettings
 from hmmapf_ros.tracking import LIMIT_MODES
 
 TRANSPORTS = ('auto', 'raw', 'compressed')
+INFO_PAIRINGS = ('stamp', 'arrival')
 INIT_MODES = ('auto', 'ground_truth', 'pose')
 
 
@@ -78,6 +79,10 @@ class TrackerNodeSettings:
         turns the joint states into TF instead).
     world_frame : str
         The frame the cameras' poses are looked up in on TF (and the body is tracked in).
+    camera_info_pairing : {'stamp', 'arrival'}
+        'stamp': each image is synchronised with the camera_info of the same stamp (within
+        the slop). 'arrival': only images are synchronised; each uses the latest camera_info
+        of its camera, for drivers that stamp the two differently.
     """
 
     cameras: tuple = ('cam0', 'cam1')
@@ -95,6 +100,7 @@ class TrackerNodeSettings:
     frame_prefix: str = ''
     publish_tf: bool = True
     world_frame: str = 'world'
+    camera_info_pairing: str = 'stamp'
 
     def __post_init__(self):
         object.__setattr__(self, 'cameras', tuple(self.cameras))
@@ -103,6 +109,9 @@ class TrackerNodeSettings:
         if self.image_transport not in TRANSPORTS:
             raise ConfigError(f'image_transport must be one of {list(TRANSPORTS)}, got '
                               f'{self.image_transport!r}')
+        if self.camera_info_pairing not in INFO_PAIRINGS:
+            raise ConfigError(f'camera_info_pairing must be one of {list(INFO_PAIRINGS)}, got '
+                              f'{self.camera_info_pairing!r}')
         if self.init_mode not in INIT_MODES:
             raise ConfigError(f'init_mode must be one of {list(INIT_MODES)}, got '
                               f'{self.init_mode!r}')
@@ -196,6 +205,11 @@ TRACKER_PARAMETERS = (
                   'synchronised set (s)', range=(0.0, 1.0), read_only=False),
     _tracker('camera_timeout_s', 'camera_timeout_s', 'A camera silent for this long is left '
              'out until it returns (s)', range=(0.05, 600.0), read_only=False),
+    _tracker('camera_info_pairing', 'camera_info_pairing', '"stamp": each image pairs with '
+             'the camera_info of the same stamp (within sync_slop_s; a camera whose camera_info '
+             'is stamped further off is warned about, naming the offset). "arrival": only the '
+             'images are synchronised and each uses the latest camera_info of its camera, for '
+             'drivers that stamp the two differently', choices=INFO_PAIRINGS),
     _tracker('publish_visualization', 'publish_visualization', 'Publish hmmapf/visualization '
              '(MarkerArray) while it has a subscriber', read_only=False),
     _tracker('publish_debug_images', 'publish_debug_images', 'Publish '

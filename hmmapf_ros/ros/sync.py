@@ -332,6 +332,55 @@ class ApproximateTimeSynchronizer:
             self._last[key] = None
 
 
+class StampOffsets:
+    """How far each camera's camera_info stamps lie from its image stamps.
+
+    A driver that stamps camera_info differently from its image (8 ms later, say, with a slop
+    of 5 ms) makes every set of that camera incomplete, and with it every set of the rig. This
+    keeps each camera's recent image stamps and, for each of its recent camera_info stamps, the
+    signed distance to the nearest image stamp; :meth:`mismatched` names the cameras whose
+    distances all exceed the slop.
+
+    Parameters
+    ----------
+    slop_s : float
+        The synchroniser's slop.
+    memory : int
+        camera_info messages judged per camera (the most recent).
+    """
+
+    def __init__(self, slop_s, memory=10):
+        self.slop_ns = int(round(slop_s * NS_PER_S))
+        self.memory = int(memory)
+        self._images = {}
+        self._infos = {}
+
+    def add(self, camera, topic, stamp_ns):
+        """Record one message's stamp (``topic`` ``'image'`` or ``'camera_info'``)."""
+        store = self._images if topic == 'image' else self._infos
+        size = 4 * self.memory if topic == 'image' else self.memory
+        store.setdefault(camera, deque(maxlen=size)).append(stamp_ns)
+
+    def mismatched(self):
+        """dict of str to int: camera -> median offset (ns, camera_info minus the nearest
+        image, whichever arrived first) of the cameras whose last ``memory`` camera_info
+        messages all lie beyond the slop of every image stamp kept."""
+        found = {}
+        for camera, infos in self._infos.items():
+            images = self._images.get(camera)
+            if not images or len(infos) < self.memory:
+                continue
+            offsets = sorted(info - min(images, key=lambda t: abs(info - t)) for info in infos)
+            if all(abs(o) > self.slop_ns for o in offsets):
+                found[camera] = offsets[len(offsets) // 2]
+        return found
+
+    def reset(self):
+        """Forget every stamp (after a jump in time)."""
+        self._images.clear()
+        self._infos.clear()
+
+
 class Throttle:
     """Lets something happen at most once per period (for warnings), by a clock you pass.
 

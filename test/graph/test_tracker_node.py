@@ -232,6 +232,35 @@ def test_a_replayed_input_whose_stamps_jump_back_is_tracked_again(tmp_path):
     assert text.count('time jumped back') == 1 and 'Traceback' not in text
 
 
+def test_camera_info_stamped_off_its_image_is_named_and_paired_by_arrival_on_request(tmp_path):
+    require_built_package()
+    env = isolated_ros_env()
+    base = [_tracker_exe(), '--ros-args', '-p', 'background_frames:=5', '-p',
+            'n_particles:=20', '-p', 'init_mode:=auto']
+    runs = {}
+    for pairing in ('stamp', 'arrival'):
+        log = tmp_path / f'{pairing}.log'
+        with open(log, 'w') as stream:
+            tracker = subprocess.Popen(base + ['-p', f'camera_info_pairing:={pairing}'],
+                                       env=env, stdout=stream, stderr=subprocess.STDOUT)
+            try:
+                feeder = subprocess.run([PYTHON, str(HELPERS / 'tracker_feeder.py'),
+                                         'info_offset'], env=env, capture_output=True,
+                                        text=True, timeout=180)
+            finally:
+                assert _stop(tracker) == 0
+        assert feeder.returncode == 0, feeder.stderr
+        estimates = [json.loads(line) for line in feeder.stdout.splitlines()][:-1]
+        runs[pairing] = (estimates, log.read_text())
+    estimates, text = runs['stamp']
+    assert estimates == [], estimates                   # no set of the rig completes
+    assert 'cam1: camera_info is stamped +8.0 ms from its image, beyond sync_slop_s (5 ms)' \
+        in text and 'camera_info_pairing:=arrival' in text, text
+    estimates, text = runs['arrival']
+    assert sum(e['status'] == 3 for e in estimates) >= 10, estimates
+    assert 'camera_info is stamped' not in text and 'Traceback' not in text
+
+
 def test_camera_names_may_hold_a_namespace():
     require_built_package()
     args = [_tracker_exe(), '--ros-args', '-p', 'cameras:=[rig/left, rig/right]',

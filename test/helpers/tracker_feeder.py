@@ -171,6 +171,8 @@ def main(script, namespace=''):
                     pose, scene.shape, camera, backgrounds[n])
                 picture = noisy(rng, picture)
                 info, _ = conversions.camera_to_messages(camera, stamp)
+                if n == 'cam1' and spec.get('info_offset_ns'):   # a driver stamping it apart
+                    info.header.stamp = conversions.ns_to_time(stamp + spec['info_offset_ns'])
                 if spec.get('compressed_only'):
                     img = conversions.image_to_compressed(picture, 'png', 'bgr8', stamp,
                                                           f'{n}_optical')
@@ -264,6 +266,10 @@ SCRIPTS = {
     'empty_room': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'],
         'steps': [('background', 6), ('empty', 10)]},
+    # cam1's driver stamps camera_info 8 ms after its image (the default slop is 5 ms)
+    'info_offset': {
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'info_offset_ns': 8_000_000,
+        'steps': [('background', 6), ('person', 30)]},
     # calibration from a rig file: no camera_pose topic at all
     'calibration_file': {
         'cameras': ['cam0', 'cam1'], 'posed': [],

@@ -222,3 +222,23 @@ def test_a_jump_back_in_time_starts_the_synchroniser_again():
     assert sync.jumps == 1 and sync.last_jump[2:] == (10_100 * 10**6, 1_000 * 10**6)
     with pytest.raises(ConfigError, match='jump_back_s'):
         SyncSettings(jump_back_s=0.0)
+
+
+def test_stamp_offsets_name_a_camera_whose_camera_info_is_stamped_beyond_the_slop():
+    from hmmapf_ros.ros.sync import StampOffsets
+    offsets = StampOffsets(0.005, memory=5)
+    t = 10**12
+    for k in range(5):
+        stamp = t + k * 33_000_000
+        for cam, info_offset in (('cam0', 0), ('cam1', 8_000_000), ('cam2', -3_000_000)):
+            offsets.add(cam, 'image', stamp)
+            offsets.add(cam, 'camera_info', stamp + info_offset)
+        if k < 4:
+            assert offsets.mismatched() == {}            # not judged before `memory` infos
+    assert offsets.mismatched() == {'cam1': 8_000_000}
+    # one camera_info back within the slop clears it: the offsets must all be beyond
+    offsets.add('cam1', 'camera_info', t + 4 * 33_000_000 + 1_000_000)
+    assert offsets.mismatched() == {}
+    offsets.reset()
+    offsets.add('cam1', 'camera_info', t)                 # no image yet: nothing to judge
+    assert offsets.mismatched() == {}
