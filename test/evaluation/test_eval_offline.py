@@ -168,9 +168,13 @@ def test_a_run_model_of_seed_0_is_the_shipped_model_and_other_seeds_differ(tmp_p
     shipped = resolve_model('known', '07')
     again = train_run_model('known', '07', TrainingSettings(), 0, cache_dir=tmp_path)
     assert again.provenance.training_trials == shipped.provenance.training_trials
-    np.testing.assert_array_equal(again.hmm.means_, shipped.hmm.means_)
-    np.testing.assert_array_equal(again.hmm.transmat_, shipped.hmm.transmat_)
-    np.testing.assert_array_equal(again.noise_std, shipped.noise_std)
+    # Equal to rounding: BLAS kernels differ between CPUs (the shipped files were trained on
+    # an Intel Xeon; on an AMD EPYC the means differ in the last bits), the same machine
+    # reproduces them bit for bit.
+    np.testing.assert_allclose(again.hmm.means_, shipped.hmm.means_, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(again.hmm.transmat_, shipped.hmm.transmat_, rtol=1e-9,
+                               atol=1e-12)
+    np.testing.assert_allclose(again.noise_std, shipped.noise_std, rtol=1e-9, atol=1e-12)
     other = train_run_model('known', '07', TrainingSettings(), 1, cache_dir=tmp_path)
     assert other.provenance.seed == 1
     assert not np.allclose(other.hmm.means_, shipped.hmm.means_)
