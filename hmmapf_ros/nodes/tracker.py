@@ -317,10 +317,13 @@ class TrackerNode(Node):
             self._offsets.reset()
             self.stats['time_jumps'] += 1
             jump_cam, jump_topic, before, after = self._sync.last_jump
+            cause = ('back', 'a bag looped or replayed, a driver restarted, a clock reset') \
+                if after < before else ('forward', 'a clock set forward, a stream back after a '
+                                        'long silence, a skipped gap')
             self.get_logger().warning(
-                f'time jumped back on {jump_cam}/{jump_topic}: stamp {after} ns after {before} '
-                f'ns (a bag looped or replayed, a driver restarted, a clock reset); starting '
-                f'the synchroniser and the track again (the background is kept)')
+                f'time jumped {cause[0]} on {jump_cam}/{jump_topic}: stamp {after} ns after '
+                f'{before} ns ({cause[1]}); starting the synchroniser and the track again '
+                f'(the background is kept)')
         if synced is None:
             return
         self.stats['sets'] += 1

@@ -45,12 +45,18 @@ class SyncSettings:
         back in time (a bag looped or replayed, a driver restarted, a clock reset), not a late
         message: the synchroniser starts again from it (:attr:`ApproximateTimeSynchronizer.
         jumps`). Closer, it is a late message and is refused.
+    jump_forward_s : float
+        A message stamped more than this (seconds, > 0) after its stream's last one is a jump
+        forward (a clock set forward, a camera back after a long silence, a player skipping a
+        gap): counted and handled as a jump back is, so that the track starts again rather
+        than carrying particles across the gap.
     """
 
     slop_s: float = 0.005
     queue_size: int = 10
     stall_after_s: float = 1.0
     jump_back_s: float = 0.5
+    jump_forward_s: float = 10.0
 
     def __post_init__(self):
         if not (isinstance(self.slop_s, (int, float)) and 0.0 <= self.slop_s < float('inf')):
@@ -58,7 +64,7 @@ class SyncSettings:
         if isinstance(self.queue_size, bool) or not isinstance(self.queue_size, int) or \
                 self.queue_size < 1:
             raise ConfigError(f'queue_size must be an integer >= 1, got {self.queue_size!r}')
-        for name in ('stall_after_s', 'jump_back_s'):
+        for name in ('stall_after_s', 'jump_back_s', 'jump_forward_s'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0.0 < value < float('inf')):
                 raise ConfigError(f'{name} must be a finite number > 0, got {value!r}')
@@ -206,7 +212,8 @@ class ApproximateTimeSynchronizer:
         self._last = dict.fromkeys(self._keys)
         self._n_sets = 0
         self._last_set_stamp = None
-        #: Jumps back in time seen so far, and the last as (camera, topic, from_ns, to_ns).
+        #: Jumps in time (back, or forward beyond jump_forward_s) seen so far, and the last as
+        #: (camera, topic, from_ns, to_ns).
         self.jumps = 0
         self.last_jump = None
 
@@ -239,8 +246,11 @@ class ApproximateTimeSynchronizer:
         stamp_ns = int(stamp_ns)
         self._received[key] += 1
         last = self._last[key]
-        if last is not None and stamp_ns < last - int(round(self.settings.jump_back_s * NS_PER_S)):
-            # Time went back: start again from this message (every stream's state is stale).
+        if last is not None and (
+                stamp_ns < last - int(round(self.settings.jump_back_s * NS_PER_S)) or
+                stamp_ns > last + int(round(self.settings.jump_forward_s * NS_PER_S))):
+            # Time went back, or leapt forward: start again from this message (every
+            # stream's state is stale).
             self.reset()
             self.jumps += 1
             self.last_jump = (camera, topic, last, stamp_ns)
@@ -325,7 +335,7 @@ class ApproximateTimeSynchronizer:
                                missing=tuple(missing), lagging=tuple(lagging))
 
     def reset(self):
-        """Forget every queued message and stamp (e.g. after a jump back in time)."""
+        """Forget every queued message and stamp (e.g. after a jump in time)."""
         for key in self._keys:
             self._queues[key].clear()
             self._floor[key] = None

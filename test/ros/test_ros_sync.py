@@ -242,3 +242,19 @@ def test_stamp_offsets_name_a_camera_whose_camera_info_is_stamped_beyond_the_slo
     offsets.reset()
     offsets.add('cam1', 'camera_info', t)                 # no image yet: nothing to judge
     assert offsets.mismatched() == {}
+
+
+def test_a_jump_forward_beyond_jump_forward_s_starts_the_synchroniser_again():
+    """A clock set forward: sets go on from the new stamps, the jump is counted once."""
+    sync = _sync(slop_s=0.0, jump_forward_s=10.0)
+    sets = []
+    for stamp in (1_000, 1_050, 9_000, 9_050, 60_000, 60_050):    # ms: 7.9 s, then 50.9 s
+        for cam in CAMS:
+            for topic in TOPICS:
+                got = sync.add(cam, topic, stamp * 10**6, (cam, topic, stamp))
+                if got is not None:
+                    sets.append(got.stamp_ns // 10**6)
+    assert sets == [1_000, 1_050, 9_000, 9_050, 60_000, 60_050]
+    assert sync.jumps == 1 and sync.last_jump[2:] == (9_050 * 10**6, 60_000 * 10**6)
+    with pytest.raises(ConfigError, match='jump_forward_s'):
+        SyncSettings(jump_forward_s=-1.0)
