@@ -1,0 +1,205 @@
+"""The fault suite: real processes over real DDS, killed, restarted and signalled mid-stream.
+
+A short dataset bag (2 cameras at half size, 16 empty-room and 16 person frames) is played in a
+loop with its recorded stamps, so every pass starts with the stamps jumping back. Each test
+breaks one thing and asserts that the system comes back, and what it loses:
+
+- the tracker killed (SIGKILL) and started again: the new one learns the background at the next
+  pass's empty frames and tracks again;
+- the player killed and started again (the only publisher gone from the graph and back): the
+  tracker, which kept running, tracks again, having logged the jump back once;
+- SIGINT or SIGTERM to the tracker before any input, while it learns the background and while
+  it tracks: exit status 0, no traceback, within seconds;
+- SIGTERM to the recorder mid-recording: a complete bag (metadata.yaml, MCAP footer).
+
+A camera that stops and returns is covered by ``test_tracker_node.py`` (feeder script
+``bad_input``: cam1 silent for 25 sets, then back).
+"""
+
+import json
+import signal
+import subprocess
+import time
+
+import pytest
+
+from helpers.paths import HELPERS
+from helpers.ros import isolated_ros_env, PYTHON, require_built_package
+
+pytestmark = pytest.mark.ros
+N_BACKGROUND, N_PERSON = 16, 16
+RATE = 0.3                  # 18 sets/s at half size: well within the tracker's speed
+TRACKING = 3
+PASS_S = (N_BACKGROUND + N_PERSON) / (60.0 * RATE)
+
+
+def _exe(name):
+    from pathlib import Path
+    from ament_index_python.packages import get_package_prefix
+    return str(Path(get_package_prefix('hmmapf_ros')) / 'lib' / 'hmmapf_ros' / name)
+
+
+@pytest.fixture(scope='module')
+def loop_bag(tmp_path_factory):
+    require_built_package()
+    from hmmapf_ros.cli import render_dataset
+    path = tmp_path_factory.mktemp('faults') / 'bag'
+    assert render_dataset.main([
+        '--trial', '07_01', '--rig', 'rig_2cam.yaml', '--scale', '0.5',
+        '--frames', str(N_PERSON), '--background-frames', str(N_BACKGROUND),
+        '--out', str(path), '--quiet']) == 0
+    return path
+
+
+class Graph:
+    """The processes of one test, all stopped at the end (SIGINT, then SIGKILL)."""
+
+    def __init__(self, tmp_path):
+        self.env = isolated_ros_env()
+        self.tmp = tmp_path
+        self.estimates = tmp_path / 'estimates.jsonl'
+        self.processes = []
+        self.logs = {}
+
+    def start(self, name, args):
+        log = self.tmp / f'{name}.log'
+        stream = open(log, 'a')
+        process = subprocess.Popen(args, env=self.env, stdout=stream, stderr=subprocess.STDOUT)
+        stream.close()
+        self.processes.append(process)
+        self.logs[process.pid] = log
+        return process
+
+    def tracker(self, name='tracker'):
+        return self.start(name, [_exe('tracker'), '--ros-args', '-p', 'background_frames:=10',
+                                 '-p', 'n_particles:=20', '-p', 'init_mode:=ground_truth'])
+
+    def player(self, bag, name='player'):
+        return self.start(name, [_exe('player'), '--ros-args', '-p', f'bag:={bag}', '-p',
+                                 f'rate:={RATE}', '-p', 'loop:=true'])
+
+    def listener(self):
+        return self.start('listener', [PYTHON, '-P', str(HELPERS / 'estimate_listener.py'),
+                                       str(self.estimates)])
+
+    def read(self):
+        if not self.estimates.exists():
+            return []
+        return [json.loads(line) for line in self.estimates.read_text().splitlines()
+                if line.endswith('}')]
+
+    def wait_for(self, condition, timeout_s, what):
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            estimates = self.read()
+            if condition(estimates):
+                return estimates
+            time.sleep(0.2)
+        raise AssertionError(f'{what} within {timeout_s} s; estimates: '
+                             f'{[e["status"] for e in self.read()]}; logs: ' +
+                             ' | '.join(log.read_text()[-1500:] for log in self.logs.values()))
+
+    def log(self, process):
+        return self.logs[process.pid].read_text()
+
+    def close(self):
+        for process in self.processes:
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+        for process in self.processes:
+            try:
+                process.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+
+
+@pytest.fixture
+def graph(tmp_path):
+    g = Graph(tmp_path)
+    yield g
+    g.close()
+
+
+def _tracked_after(wall, n=3):
+    return lambda estimates: sum(e['status'] == TRACKING and e['wall'] > wall
+                                 for e in estimates) >= n
+
+
+def test_a_tracker_killed_and_started_again_tracks_again(graph, loop_bag):
+    graph.listener()
+    first = graph.tracker('tracker_1')
+    time.sleep(2.0)
+    graph.player(loop_bag)
+    graph.wait_for(_tracked_after(0.0), 60, 'the first tracker tracks')
+    first.kill()                                        # SIGKILL: no clean-up at all
+    first.wait(timeout=10)
+    killed = time.monotonic()
+    second = graph.tracker('tracker_2')
+    estimates = graph.wait_for(_tracked_after(killed), 6 * PASS_S + 30,
+                               'the restarted tracker tracks again')
+    back = min(e['wall'] for e in estimates if e['wall'] > killed and e['status'] == TRACKING)
+    # What it loses: the rest of the pass it was killed in, a pass to learn the background
+    # from the empty-room frames, and its start-up (at most two passes more under load).
+    assert back - killed < 4 * PASS_S + 20, (back - killed, PASS_S)
+    assert 'Traceback' not in graph.log(second)
+
+
+def test_a_player_killed_and_started_again_is_tracked_again(graph, loop_bag):
+    graph.listener()
+    tracker = graph.tracker()
+    time.sleep(2.0)
+    player = graph.player(loop_bag, 'player_1')
+    graph.wait_for(_tracked_after(0.0), 60, 'the tracker tracks')
+    player.kill()                                       # the only publisher leaves the graph
+    player.wait(timeout=10)
+    time.sleep(2.0)                                     # the tracker sees its cameras go
+    restarted = time.monotonic()
+    graph.player(loop_bag, 'player_2')                  # ... and come back, stamps from 0
+    graph.wait_for(_tracked_after(restarted), 3 * PASS_S + 30, 'tracked again')
+    text = graph.log(tracker)
+    assert 'stopped publishing' in text and 'publishing again' in text
+    assert 'Traceback' not in text and tracker.poll() is None
+
+
+@pytest.mark.parametrize('stage, signal_number', [
+    ('before any input', signal.SIGINT),
+    ('learning the background', signal.SIGTERM),
+    ('tracking', signal.SIGINT),
+    ('tracking', signal.SIGTERM)])
+def test_the_tracker_exits_cleanly_on_a_signal_at_each_stage(graph, loop_bag, stage,
+                                                             signal_number):
+    graph.listener()
+    tracker = graph.tracker()
+    time.sleep(2.0)
+    if stage != 'before any input':
+        graph.player(loop_bag)
+        if stage == 'learning the background':
+            graph.wait_for(lambda e: any(x['status'] == 0 for x in e), 60, 'learning')
+        else:
+            graph.wait_for(_tracked_after(0.0), 60, 'tracking')
+    sent = time.monotonic()
+    tracker.send_signal(signal_number)
+    assert tracker.wait(timeout=15) == 0
+    assert time.monotonic() - sent < 10
+    assert 'Traceback' not in graph.log(tracker)
+
+
+def test_a_recorder_stopped_by_sigterm_leaves_a_complete_bag(graph, loop_bag, tmp_path):
+    from hmmapf_ros.bags.reader import BagReader
+    out = tmp_path / 'recorded'
+    recorder = graph.start('recorder', [
+        _exe('recorder'), '--ros-args', '-p', f'out:={out}', '-p',
+        'topics:=[/cam0/camera_info, /ground_truth/markers]'])
+    time.sleep(2.0)
+    graph.player(loop_bag)
+    time.sleep(PASS_S + 2.0)
+    recorder.send_signal(signal.SIGTERM)
+    assert recorder.wait(timeout=15) == 0
+    assert (out / 'metadata.yaml').is_file()
+    with BagReader(out) as bag:
+        assert bag.warnings == []
+        counts = {t: info.message_count for t, info in bag.topics.items()}
+        assert counts['/cam0/camera_info'] >= N_BACKGROUND + N_PERSON
+        assert len(list(bag.messages())) == bag.message_count
+    assert 'Traceback' not in graph.log(recorder)
