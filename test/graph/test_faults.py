@@ -126,6 +126,30 @@ def _tracked_after(wall, n=3):
                                  for e in estimates) >= n
 
 
+def test_looped_playback_with_recorded_stamps_is_tracked_in_every_pass(graph, loop_bag):
+    graph.listener()
+    tracker = graph.tracker()
+    time.sleep(2.0)
+    graph.player(loop_bag)
+
+    def passes(estimates):
+        found, last = [], None
+        for e in estimates:
+            if last is None or e['stamp'] < last:      # the stamps start again: a new pass
+                found.append([])
+            found[-1].append(e)
+            last = e['stamp']
+        return found
+
+    estimates = graph.wait_for(lambda e: len(passes(e)) >= 4, 8 * PASS_S + 30,
+                               'four passes')
+    done = passes(estimates)[:3]                         # the fourth may have just begun
+    assert all(sum(e['status'] == TRACKING for e in one) >= N_PERSON // 2 for one in done), \
+        [[e['status'] for e in one] for one in done]
+    text = graph.log(tracker)
+    assert text.count('time jumped back') >= 3 and 'Traceback' not in text
+
+
 def test_a_tracker_killed_and_started_again_tracks_again(graph, loop_bag):
     graph.listener()
     first = graph.tracker('tracker_1')
