@@ -203,7 +203,9 @@ class DatasetBagWriter:
         """Create the bag and write the description and camera poses."""
         from rosbags.rosbag2.errors import WriterError
         from hmmapf_ros.bags.mcap_storage import rosbag2_writer, StorageSettings
+        from hmmapf_ros.bags.recording import check_output_path
         from hmmapf_ros.bags.types import project_typestore
+        check_output_path(self.path)
         from hmmapf_ros.body import DOF_NAMES, MARKER_NAMES
         self._dof_names = list(DOF_NAMES)
         self._marker_names = list(MARKER_NAMES)

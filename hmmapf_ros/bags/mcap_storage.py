@@ -85,6 +85,7 @@ class CheckedMcapStorage:
             enable_crcs=True)
         from hmmapf_ros import __version__
         self._writer.start(profile='ros2', library=f'hmmapf_ros-{__version__}')
+        self._file.flush()     # a recording killed before its first chunk is still MCAP
         self._schemas = {}
         self._channels = {}
         self._pending_since = None

@@ -84,3 +84,17 @@ def test_recover_bag_cli_writes_beside_and_never_over(tmp_path, capsys):
     from rosbags.rosbag2 import Reader
     with Reader(tmp_path / 'fixed') as reader:      # a complete bag for other tools too
         assert reader.message_count == len(list(reader.messages())) > 0
+
+
+def test_a_recording_killed_before_its_first_chunk_recovers_as_an_empty_bag(tmp_path):
+    import shutil
+    from hmmapf_ros.bags.recording import BagRecorder
+    with BagRecorder(tmp_path / 'live') as bag:
+        bag.add_topic('/count', 'std_msgs/msg/String')
+        shutil.copytree(tmp_path / 'live', tmp_path / 'killed')    # what SIGKILL leaves now
+    with pytest.raises(BagError, match='did not finish'):
+        BagReader(tmp_path / 'killed').open()
+    recovery = recover_bag(tmp_path / 'killed')
+    assert recovery.counts == {}
+    with BagReader(recovery.out) as reader:
+        assert reader.message_count == 0

@@ -233,6 +233,8 @@ def test_existing_bag_is_not_overwritten(tmp_path):
     bag.mkdir()
     with pytest.raises(BagError, match='exists'):
         _write(bag, 'png')
+    with pytest.raises(BagError, match='too long'):
+        _write(tmp_path / ('b' * 252), 'png')
 
 
 def test_bad_bag_settings_are_refused():

@@ -227,3 +227,33 @@ def test_a_recorder_stopped_by_sigterm_leaves_a_complete_bag(graph, loop_bag, tm
         assert counts['/cam0/camera_info'] >= N_BACKGROUND + N_PERSON
         assert len(list(bag.messages())) == bag.message_count
     assert 'Traceback' not in graph.log(recorder)
+
+
+def test_a_recorder_killed_by_sigkill_loses_at_most_its_flush_period(graph, loop_bag, tmp_path):
+    """The recorder node itself (real DDS input), SIGKILLed: recover_bag gets back every
+    message received more than flush_period_s (+ 0.1 s loop + slack) before the kill."""
+    from hmmapf_ros.bags.reader import BagReader
+    from hmmapf_ros.bags.salvage import recover_bag
+    from hmmapf_ros.errors import BagError
+    out = tmp_path / 'killed'
+    recorder = graph.start('recorder', [
+        _exe('recorder'), '--ros-args', '-p', f'out:={out}', '-p',
+        'topics:=[/cam0/camera_info]', '-p', 'flush_period_s:=0.5'])
+    time.sleep(2.0)
+    graph.player(loop_bag)
+    end = time.monotonic() + 60
+    while 'recording 1 topics' not in graph.log(recorder) and time.monotonic() < end:
+        time.sleep(0.2)
+    time.sleep(2 * PASS_S)
+    recorder.kill()
+    killed_wall_ns = time.time_ns()
+    recorder.wait(timeout=10)
+    with pytest.raises(BagError, match='recover_bag'):
+        BagReader(out).open()
+    recovery = recover_bag(out)
+    with BagReader(recovery.out) as bag:
+        log_times = [m.log_time_ns for m in bag.messages()]
+    assert log_times == sorted(log_times) and len(log_times) > N_BACKGROUND
+    # camera_info comes at 18 Hz: the newest recovered one is at most the bound old
+    assert killed_wall_ns - log_times[-1] < (0.5 + 0.1 + 0.5) * 1e9, \
+        (killed_wall_ns - log_times[-1]) / 1e9
