@@ -73,6 +73,11 @@
     sync_slop_s: 0.005
     # A camera silent for this long is left out until it returns (s). Range [0.05, 600.0].
     camera_timeout_s: 1.0
+    # "images": read the cameras' images and compute their evidence here. "evidence": read the
+    # silhouette and edge maps of one `evidence` node per camera (<cam>/hmmapf/silhouette,
+    # edges, evidence_camera_info) and only filter; the evidence parameters are then the
+    # evidence nodes'. One of: images, evidence. (read-only)
+    input_mode: 'images'
     # "stamp": each image pairs with the camera_info of the same stamp (within sync_slop_s; a
     # camera whose camera_info is stamped further off is warned about, naming the offset).
     # "arrival": only the images are synchronised and each uses the latest camera_info of its

@@ -236,6 +236,40 @@ def pose_to_fields(pose):
     return position, np.array([q.x, q.y, q.z, q.w], dtype=np.float64)
 
 
+EVIDENCE_MAP_ENCODING = '32FC1'
+
+
+def msg_to_evidence_map(msg):
+    """Return an evidence map (silhouette or edges) of a ``sensor_msgs/Image`` in 32FC1.
+
+    The ``evidence`` node publishes each map as it computed it: float32, values in [0, 1].
+
+    Returns
+    -------
+    numpy.ndarray, shape (height, width), float32
+        A copy, C-contiguous.
+
+    Raises
+    ------
+    EvidenceError
+        For another encoding, a step or data size that does not match, values outside [0, 1].
+    """
+    if msg.encoding != EVIDENCE_MAP_ENCODING:
+        raise EvidenceError(f'an evidence map must be {EVIDENCE_MAP_ENCODING}, got '
+                            f'{msg.encoding!r}')
+    height, width, step = int(msg.height), int(msg.width), int(msg.step)
+    if height < 1 or width < 1 or step < 4 * width or len(msg.data) != step * height:
+        raise EvidenceError(f'an evidence map of {width}x{height} with step {step} cannot '
+                            f'hold {len(msg.data)} bytes')
+    dtype = np.dtype('>f4' if msg.is_bigendian else '<f4')
+    rows = np.frombuffer(bytes(msg.data), dtype=np.uint8).reshape(height, step)
+    values = rows[:, :4 * width].copy().view(dtype).reshape(height, width)
+    values = values.astype(np.float32)
+    if not np.all(np.isfinite(values)) or values.min() < 0.0 or values.max() > 1.0:
+        raise EvidenceError('an evidence map must hold values in [0, 1]')
+    return np.ascontiguousarray(values)
+
+
 def calibration_key(camera_info, pose):
     """Return a hashable key of everything in a CameraInfo and pose that a Camera is built from.
 

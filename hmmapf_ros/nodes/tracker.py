@@ -47,14 +47,17 @@ from hmmapf_ros.errors import HmmapfError
 from hmmapf_ros.msg import MarkerSet, PoseEstimate
 from hmmapf_ros.nodes._startup import report_bad_ros_arguments, wants_help
 from hmmapf_ros.ros import conversions, outputs
-from hmmapf_ros.ros.node_parameters import TRACKER_PARAMETERS, TrackerNodeSettings
+from hmmapf_ros.ros.node_parameters import (
+    EDGES_TOPIC as EDGES, EVIDENCE_INFO_TOPIC as EVIDENCE_INFO, SILHOUETTE_TOPIC as SILHOUETTE,
+    TRACKER_PARAMETERS, TrackerNodeSettings)
 from hmmapf_ros.ros.parameters import apply_values, declare, refusal, with_value
 from hmmapf_ros.ros.qos import (
     camera_input_qos, latched_qos, output_qos, sensor_qos, tf_qos, tf_static_qos)
 from hmmapf_ros.ros.sync import ApproximateTimeSynchronizer, StampOffsets, SyncSettings, \
     Throttle
 from hmmapf_ros.tracking import TrackStatus
-from hmmapf_ros.tracking.live import CameraFrame, LiveSettings, LiveTracker
+from hmmapf_ros.evidence import CameraEvidence
+from hmmapf_ros.tracking.live import CameraFrame, evidence_of_maps, LiveSettings, LiveTracker
 from hmmapf_ros.tracking.scheduler import QueueSettings, TwoStagePipeline
 
 USAGE = """usage: ros2 run hmmapf_ros tracker [--ros-args --params-file config/tracker.yaml]
@@ -80,7 +83,8 @@ class SetWork:
     Attributes
     ----------
     evidence : object
-        :meth:`LiveTracker.prepare`'s handle (the evidence running in its threads).
+        :meth:`LiveTracker.prepare`'s handle (the evidence running in its threads), or the
+        SetEvidence of the evidence nodes' maps (``input_mode: evidence``).
     synced : hmmapf_ros.ros.sync.SyncedSet
     messages : dict
         camera -> (image message, Camera), for the debug overlay.
@@ -180,12 +184,22 @@ class TrackerNode(Node):
         camera_qos = camera_input_qos()
         overrides = QoSOverridingOptions.with_default_policies()
         self.transports = {}            # camera -> 'raw' or 'compressed', once subscribed
+        self.evidence_input = node.input_mode == 'evidence'
         for cam in self.cameras:
-            if p['image_transport'] != 'auto':
-                self._subscribe_images(cam, p['image_transport'])
-            self.create_subscription(CameraInfo, f'{cam}/camera_info',
-                                     self._info_callback(cam), camera_qos,
-                                     qos_overriding_options=overrides)
+            if self.evidence_input:
+                # One evidence node per camera publishes its maps and scaled calibration.
+                for topic, kind, name in (('silhouette', Image, SILHOUETTE),
+                                          ('edges', Image, EDGES),
+                                          ('camera_info', CameraInfo, EVIDENCE_INFO)):
+                    self.create_subscription(kind, f'{cam}/{name}',
+                                             self._evidence_callback(cam, topic), camera_qos,
+                                             qos_overriding_options=overrides)
+            else:
+                if p['image_transport'] != 'auto':
+                    self._subscribe_images(cam, p['image_transport'])
+                self.create_subscription(CameraInfo, f'{cam}/camera_info',
+                                         self._info_callback(cam), camera_qos,
+                                         qos_overriding_options=overrides)
             self.create_subscription(PoseStamped, f'{cam}/camera_pose',
                                      self._pose_callback(cam), latched_qos())
         # Camera extrinsics may come from TF: the optical frames' poses in world_frame.
@@ -211,7 +225,7 @@ class TrackerNode(Node):
                                                      out) for cam in self.cameras}
         self.create_timer(p['diagnostics_period_s'], self._publish_diagnostics)
         self.create_timer(0.25, self._update_active_cameras)
-        if p['image_transport'] == 'auto':
+        if p['image_transport'] == 'auto' and not self.evidence_input:
             self._choose_transports()
             self.create_timer(0.25, self._choose_transports)
 
@@ -220,8 +234,9 @@ class TrackerNode(Node):
                                           self.settings[QueueSettings], self._on_failure)
         self.get_logger().info(
             f'tracking {p["filter"]} {p["n_particles"]} x {p["n_layers"]} with cameras '
-            f'{self.cameras} ({p["image_transport"]}); learning the background from '
-            f'{p["background_frames"]} frames per camera')
+            f'{self.cameras} ' + ('(evidence from the evidence nodes)' if self.evidence_input
+                                  else f'({p["image_transport"]}); learning the background '
+                                  f'from {p["background_frames"]} frames per camera'))
 
     def _describe(self, shape):
         if shape is not self._described_shape:
@@ -276,6 +291,17 @@ class TrackerNode(Node):
             if cam not in self.active:
                 self._update_active_cameras()     # back at once, not at the next tick
             self._add(cam, 'image', msg)
+        return callback
+
+    def _evidence_callback(self, cam, topic):
+        def callback(msg):
+            if topic == 'silhouette':
+                self.last_heard[cam] = time.monotonic()
+                if self.first_image is None:
+                    self.first_image = self.last_heard[cam]
+                if cam not in self.active:
+                    self._update_active_cameras()
+            self._add(cam, topic, msg)
         return callback
 
     def _info_callback(self, cam):
@@ -334,8 +360,11 @@ class TrackerNode(Node):
     def _rebuild_sync(self):
         self._sync_dirty = False
         self._sync_jumps_seen = 0
-        topics = ('image',) if self.p['camera_info_pairing'] == 'arrival' else (
-            'image', 'camera_info')
+        if self.evidence_input:
+            topics = ('silhouette', 'edges', 'camera_info')
+        else:
+            topics = ('image',) if self.p['camera_info_pairing'] == 'arrival' else (
+                'image', 'camera_info')
         self._offsets = StampOffsets(self.settings[SyncSettings].slop_s)
         self._sync = (ApproximateTimeSynchronizer(
             self.active, topics, self.settings[SyncSettings]) if self.active else None)
@@ -428,17 +457,32 @@ class TrackerNode(Node):
                 self._warn(('tf', item.child_frame_id), f'transform {item.header.frame_id} -> '
                            f'{item.child_frame_id} ignored: {error}')
 
-    @staticmethod
-    def _decoder(msg):
-        # A compressed frame is decoded at the reduced size the evidence allows; a raw one
-        # comes whole (the extractor resizes it).
-        if isinstance(msg, CompressedImage):
-            return lambda reduction: (
-                conversions.compressed_to_image(msg, 'rgb8', reduction), 'rgb8', reduction)
-        return lambda reduction: (*conversions.decode_image_msg(msg), 1)
+    def _prepare_maps(self, synced):
+        """input_mode evidence: the set's evidence of the maps the evidence nodes sent."""
+        maps = []
+        for cam in self.active:
+            items = synced.items.get(cam)
+            if items is None:
+                continue
+            try:
+                camera = self._camera(cam, items['camera_info'])    # at the maps' resolution
+                if camera is None:
+                    continue
+                maps.append((cam, CameraEvidence(
+                    camera, conversions.msg_to_evidence_map(items['silhouette']),
+                    conversions.msg_to_evidence_map(items['edges']))))
+            except HmmapfError as error:
+                self._warn(('input', cam), f'{cam}: evidence at {synced.stamp_ns} ns '
+                           f'skipped: {error}')
+        if not maps:
+            return None
+        return SetWork(evidence_of_maps(synced.stamp_ns, maps), synced, {},
+                       self.stats['time_jumps'])
 
     def _prepare(self, synced):
         """Build the set's camera frames and start their evidence; None if none usable."""
+        if self.evidence_input:
+            return self._prepare_maps(synced)
         frames, messages = [], {}
         for cam in self.active:
             if cam not in synced.items:
@@ -458,7 +502,7 @@ class TrackerNode(Node):
             if camera is None:
                 continue
             frames.append(CameraFrame(camera, None, None, synced.stamp_ns,
-                                      decode=self._decoder(items['image'])))
+                                      decode=conversions.frame_decoder(items['image'])))
             messages[cam] = (items['image'], camera)
         if not frames:
             return None
@@ -537,7 +581,7 @@ class TrackerNode(Node):
                 if cam not in result.cameras_used or \
                         self.pub_debug[cam].get_subscription_count() == 0:
                     continue
-                image, encoding, _ = self._decoder(message)(1)    # full size
+                image, encoding, _ = conversions.frame_decoder(message)(1)    # full size
                 self.pub_debug[cam].publish(outputs.debug_overlay(
                     image, encoding, camera, estimate, shape, stamp_ns))
 

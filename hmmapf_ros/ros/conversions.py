@@ -17,7 +17,8 @@ from hmmapf_ros.message_fields import (  # noqa: F401 - re-exported readers
     _compressed_kind, _convert, _dof_names, calibration_key, camera_from_messages,
     camera_info_to_fields,
     compressed_to_image, CONVERTED_ENCODINGS, DECODE_REDUCTIONS, decode_image_msg, ENCODINGS,
-    msg_to_image, msg_to_joint_positions, msg_to_markers, NS_PER_S, pose_to_fields,
+    EVIDENCE_MAP_ENCODING, msg_to_evidence_map, msg_to_image, msg_to_joint_positions,
+    msg_to_markers, NS_PER_S, pose_to_fields,
     READABLE_ENCODINGS, time_to_ns)
 
 # -- time and header ----------------------------------------------------------------------
@@ -46,6 +47,38 @@ def make_header(stamp_ns, frame_id):
 
 
 # -- images --------------------------------------------------------------------------------
+
+def frame_decoder(msg):
+    """Return ``decode(reduction) -> (image, encoding, applied)`` of an image message.
+
+    A compressed frame is decoded at the reduced size the evidence allows; a raw one comes
+    whole (the extractor resizes it). See :class:`hmmapf_ros.tracking.live.CameraFrame`.
+    """
+    from sensor_msgs.msg import CompressedImage
+    if isinstance(msg, CompressedImage):
+        return lambda reduction: (compressed_to_image(msg, 'rgb8', reduction), 'rgb8', reduction)
+    return lambda reduction: (*decode_image_msg(msg), 1)
+
+
+def evidence_map_to_msg(values, stamp_ns=0, frame_id=''):
+    """Return a ``sensor_msgs/Image`` (32FC1, little endian) of an evidence map.
+
+    Parameters
+    ----------
+    values : numpy.ndarray, (H, W) float32 in [0, 1]
+        A silhouette or edge map, as :class:`hmmapf_ros.evidence.CameraEvidence` holds it.
+    """
+    from sensor_msgs.msg import Image
+    values = np.asarray(values)
+    if values.dtype != np.float32 or values.ndim != 2:
+        raise EvidenceError(f'an evidence map must be a 2-D float32 array, got '
+                            f'{values.dtype} {values.shape}')
+    height, width = values.shape
+    msg = Image(header=make_header(stamp_ns, frame_id), height=height, width=width,
+                encoding=EVIDENCE_MAP_ENCODING, is_bigendian=0, step=4 * width)
+    msg.data = np.ascontiguousarray(values, dtype='<f4').tobytes()
+    return msg
+
 
 def image_to_msg(image, encoding=None, stamp_ns=0, frame_id=''):
     """Return a ``sensor_msgs/Image`` of a uint8 image.

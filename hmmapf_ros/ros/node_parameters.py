@@ -29,6 +29,12 @@ from hmmapf_ros.tracking import LIMIT_MODES
 
 TRANSPORTS = ('auto', 'raw', 'compressed')
 INFO_PAIRINGS = ('stamp', 'arrival')
+INPUT_MODES = ('images', 'evidence')
+#: What an ``evidence`` node publishes for its camera (relative to ``<camera>/``), and what a
+#: tracker with ``input_mode: evidence`` reads.
+SILHOUETTE_TOPIC = 'hmmapf/silhouette'
+EDGES_TOPIC = 'hmmapf/edges'
+EVIDENCE_INFO_TOPIC = 'hmmapf/evidence_camera_info'
 INIT_MODES = ('auto', 'ground_truth', 'pose')
 
 
@@ -83,6 +89,11 @@ class TrackerNodeSettings:
         'stamp': each image is synchronised with the camera_info of the same stamp (within
         the slop). 'arrival': only images are synchronised; each uses the latest camera_info
         of its camera, for drivers that stamp the two differently.
+    input_mode : {'images', 'evidence'}
+        'images': the tracker reads the cameras' images and computes their evidence itself.
+        'evidence': it reads the silhouette and edge maps that one ``evidence`` node per
+        camera publishes (``<cam>/hmmapf/silhouette``, ``edges``, ``evidence_camera_info``)
+        and only filters.
     """
 
     cameras: tuple = ('cam0', 'cam1')
@@ -101,6 +112,7 @@ class TrackerNodeSettings:
     publish_tf: bool = True
     world_frame: str = 'world'
     camera_info_pairing: str = 'stamp'
+    input_mode: str = 'images'
 
     def __post_init__(self):
         object.__setattr__(self, 'cameras', tuple(self.cameras))
@@ -109,6 +121,9 @@ class TrackerNodeSettings:
         if self.image_transport not in TRANSPORTS:
             raise ConfigError(f'image_transport must be one of {list(TRANSPORTS)}, got '
                               f'{self.image_transport!r}')
+        if self.input_mode not in INPUT_MODES:
+            raise ConfigError(f'input_mode must be one of {list(INPUT_MODES)}, got '
+                              f'{self.input_mode!r}')
         if self.camera_info_pairing not in INFO_PAIRINGS:
             raise ConfigError(f'camera_info_pairing must be one of {list(INFO_PAIRINGS)}, got '
                               f'{self.camera_info_pairing!r}')
@@ -135,6 +150,29 @@ class TrackerNodeSettings:
         if not isinstance(self.frame_prefix, str) or any(c.isspace() for c in self.frame_prefix):
             raise ConfigError(f'frame_prefix must be a string without spaces, got '
                               f'{self.frame_prefix!r}')
+
+
+@dataclass(frozen=True)
+class EvidenceNodeSettings:
+    """What the ``evidence`` node needs beyond the evidence settings (its parameters).
+
+    Attributes
+    ----------
+    camera : str
+        The one camera it serves: it reads ``<camera>/image_raw`` (or ``/compressed``) and
+        ``<camera>/camera_info`` and publishes ``<camera>/hmmapf/silhouette``,
+        ``<camera>/hmmapf/edges`` and ``<camera>/hmmapf/evidence_camera_info``.
+    image_transport : {'auto', 'raw', 'compressed'}
+    """
+
+    camera: str = 'cam0'
+    image_transport: str = 'auto'
+
+    def __post_init__(self):
+        check_camera_names([self.camera])
+        if self.image_transport not in TRANSPORTS:
+            raise ConfigError(f'image_transport must be one of {list(TRANSPORTS)}, got '
+                              f'{self.image_transport!r}')
 
 
 def _tracker(name, path, description, **kw):
@@ -205,6 +243,11 @@ TRACKER_PARAMETERS = (
                   'synchronised set (s)', range=(0.0, 1.0), read_only=False),
     _tracker('camera_timeout_s', 'camera_timeout_s', 'A camera silent for this long is left '
              'out until it returns (s)', range=(0.05, 600.0), read_only=False),
+    _tracker('input_mode', 'input_mode', '"images": read the cameras\' images and compute '
+             'their evidence here. "evidence": read the silhouette and edge maps of one '
+             '`evidence` node per camera (<cam>/hmmapf/silhouette, edges, '
+             'evidence_camera_info) and only filter; the evidence parameters are then the '
+             "evidence nodes'", choices=INPUT_MODES),
     _tracker('camera_info_pairing', 'camera_info_pairing', '"stamp": each image pairs with '
              'the camera_info of the same stamp (within sync_slop_s; a camera whose camera_info '
              'is stamped further off is warned about, naming the offset). "arrival": only the '
@@ -291,6 +334,20 @@ RECORDER_PARAMETERS = (
                   'which a chunk is written out', range=(1024, 1 << 30)),
 )
 
+_BY_NAME = {spec.name: spec for spec in TRACKER_PARAMETERS}
+EVIDENCE_PARAMETERS = (
+    ParameterSpec('camera', EvidenceNodeSettings, 'camera', 'The camera this node serves: it '
+                  'reads <camera>/image_raw (or image_raw/compressed) and <camera>/camera_info '
+                  'and publishes <camera>/hmmapf/silhouette and <camera>/hmmapf/edges (32FC1, '
+                  'the evidence resolution) with <camera>/hmmapf/evidence_camera_info (the '
+                  'calibration scaled to it)'),
+    ParameterSpec('image_transport', EvidenceNodeSettings, 'image_transport', '"auto": raw '
+                  'images if the camera publishes them, else compressed; or "raw" or '
+                  '"compressed"', choices=TRANSPORTS),
+    *(_BY_NAME[name] for name in ('evidence_scale', 'background_frames', 'decode_reduced',
+                                  'sync_slop_s')),
+)
+
 _PREAMBLE = '''Parameters of the {node} node:
   ros2 run hmmapf_ros {node} --ros-args --params-file config/{node}.yaml{extra}
 Every parameter the node declares, with its default value. The node refuses an out-of-range
@@ -304,4 +361,6 @@ NODE_TABLES = {
                'player.yaml'),
     'recorder': (RECORDER_PARAMETERS, _PREAMBLE.format(
         node='recorder', extra=' -p out:=DIR -p topics:="[/a]"'), 'recorder.yaml'),
+    'evidence': (EVIDENCE_PARAMETERS, _PREAMBLE.format(node='evidence', extra=' -p camera:=cam0'),
+                 'evidence.yaml'),
 }

@@ -179,6 +179,30 @@ class SetEvidence:
     timing_s: dict
 
 
+def evidence_of_maps(stamp_ns, maps, problems=(), timing_s=None):
+    """The SetEvidence of maps computed elsewhere (by ``evidence`` nodes).
+
+    Parameters
+    ----------
+    stamp_ns : int
+    maps : sequence of (str, CameraEvidence)
+        Per camera: its evidence, with the camera the maps' pixel grid belongs to (already
+        scaled). The weighting function's maps are made here.
+    problems : sequence of (str, str)
+    timing_s : dict, optional
+
+    Returns
+    -------
+    SetEvidence
+    """
+    start = time.perf_counter()
+    for _, evidence in maps:
+        prepare_evidence(evidence)
+    timing = dict(timing_s or {})
+    timing['evidence'] = timing.get('evidence', 0.0) + time.perf_counter() - start
+    return SetEvidence(int(stamp_ns), tuple(maps), False, tuple(problems), timing)
+
+
 class RigEvidence:
     """Per-camera background models and evidence extraction in worker threads (module doc).
 
@@ -189,10 +213,14 @@ class RigEvidence:
     ----------
     settings : LiveSettings
         Its ``background_frames``, ``evidence_threads``, ``decode_reduced`` and ``evidence``.
+    prepare_weighting : bool
+        Also make the maps the weighting function reads (False where the evidence is only
+        published, by the ``evidence`` node).
     """
 
-    def __init__(self, settings):
+    def __init__(self, settings, prepare_weighting=True):
         self.settings = settings
+        self._prepare_weighting = prepare_weighting
         self._extractors = {}        # camera name -> (EvidenceExtractor, camera it was made for)
         self._locks = {}             # camera name -> lock around its extractor
         self._pool = ThreadPoolExecutor(max_workers=settings.evidence_threads,
@@ -244,7 +272,8 @@ class RigEvidence:
             camera = frame.camera.scaled(self.settings.evidence.scale)
             evidence = CameraEvidence(camera, evidence.silhouette, evidence.edges)
         # Make the maps the weighting function reads here, in the worker thread.
-        prepare_evidence(evidence)
+        if self._prepare_weighting:
+            prepare_evidence(evidence)
         return evidence, time.perf_counter() - start
 
     def prepare(self, frames):
@@ -336,11 +365,18 @@ class LiveTracker:
     def finish(self, pending, initial_pose=None):
         """Wait for a pending set's evidence and run the filter step on it.
 
+        Parameters
+        ----------
+        pending : PendingSet or SetEvidence
+            From :meth:`prepare`, or evidence computed elsewhere (the ``evidence`` nodes,
+            :func:`evidence_of_maps`).
+        initial_pose : array_like, shape (31,), optional
+
         Returns
         -------
         LiveResult
         """
-        got = self.rig.collect(pending)
+        got = pending if isinstance(pending, SetEvidence) else self.rig.collect(pending)
         timing = dict(got.timing_s)
         if not got.evidence:
             status = TrackStatus.WAITING_FOR_BACKGROUND if got.learning \

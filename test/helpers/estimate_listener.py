@@ -3,7 +3,8 @@
     python estimate_listener.py OUT_FILE [NAMESPACE]
 
 Subscribes ``<NAMESPACE>/hmmapf/estimate`` (reliable, depth 100) and appends
-``{"stamp": ns, "status": code, "wall": monotonic s}`` to OUT_FILE per estimate, flushed at once,
+``{"stamp": ns, "status": code, "wall": monotonic s, "joints": [31 values or none],
+"n_cameras": n}`` to OUT_FILE per estimate, flushed at once,
 so a test can read it while the run goes on. Exits 0 on SIGINT or SIGTERM.
 """
 
@@ -25,7 +26,9 @@ def main(out_path, namespace=''):
     def on_estimate(msg):
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         out.write(json.dumps({'stamp': stamp, 'status': int(msg.status),
-                              'wall': time.monotonic()}) + '\n')
+                              'wall': time.monotonic(),
+                              'joints': list(msg.joint_positions),
+                              'n_cameras': int(msg.n_cameras)}) + '\n')
 
     node.create_subscription(PoseEstimate, f'{namespace}/hmmapf/estimate', on_estimate,
                              QoSProfile(depth=100))

@@ -267,3 +267,24 @@ def test_calibration_key_changes_with_every_field_a_camera_is_built_from(conv):
     assert changed(lambda i, p: i.r.__setitem__(0, 1.0))
     assert changed(lambda i, p: setattr(p.pose.position, 'x', 0.5))
     assert changed(lambda i, p: setattr(p.pose.orientation, 'z', 0.1))
+
+
+def test_evidence_maps_travel_as_32fc1_unchanged_and_bad_ones_are_refused(conv, rng):
+    values = rng.random((12, 17)).astype(np.float32)
+    values[0, 0], values[-1, -1] = 0.0, 1.0
+    msg = conv.evidence_map_to_msg(values, stamp_ns=5, frame_id='cam0_optical')
+    assert (msg.encoding, msg.width, msg.height, msg.step) == ('32FC1', 17, 12, 68)
+    back = conv.msg_to_evidence_map(msg)
+    assert back.dtype == np.float32 and back.flags.c_contiguous
+    np.testing.assert_array_equal(back, values)
+    msg.encoding = 'mono8'
+    with pytest.raises(EvidenceError, match='32FC1'):
+        conv.msg_to_evidence_map(msg)
+    msg.encoding, msg.step = '32FC1', 64
+    with pytest.raises(EvidenceError, match='cannot hold'):
+        conv.msg_to_evidence_map(msg)
+    outside = conv.evidence_map_to_msg(values * 2.0)
+    with pytest.raises(EvidenceError, match=r'\[0, 1\]'):
+        conv.msg_to_evidence_map(outside)
+    with pytest.raises(EvidenceError, match='float32'):
+        conv.evidence_map_to_msg(values.astype(np.float64))

@@ -8,7 +8,7 @@ from hmmapf_ros.bags.recording import RecorderSettings
 from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.tracking.live import LiveSettings
 from hmmapf_ros.ros.node_parameters import (
-    NODE_TABLES, PLAYER_PARAMETERS, TRACKER_PARAMETERS, TrackerNodeSettings)
+    EvidenceNodeSettings, NODE_TABLES, PLAYER_PARAMETERS, TRACKER_PARAMETERS, TrackerNodeSettings)
 from hmmapf_ros.ros.parameters import (
     apply_values, config_yaml, field_default, main, refusal, with_value)
 from hmmapf_ros.tracking.scheduler import QueueSettings
@@ -19,7 +19,8 @@ from helpers.paths import REPO
 BASES = {LiveSettings: LiveSettings(), TrackerNodeSettings: TrackerNodeSettings(),
          QueueSettings: QueueSettings(), SyncSettings: SyncSettings(),
          PlayerSettings: PlayerSettings(bag='some.mcap'),
-         RecorderSettings: RecorderSettings(out='/tmp/x', topics=('/a',))}
+         RecorderSettings: RecorderSettings(out='/tmp/x', topics=('/a',)),
+         EvidenceNodeSettings: EvidenceNodeSettings()}
 ALL_SPECS = [s for specs, _, _ in NODE_TABLES.values() for s in specs]
 
 

@@ -1,0 +1,100 @@
+"""Scale-out: player -> one evidence node per camera -> tracker (input_mode evidence), over DDS.
+
+The same bag is tracked twice with the same seed: once by the all-in-one tracker, once by a
+tracker that only filters the maps of two ``evidence`` nodes (separate processes). The
+estimates must be the same, set for set: the evidence nodes compute exactly the maps the
+all-in-one tracker computes, and they reach the filter unchanged (32FC1).
+"""
+
+import json
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from helpers.paths import HELPERS
+from helpers.ros import isolated_ros_env, PYTHON, require_built_package
+
+pytestmark = pytest.mark.ros
+N_BACKGROUND, N_PERSON = 14, 16
+RATE = 0.15                 # 9 sets/s: both pipelines keep up, so no set is dropped
+TRACKING = 3
+
+
+def _exe(name):
+    from pathlib import Path
+    from ament_index_python.packages import get_package_prefix
+    return str(Path(get_package_prefix('hmmapf_ros')) / 'lib' / 'hmmapf_ros' / name)
+
+
+@pytest.fixture(scope='module')
+def bag(tmp_path_factory):
+    require_built_package()
+    from hmmapf_ros.cli import render_dataset
+    path = tmp_path_factory.mktemp('evidence_nodes') / 'bag'
+    assert render_dataset.main([
+        '--trial', '07_01', '--rig', 'rig_2cam.yaml', '--scale', '0.5',
+        '--frames', str(N_PERSON), '--background-frames', str(N_BACKGROUND),
+        '--out', str(path), '--quiet']) == 0
+    return path
+
+
+def _run(tmp_path, bag, evidence_nodes):
+    env = isolated_ros_env()
+    tmp_path.mkdir()
+    out = tmp_path / 'estimates.jsonl'
+    common = ['-p', 'background_frames:=10']
+    processes, logs = [], []
+
+    def start(name, args):
+        log = tmp_path / f'{name}.log'
+        with open(log, 'w') as stream:
+            processes.append(subprocess.Popen(args, env=env, stdout=stream,
+                                              stderr=subprocess.STDOUT))
+        logs.append(log)
+        return processes[-1]
+
+    try:
+        start('listener', [PYTHON, '-P', str(HELPERS / 'estimate_listener.py'), str(out)])
+        if evidence_nodes:
+            for cam in ('cam0', 'cam1'):
+                start(f'evidence_{cam}', [_exe('evidence'), '--ros-args', '-p',
+                                          f'camera:={cam}', *common])
+        tracker = start('tracker', [
+            _exe('tracker'), '--ros-args', '-p', 'n_particles:=20', '-p', 'seed:=3', '-p',
+            'init_mode:=ground_truth', *common] +
+            (['-p', 'input_mode:=evidence'] if evidence_nodes else []))
+        time.sleep(3.0)
+        player = start('player', [_exe('player'), '--ros-args', '-p', f'bag:={bag}', '-p',
+                                  f'rate:={RATE}', '-p', 'wait_for_subscribers_s:=20.0'])
+        assert player.wait(timeout=120) == 0
+        time.sleep(3.0)
+    finally:
+        for process in reversed(processes):
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+        for process in processes:
+            try:
+                process.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+    text = ' | '.join(log.read_text() for log in logs)
+    assert 'Traceback' not in text, text
+    assert tracker.returncode == 0, text
+    return [json.loads(line) for line in out.read_text().splitlines()], text
+
+
+def test_evidence_nodes_give_the_all_in_one_trackers_estimates(tmp_path, bag):
+    alone, _ = _run(tmp_path / 'alone', bag, evidence_nodes=False)
+    spread, text = _run(tmp_path / 'spread', bag, evidence_nodes=True)
+    assert 'background learned; publishing evidence' in text
+    tracked = {e['stamp']: e for e in alone if e['status'] == TRACKING}
+    tracked_spread = {e['stamp']: e for e in spread if e['status'] == TRACKING}
+    assert len(tracked) >= N_PERSON - 3, [e['status'] for e in alone]
+    assert sorted(tracked_spread) == sorted(tracked)
+    for stamp, estimate in tracked.items():
+        assert tracked_spread[stamp]['n_cameras'] == estimate['n_cameras'] == 2
+        np.testing.assert_array_equal(tracked_spread[stamp]['joints'], estimate['joints'])
