@@ -20,6 +20,9 @@ whole machine stalled, not only the tracker) or of a probe, or near neither (the
 own). A stall's burst takes 150-250 ms to drain (``--stall``), so for each lost set it also
 prints how long before the set was published the last machine stall of 40 ms or more ended.
 
+``--evidence-nodes`` runs one ``evidence`` node per camera and the tracker with
+``input_mode:=evidence``, so the per-camera work is in other processes (no shared GIL).
+
 ``--stall MS`` makes such stalls on purpose, the same every run: every ``--stall-period``
 seconds while the person is tracked, the tracker process is stopped (SIGSTOP) for MS ms and
 continued (SIGCONT), as a busy host stops a virtual CPU. The sets that arrive meanwhile wait in
@@ -179,6 +182,9 @@ def main(argv=None):
                         help='stop the tracker process for MS ms every --stall-period s while '
                              'the person is tracked (default: no stalls)')
     parser.add_argument('--stall-period', type=float, default=1.0, metavar='S')
+    parser.add_argument('--evidence-nodes', action='store_true',
+                        help='one evidence node per camera, the tracker with '
+                             'input_mode:=evidence (it only filters)')
     args = parser.parse_args(argv)
     if args.stall < 0 or args.stall_period <= args.stall / 1000.0:
         parser.error('--stall must be >= 0 ms and shorter than --stall-period')
@@ -194,13 +200,19 @@ def main(argv=None):
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 100)))
     exe = REPO / 'install' / 'hmmapf_ros' / 'lib' / 'hmmapf_ros'
     cameras = '[' + ', '.join(f'cam{i}' for i in range(args.cameras)) + ']'
+    evidence_nodes = [subprocess.Popen(
+        [str(exe / 'evidence'), '--ros-args', '-p', f'camera:=cam{i}', '-p',
+         'background_frames:=30', '-p', f'evidence_scale:={args.evidence_scale}'],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        for i in range(args.cameras)] if args.evidence_nodes else []
     tracker = subprocess.Popen(
         [str(exe / 'tracker'), '--ros-args', '-p', f'cameras:={cameras}',
          '-p', f'n_particles:={args.particles}', '-p', 'background_frames:=30',
          '-p', f'evidence_scale:={args.evidence_scale}', '-p', 'diagnostics_period_s:=0.5']
         + (['-p', f'evidence_threads:={args.evidence_threads}'] if args.evidence_threads else [])
         + (['-p', f'max_wait_s:={args.max_wait}'] if args.max_wait is not None else [])
-        + [arg for param in args.param for arg in ('-p', param)],
+        + [arg for param in args.param for arg in ('-p', param)]
+        + (['-p', 'input_mode:=evidence'] if args.evidence_nodes else []),
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     duration = (args.frames + 40) / 60.0
     listener = subprocess.Popen([sys.executable, '-P', '-c', LISTENER, str(duration + 12)],
@@ -223,12 +235,14 @@ def main(argv=None):
                                time.time() + 3.0, stop_stalls, injected)).start()
     samples = []                         # (wall clock, tracker CPU seconds, per thread name)
     player_cpu = listener_cpu = 0.0
+    evidence_cpu = [0.0] * len(evidence_nodes)
     while player.poll() is None:
         samples.append((time.time(), cpu_seconds(tracker.pid),
                         thread_cpu_seconds(tracker.pid)))
         try:
             player_cpu = cpu_seconds(player.pid)
             listener_cpu = cpu_seconds(listener.pid)
+            evidence_cpu = [cpu_seconds(p.pid) for p in evidence_nodes]
         except OSError:
             pass
         time.sleep(0.1)
@@ -238,6 +252,9 @@ def main(argv=None):
     out, _ = listener.communicate(timeout=60)
     tracker.send_signal(signal.SIGINT)
     tracker.wait(timeout=20)
+    for process in evidence_nodes:
+        process.send_signal(signal.SIGINT)
+        process.wait(timeout=20)
     result = json.loads(out)
     latency = np.array(result['latencies'][40:]) * 1000     # the tracked frames
     sets = args.frames + 40
@@ -268,6 +285,9 @@ def main(argv=None):
           f'listener {listener_cpu / played_s:.2f} cores (averaged over the playback, '
           f'{played_s:.1f} s); CPU time stolen by the hypervisor (/proc/stat steal, all CPUs): '
           f'{steal:.2f} s')
+    if evidence_nodes:
+        print('evidence nodes (input_mode evidence) CPU, averaged over the playback: ' +
+              ', '.join(f'cam{i} {c / played_s:.2f} cores' for i, c in enumerate(evidence_cpu)))
     stages = {}
     for entry in result['timing'][40:]:
         for key, value in entry.items():
