@@ -1,4 +1,4 @@
-"""Start-up pieces the three nodes share: ``--help`` and refused ROS arguments."""
+"""Start-up pieces the nodes share: ``--help``, refused ROS arguments, spinning one node."""
 
 import sys
 
@@ -13,3 +13,59 @@ def report_bad_ros_arguments(program, error):
     """Say on stderr, in one line and without a traceback, why rcl refused the arguments."""
     message = str(error).splitlines()[0] if str(error) else type(error).__name__
     print(f'{program}: bad ROS arguments: {message}', file=sys.stderr)
+
+
+class StartupError(Exception):
+    """A parameter or file a node cannot start with (reported in one line, exit status 2)."""
+
+
+def spin_node(program, argv, make_node, before_spin=None):
+    """Run one node in a single-threaded executor until Ctrl-C, SIGTERM or shutdown.
+
+    Parameters
+    ----------
+    program : str
+        The executable's name, for messages (``tracker``).
+    argv : list of str
+        The arguments after the program name, ROS arguments included.
+    make_node : callable
+        Returns the node; may raise :class:`StartupError`. The node's ``stop()`` is called,
+        then ``destroy_node()``, when spinning ends.
+    before_spin : callable, optional
+        Called once the node is in the executor (the tracker freezes the garbage collector).
+
+    Returns
+    -------
+    int
+        0, or 2 for refused ROS arguments or a StartupError.
+    """
+    import signal
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    try:
+        rclpy.init(args=[program, *argv])
+    except Exception as error:  # noqa: BLE001 - malformed --ros-args: say so, no traceback
+        report_bad_ros_arguments(program, error)
+        return 2
+    node = None
+    code = 0
+    try:
+        node = make_node()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        if before_spin is not None:
+            before_spin()
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except StartupError as error:
+        print(f'{program}: {error}', file=sys.stderr)
+        code = 2
+    finally:
+        # A second Ctrl-C must not interrupt the clean-up with a traceback.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if node is not None:
+            node.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -16,20 +16,17 @@ config/evidence.yaml).
 """
 
 from dataclasses import replace
-import signal
 import sys
 
 import cv2
 from geometry_msgs.msg import Pose
-import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
 from hmmapf_ros.errors import HmmapfError
-from hmmapf_ros.nodes._startup import report_bad_ros_arguments, wants_help
+from hmmapf_ros.nodes._startup import spin_node, StartupError, wants_help
 from hmmapf_ros.ros import conversions
 from hmmapf_ros.ros.node_parameters import (
     EDGES_TOPIC as EDGES, EVIDENCE_INFO_TOPIC as EVIDENCE_INFO, EVIDENCE_PARAMETERS,
@@ -43,10 +40,6 @@ USAGE = """usage: ros2 run hmmapf_ros evidence --ros-args -p camera:=CAM [-p ...
   Publishes CAM/hmmapf/silhouette, CAM/hmmapf/edges and CAM/hmmapf/evidence_camera_info for a
   tracker with input_mode:=evidence. Parameters: config/evidence.yaml.
 """
-
-
-class StartupError(Exception):
-    """A parameter or file the node cannot start with (reported, exit status 2)."""
 
 
 class EvidenceNode(Node):
@@ -173,30 +166,7 @@ def main(argv=None):
         print(USAGE, end='')
         return 0
     cv2.setNumThreads(1)
-    try:
-        rclpy.init(args=['evidence', *argv])
-    except Exception as error:  # noqa: BLE001 - malformed --ros-args: say so, no traceback
-        report_bad_ros_arguments('evidence', error)
-        return 2
-    node = None
-    code = 0
-    try:
-        node = EvidenceNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except StartupError as error:
-        print(f'evidence: {error}', file=sys.stderr)
-        code = 2
-    finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        if node is not None:
-            node.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return spin_node('evidence', argv, EvidenceNode)
 
 
 if __name__ == '__main__':

@@ -19,7 +19,6 @@ from collections import deque
 from dataclasses import dataclass, replace
 import gc
 from pathlib import Path
-import signal
 import sys
 import time
 
@@ -27,9 +26,7 @@ import cv2
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 import numpy as np
-import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, JointState
@@ -45,7 +42,7 @@ from hmmapf_ros.camera.rig import load_rig
 from hmmapf_ros.camera.transforms import TransformTree
 from hmmapf_ros.errors import HmmapfError
 from hmmapf_ros.msg import MarkerSet, PoseEstimate
-from hmmapf_ros.nodes._startup import report_bad_ros_arguments, wants_help
+from hmmapf_ros.nodes._startup import spin_node, StartupError, wants_help
 from hmmapf_ros.ros import conversions, outputs
 from hmmapf_ros.ros.node_parameters import (
     EDGES_TOPIC as EDGES, EVIDENCE_INFO_TOPIC as EVIDENCE_INFO, SILHOUETTE_TOPIC as SILHOUETTE,
@@ -70,10 +67,6 @@ annealed particle filter (or standard APF), publishing /hmmapf/joint_states, /hm
 
 DATA = Path(__file__).resolve().parents[1] / 'data'
 GIL_SWITCH_INTERVAL_S = 0.001
-
-
-class StartupError(Exception):
-    """The node cannot start: a parameter or file is unusable."""
 
 
 @dataclass(frozen=True)
@@ -624,32 +617,7 @@ def main(argv=None):
     # own worker threads would only contend for the same cores (measured on the 2-core
     # machine: one frame's extraction took 2.8 ms with OpenCV's 2 threads, 1.5 ms with 1).
     cv2.setNumThreads(1)
-    try:
-        rclpy.init(args=['tracker', *argv])
-    except Exception as error:  # noqa: BLE001 - malformed --ros-args: say so, no traceback
-        report_bad_ros_arguments('tracker', error)
-        return 2
-    node = None
-    code = 0
-    try:
-        node = TrackerNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        # Everything allocated so far (modules, message classes, the model) lives as long as
-        # the process: keep it out of the garbage collector's full passes, which otherwise
-        # stop every thread for ~15 ms at a time (measured on the 2-core machine).
-        gc.freeze()
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except StartupError as error:
-        print(f'tracker: {error}', file=sys.stderr)
-        code = 2
-    finally:
-        # A second Ctrl-C must not interrupt the clean-up with a traceback.
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        if node is not None:
-            node.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    # Everything allocated once the node runs (modules, message classes, the model) lives as
+    # long as the process: keep it out of the garbage collector's full passes, which otherwise
+    # stop every thread for ~15 ms at a time (measured on the 2-core machine).
+    return spin_node('tracker', argv, TrackerNode, before_spin=gc.freeze)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from helpers.paths import HELPERS
-from helpers.ros import isolated_ros_env, PYTHON, require_built_package
+from helpers.ros import executable, isolated_ros_env, PYTHON, render_small_bag
 
 pytestmark = pytest.mark.ros
 N_BACKGROUND, N_PERSON = 14, 16
@@ -23,22 +23,9 @@ RATE = 0.15                 # 9 sets/s: both pipelines keep up, so no set is dro
 TRACKING = 3
 
 
-def _exe(name):
-    from pathlib import Path
-    from ament_index_python.packages import get_package_prefix
-    return str(Path(get_package_prefix('hmmapf_ros')) / 'lib' / 'hmmapf_ros' / name)
-
-
 @pytest.fixture(scope='module')
 def bag(tmp_path_factory):
-    require_built_package()
-    from hmmapf_ros.cli import render_dataset
-    path = tmp_path_factory.mktemp('evidence_nodes') / 'bag'
-    assert render_dataset.main([
-        '--trial', '07_01', '--rig', 'rig_2cam.yaml', '--scale', '0.5',
-        '--frames', str(N_PERSON), '--background-frames', str(N_BACKGROUND),
-        '--out', str(path), '--quiet']) == 0
-    return path
+    return render_small_bag(tmp_path_factory.mktemp('bag') / 'bag', N_BACKGROUND, N_PERSON)
 
 
 def _run(tmp_path, bag, evidence_nodes):
@@ -60,14 +47,14 @@ def _run(tmp_path, bag, evidence_nodes):
         start('listener', [PYTHON, '-P', str(HELPERS / 'estimate_listener.py'), str(out)])
         if evidence_nodes:
             for cam in ('cam0', 'cam1'):
-                start(f'evidence_{cam}', [_exe('evidence'), '--ros-args', '-p',
+                start(f'evidence_{cam}', [executable('evidence'), '--ros-args', '-p',
                                           f'camera:={cam}', *common])
         tracker = start('tracker', [
-            _exe('tracker'), '--ros-args', '-p', 'n_particles:=20', '-p', 'seed:=3', '-p',
+            executable('tracker'), '--ros-args', '-p', 'n_particles:=20', '-p', 'seed:=3', '-p',
             'init_mode:=ground_truth', *common] +
             (['-p', 'input_mode:=evidence'] if evidence_nodes else []))
         time.sleep(3.0)
-        player = start('player', [_exe('player'), '--ros-args', '-p', f'bag:={bag}', '-p',
+        player = start('player', [executable('player'), '--ros-args', '-p', f'bag:={bag}', '-p',
                                   f'rate:={RATE}', '-p', 'wait_for_subscribers_s:=20.0'])
         assert player.wait(timeout=120) == 0
         time.sleep(3.0)

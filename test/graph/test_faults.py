@@ -24,7 +24,7 @@ import time
 import pytest
 
 from helpers.paths import HELPERS
-from helpers.ros import isolated_ros_env, PYTHON, require_built_package
+from helpers.ros import executable, isolated_ros_env, PYTHON, render_small_bag
 
 pytestmark = pytest.mark.ros
 N_BACKGROUND, N_PERSON = 16, 16
@@ -33,22 +33,9 @@ TRACKING = 3
 PASS_S = (N_BACKGROUND + N_PERSON) / (60.0 * RATE)
 
 
-def _exe(name):
-    from pathlib import Path
-    from ament_index_python.packages import get_package_prefix
-    return str(Path(get_package_prefix('hmmapf_ros')) / 'lib' / 'hmmapf_ros' / name)
-
-
 @pytest.fixture(scope='module')
 def loop_bag(tmp_path_factory):
-    require_built_package()
-    from hmmapf_ros.cli import render_dataset
-    path = tmp_path_factory.mktemp('faults') / 'bag'
-    assert render_dataset.main([
-        '--trial', '07_01', '--rig', 'rig_2cam.yaml', '--scale', '0.5',
-        '--frames', str(N_PERSON), '--background-frames', str(N_BACKGROUND),
-        '--out', str(path), '--quiet']) == 0
-    return path
+    return render_small_bag(tmp_path_factory.mktemp('loop_bag') / 'bag', N_BACKGROUND, N_PERSON)
 
 
 class Graph:
@@ -71,11 +58,11 @@ class Graph:
         return process
 
     def tracker(self, name='tracker'):
-        return self.start(name, [_exe('tracker'), '--ros-args', '-p', 'background_frames:=10',
+        return self.start(name, [executable('tracker'), '--ros-args', '-p', 'background_frames:=10',
                                  '-p', 'n_particles:=20', '-p', 'init_mode:=ground_truth'])
 
     def player(self, bag, name='player'):
-        return self.start(name, [_exe('player'), '--ros-args', '-p', f'bag:={bag}', '-p',
+        return self.start(name, [executable('player'), '--ros-args', '-p', f'bag:={bag}', '-p',
                                  f'rate:={RATE}', '-p', 'loop:=true'])
 
     def listener(self):
@@ -119,6 +106,14 @@ def graph(tmp_path):
     g = Graph(tmp_path)
     yield g
     g.close()
+
+
+def _wait_for_log(graph, process, text, timeout_s=60):
+    """Wait until a process has logged ``text`` (a recorder learns its topics' types late)."""
+    end = time.monotonic() + timeout_s
+    while text not in graph.log(process):
+        assert time.monotonic() < end, graph.log(process)
+        time.sleep(0.2)
 
 
 def _tracked_after(wall, n=3):
@@ -213,10 +208,11 @@ def test_a_recorder_stopped_by_sigterm_leaves_a_complete_bag(graph, loop_bag, tm
     from hmmapf_ros.bags.reader import BagReader
     out = tmp_path / 'recorded'
     recorder = graph.start('recorder', [
-        _exe('recorder'), '--ros-args', '-p', f'out:={out}', '-p',
+        executable('recorder'), '--ros-args', '-p', f'out:={out}', '-p',
         'topics:=[/cam0/camera_info, /ground_truth/markers]'])
     time.sleep(2.0)
     graph.player(loop_bag)
+    _wait_for_log(graph, recorder, 'recording 2 topics')
     time.sleep(PASS_S + 2.0)
     recorder.send_signal(signal.SIGTERM)
     assert recorder.wait(timeout=15) == 0
@@ -237,13 +233,11 @@ def test_a_recorder_killed_by_sigkill_loses_at_most_its_flush_period(graph, loop
     from hmmapf_ros.errors import BagError
     out = tmp_path / 'killed'
     recorder = graph.start('recorder', [
-        _exe('recorder'), '--ros-args', '-p', f'out:={out}', '-p',
+        executable('recorder'), '--ros-args', '-p', f'out:={out}', '-p',
         'topics:=[/cam0/camera_info]', '-p', 'flush_period_s:=0.5'])
     time.sleep(2.0)
     graph.player(loop_bag)
-    end = time.monotonic() + 60
-    while 'recording 1 topics' not in graph.log(recorder) and time.monotonic() < end:
-        time.sleep(0.2)
+    _wait_for_log(graph, recorder, 'recording 1 topics')
     time.sleep(2 * PASS_S)
     recorder.kill()
     killed_wall_ns = time.time_ns()
