@@ -70,7 +70,7 @@ class TransformTree:
         target, source = str(target).lstrip('/'), str(source).lstrip('/')
         up_source, up_target = self._path_to_root(source), self._path_to_root(target)
         if up_source[-1] != up_target[-1]:
-            known = sorted(set(self._edges) | {e[0] for e in self._edges.values()})
+            known = sorted(self.frames())
             raise CalibrationError(f'no transform from {target!r} to {source!r}; known frames: '
                                    f'{known}')
         R_s, t_s = self._in_root(up_source)           # source in root
@@ -79,5 +79,7 @@ class TransformTree:
 
     def frames(self):
         """set of str: every frame named by a stored transform."""
-        return set(self._edges) | {parent for parent, _, _ in self._edges.values()}
+        # list() copies in one step: another thread (a TF callback) may add edges meanwhile.
+        edges = list(self._edges.items())
+        return {child for child, _ in edges} | {parent for _, (parent, _, _) in edges}
 

@@ -530,7 +530,7 @@ class TrackerNode(Node):
         if mode == 'pose':
             return self.initial_pose
         if mode == 'ground_truth' and self.last_status != TrackStatus.WAITING_FOR_BACKGROUND:
-            for stamp, pose in reversed(self.ground_truth):
+            for stamp, pose in reversed(list(self.ground_truth)):   # appended meanwhile
                 if abs(stamp - stamp_ns) <= max(int(self.p['sync_slop_s'] * 1e9), 1):
                     return pose
             if self.ground_truth:   # empty-room frames come before any ground truth
@@ -579,6 +579,13 @@ class TrackerNode(Node):
                     image, encoding, camera, estimate, shape, stamp_ns))
 
     def _publish_diagnostics(self):
+        try:
+            self._publish_diagnostics_now()
+        except Exception as error:  # noqa: BLE001 - a timer's exception would end the node
+            self._warn('diagnostics', f'/diagnostics not published: '
+                       f'{type(error).__name__}: {error}')
+
+    def _publish_diagnostics_now(self):
         now = time.monotonic()
 
         def rate(times):
@@ -586,11 +593,16 @@ class TrackerNode(Node):
             return (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) > 1 and \
                 recent[-1] > recent[0] else 0.0
 
+        # The worker thread appends to these while this timer runs: iterate copies (list() of
+        # a deque copies it in one step under the GIL; iterating the deque itself in Python
+        # raised "deque mutated during iteration" after 16 minutes of soak).
+        out_times, latency_s, processing_s = (list(self.out_times), list(self.latency_s),
+                                              list(self.processing_s))
         health = outputs.TrackerHealth(
-            status=self.last_status, input_rate_hz=rate(self.in_times),
-            processing_rate_hz=rate(self.out_times),
-            latency_s=float(np.median(self.latency_s)) if self.latency_s else float('nan'),
-            processing_latency_s=(float(np.median(self.processing_s)) if self.processing_s
+            status=self.last_status, input_rate_hz=rate(list(self.in_times)),
+            processing_rate_hz=rate(out_times),
+            latency_s=float(np.median(latency_s)) if latency_s else float('nan'),
+            processing_latency_s=(float(np.median(processing_s)) if processing_s
                                   else float('nan')),
             sets=self.stats['sets'], processed=self.stats['processed'],
             dropped=self._pipeline.dropped, errors=self.stats['errors'],
