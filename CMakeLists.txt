@@ -36,7 +36,7 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 add_library(hmmapf_native MODULE src/hmmapf_native.c src/hmmapf_background.c)
 set_target_properties(hmmapf_native PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON PREFIX lib)
-target_compile_options(hmmapf_native PRIVATE -O2 -Wall -Wextra -Werror -fno-fast-math)
+target_compile_options(hmmapf_native PRIVATE -O3 -fno-math-errno -Wall -Wextra -Werror -fno-fast-math)
 target_link_libraries(hmmapf_native PRIVATE m)
 install(TARGETS hmmapf_native LIBRARY DESTINATION ${PYTHON_INSTALL_DIR}/${PROJECT_NAME})
 

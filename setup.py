@@ -55,5 +55,7 @@ setup(
     # and OpenCV without it).
     ext_modules=[Extension(f'{PACKAGE}._hmmapf_native',
                            ['src/hmmapf_native.c', 'src/hmmapf_background.c'],
-                           libraries=['m'], extra_compile_args=['-O2', '-std=c99'])],
+                           libraries=['m'],
+                           extra_compile_args=['-O3', '-fno-math-errno', '-fno-fast-math',
+                                               '-std=c99'])],
 )

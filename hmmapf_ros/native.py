@@ -4,8 +4,8 @@ At the paper's setting (40 particles, 2 cameras) the numpy weighting function of
 :mod:`hmmapf_ros.likelihood` spends nearly all of its time in the fixed cost of some two hundred
 small array operations per call; the C port evaluates Eqs. 8 and 9 in one pass per particle and
 is an order of magnitude faster there. It is a port, not a second model: the same forward
-kinematics, self-intersection test, quad projection, sample layout and normalisation, in the
-same operation order, and the tests hold the two to 1e-9. ctypes releases the GIL during the
+kinematics, self-intersection test, quad projection, samples and normalisation (summed in
+another order), and the tests hold the two to 1e-9. ctypes releases the GIL during the
 call, so other Python threads (the tracker node's evidence extraction) run meanwhile.
 
 The library is built by CMake (colcon) or by ``setup.py`` (pip) and installed next to this
@@ -30,7 +30,7 @@ from hmmapf_ros.body import N_CONES, N_DOF
 from hmmapf_ros.errors import ConfigError
 
 #: The ABI version this module speaks (``HMMAPF_NATIVE_ABI`` in the C file).
-ABI_VERSION = 4
+ABI_VERSION = 5
 _LIBRARY_GLOBS = ('libhmmapf_native.so', '_hmmapf_native*.so', 'libhmmapf_native.dylib',
                   '_hmmapf_native*.pyd')
 
@@ -57,19 +57,15 @@ class _Camera(ctypes.Structure):
 
 
 class _Settings(ctypes.Structure):
-    _fields_ = [('n_sil', ctypes.c_int32),
-                ('n_edge_samples', ctypes.c_int32),
-                ('use_edges', ctypes.c_int32),
-                ('bilinear', ctypes.c_int32),
-                ('union_g_x', ctypes.c_int32),
-                ('divide', ctypes.c_int32),
-                ('use_limits', ctypes.c_int32),
-                ('reject_self_intersection', ctypes.c_int32),
-                ('gamma', ctypes.c_double),
-                ('sil_weights', ctypes.c_void_p),
-                ('edge_weights', ctypes.c_void_p),
-                ('lower', ctypes.c_double * N_DOF),
-                ('upper', ctypes.c_double * N_DOF)]
+    _fields_ = [(name, ctypes.c_int32) for name in (
+        'n_axial', 'n_across', 'n_edge', 'use_edges', 'bilinear', 'union_g_x', 'divide',
+        'use_limits', 'reject_self_intersection', 'reserved')] + [
+        ('gamma', ctypes.c_double),
+        ('axial', ctypes.c_void_p),
+        ('across', ctypes.c_void_p),
+        ('edge_axial', ctypes.c_void_p),
+        ('lower', ctypes.c_double * N_DOF),
+        ('upper', ctypes.c_double * N_DOF)]
 
 
 class _BackgroundParams(ctypes.Structure):
@@ -359,23 +355,18 @@ class NativeWeighting:
     settings : WeightingSettings
     limits : JointLimits or None
         Applied when given and ``settings.use_limits``.
-    sil_weights, edge_weights : numpy.ndarray, (S, 4) float64
-        The corner weights of the silhouette and edge samples
-        (:func:`hmmapf_ros.likelihood.projection._bilinear_weights`).
 
     The maps are referenced, not copied: they must stay alive and unchanged while this object
     is used (the prepared maps are read-only).
     """
 
-    def __init__(self, shape, evidence, maps, settings, limits, sil_weights, edge_weights):
+    def __init__(self, shape, evidence, maps, settings, limits):
         self._lib = _library()
         self._body = _body(shape)
         self._keep = []
         s = _Settings()
-        sil_weights = self._kept(sil_weights, np.float64)
-        edge_weights = self._kept(edge_weights, np.float64)
-        s.n_sil = sil_weights.shape[0]
-        s.n_edge_samples = edge_weights.shape[0]
+        axial, across, edge_axial = (self._kept(a, np.float64) for a in settings.sample_grid)
+        s.n_axial, s.n_across, s.n_edge = axial.size, across.size, edge_axial.size
         s.use_edges = int(settings.use_edges)
         s.bilinear = int(settings.interpolation == 'bilinear')
         s.union_g_x = int(settings.g_x_method == 'union')
@@ -383,8 +374,7 @@ class NativeWeighting:
         s.use_limits = int(limits is not None and settings.use_limits)
         s.reject_self_intersection = int(settings.reject_self_intersection)
         s.gamma = float(settings.gamma)
-        s.sil_weights = _address(sil_weights)
-        s.edge_weights = _address(edge_weights)
+        s.axial, s.across, s.edge_axial = (_address(a) for a in (axial, across, edge_axial))
         if s.use_limits:
             s.lower[:] = [float(x) for x in limits.lower]
             s.upper[:] = [float(x) for x in limits.upper]

@@ -1,11 +1,13 @@
 /*
  * hmmapf_native: the weighting function of the annealed particle filter in C.
  *
- * A line-for-line port of the numpy implementation in hmmapf_ros/likelihood.py (Eqs. 8 and 9 of
- * Darby, Li & Costen 2008), with the forward kinematics of hmmapf_ros/body/kinematics.py and the
+ * A port of the numpy implementation in hmmapf_ros/likelihood/ (Eqs. 8 and 9 of Darby, Li &
+ * Costen 2008), with the forward kinematics of hmmapf_ros/body/kinematics.py and the
  * self-intersection test of hmmapf_ros/body/limits.py. See those modules' docstrings for the
- * model; this file keeps their operation order so that both agree to rounding (the tests hold
- * them to 1e-9), and it adds nothing of its own.
+ * model; this file reads the same samples and agrees with them to rounding (the tests hold the
+ * two to 1e-9), and it adds nothing of its own. Where it departs from their operation order it
+ * is for speed and says so: samples are stepped along lines of the quad (quad_line), lookups of
+ * cones that lie wholly in the padded map skip the clipping, and the sums run in two halves.
  *
  * Why C: at the paper's 40 particles the numpy version spends its time in per-call overhead of
  * some two hundred small array operations per camera; one pass over each particle here does the
@@ -30,7 +32,7 @@
 #define N_AXIS_SAMPLES 11
 
 /* Keep in step with hmmapf_ros/native.py. */
-#define HMMAPF_NATIVE_ABI 4
+#define HMMAPF_NATIVE_ABI 5
 
 typedef struct {
     double lengths_m[N_LENGTHS];
@@ -54,17 +56,20 @@ typedef struct {
 } hm_camera;
 
 typedef struct {
-    int32_t n_sil;                /* silhouette samples per cone */
-    int32_t n_edge_samples;       /* edge samples per cone (both sides) */
+    int32_t n_axial;              /* silhouette samples per cone along the axis */
+    int32_t n_across;             /* ... and across it (an n_axial x n_across grid) */
+    int32_t n_edge;               /* edge samples on each of the two long sides */
     int32_t use_edges;
     int32_t bilinear;             /* 0: nearest pixel */
     int32_t union_g_x;            /* g_x_method == 'union' */
     int32_t divide;               /* ratio_mode == 'divide' */
     int32_t use_limits;
     int32_t reject_self_intersection;
+    int32_t reserved;
     double gamma;
-    const double *sil_weights;    /* (n_sil, 4) bilinear weights of the quad corners */
-    const double *edge_weights;   /* (n_edge_samples, 4) */
+    const double *axial;          /* (n_axial,) fractions a along the axis */
+    const double *across;         /* (n_across,) fractions b across it */
+    const double *edge_axial;     /* (n_edge,) fractions a of the edge samples on each side */
     double lower[N_DOF];
     double upper[N_DOF];
 } hm_settings;
@@ -332,7 +337,7 @@ static void project_quads(const double R[N_CONES][9], const double t[N_CONES][3]
         /* The line of sight to the axis mid-point in the cone frame, cross-section rescaled. */
         double dx = (Rk[0] * d[0] + Rk[3] * d[1] + Rk[6] * d[2]) / sx;
         double dy = (Rk[1] * d[0] + Rk[4] * d[1] + Rk[7] * d[2]) / sy;
-        double norm = hypot(dx, dy);
+        double norm = sqrt(dx * dx + dy * dy);   /* np.hypot to rounding */
         double ux = 1.0, uy = 0.0;
         if (norm > END_ON_TOL) {
             ux = -dy / norm;
@@ -459,14 +464,6 @@ static inline void shifted_corners(const double q[4][2], double shift, double *x
     }
 }
 
-/* A sample as the bilinear blend of the (shifted) corners, in the numpy version's order. */
-static inline void blend(const double *xs, const double *ys, const double *w, double *u,
-                         double *v)
-{
-    *u = xs[0] * w[0] + xs[1] * w[1] + xs[2] * w[2] + xs[3] * w[3];
-    *v = ys[0] * w[0] + ys[1] * w[1] + ys[2] * w[2] + ys[3] * w[3];
-}
-
 /* ------------------------------------------------------------------ the weighting function */
 
 /* Eq. 9's W (likelihood.foreground_ratio_factor). */
@@ -479,6 +476,64 @@ static double ratio_factor(double g_z, double g_x, double gamma)
     return pow(clip(1.0 - ratio, 0.0, 1.0), gamma);
 }
 
+/*
+ * The samples of one line of a quad: the points S + a_i D for the fractions a_i. A point of
+ * the quad at fractions (a, b) is the bilinear blend of its corners,
+ *     (1 - a)(1 - b) P0 + a (1 - b) P1 + a b P2 + (1 - a) b P3,
+ * which for a fixed b is S + a D with S = (1 - b) P0 + b P3 and D = (1 - b)(P1 - P0) +
+ * b (P2 - P3): the same points (to rounding) for two multiply-adds each.
+ */
+typedef struct {
+    double sx, sy, dx, dy;
+} hm_line;
+
+static inline hm_line quad_line(const double *xs, const double *ys, double b)
+{
+    hm_line l;
+    l.sx = (1.0 - b) * xs[0] + b * xs[3];
+    l.sy = (1.0 - b) * ys[0] + b * ys[3];
+    l.dx = (1.0 - b) * (xs[1] - xs[0]) + b * (xs[2] - xs[3]);
+    l.dy = (1.0 - b) * (ys[1] - ys[0]) + b * (ys[2] - ys[3]);
+    return l;
+}
+
+/*
+ * Sum of (1 - V)^2 over nearest-pixel samples of a line that lies wholly in the padded map
+ * (coordinates shifted by 1.5): no clipping needed; two partial sums to shorten the chain of
+ * additions.
+ */
+static inline double line_cost_in_map(const float *padded, intptr_t stride, hm_line l,
+                                      const double *a, int n)
+{
+    double s0 = 0.0, s1 = 0.0;
+    int i = 0;
+    for (; i + 1 < n; i += 2) {
+        intptr_t c0 = (intptr_t)(l.sx + a[i] * l.dx), r0 = (intptr_t)(l.sy + a[i] * l.dy);
+        intptr_t c1 = (intptr_t)(l.sx + a[i + 1] * l.dx);
+        intptr_t r1 = (intptr_t)(l.sy + a[i + 1] * l.dy);
+        double m0 = 1.0 - (double)padded[r0 * stride + c0];
+        double m1 = 1.0 - (double)padded[r1 * stride + c1];
+        s0 += m0 * m0;
+        s1 += m1 * m1;
+    }
+    if (i < n) {
+        intptr_t c0 = (intptr_t)(l.sx + a[i] * l.dx), r0 = (intptr_t)(l.sy + a[i] * l.dy);
+        double m0 = 1.0 - (double)padded[r0 * stride + c0];
+        s0 += m0 * m0;
+    }
+    return s0 + s1;
+}
+
+/* One sample at (u, v) (shifted for nearest lookup) on any path: cost, and inside-ness. */
+static inline double sample_cost(const float *padded, int W, int H, int bilinear, double u,
+                                 double v, int *inside)
+{
+    if (bilinear)
+        return bilinear_cost(padded, W, H, u, v, inside);
+    *inside = nearest_inside(W, H, u, v);
+    return nearest_cost(padded, W, H, u, v);
+}
+
 /* The terms of one pose in one camera: e_sil, e_edge, g_x (NaN when gamma = 0). */
 static void camera_terms(const double R[N_CONES][9], const double t[N_CONES][3],
                          const hm_body *body, const hm_camera *cam, const hm_settings *s,
@@ -488,54 +543,73 @@ static void camera_terms(const double R[N_CONES][9], const double t[N_CONES][3],
     int visible[N_CONES];
     project_quads(R, t, body, cam, quads, visible);
     const int W = cam->width, H = cam->height;
+    const intptr_t stride = W + 2;
     const double shift = s->bilinear ? 0.0 : 1.5;
     const int want_g_x = s->gamma > 0.0;
-    const int n_sil = s->n_sil, n_edge = s->n_edge_samples;
+    const int n_axial = s->n_axial, n_across = s->n_across, n_edge = s->n_edge;
+    const int n_sil = n_axial * n_across, n_edge_samples = 2 * n_edge;
     double sil_sum = 0.0, edge_sum = 0.0, area_sum = 0.0;
     for (int c = 0; c < N_CONES; ++c) {
+        if (!visible[c]) {
+            /* Every sample of a cone that is not wholly in front reads 0: it costs 1. */
+            sil_sum += n_sil;
+            if (s->use_edges)
+                edge_sum += n_edge_samples;
+            continue;
+        }
         double xs[4], ys[4];
         shifted_corners(quads[c], shift, xs, ys);
+        /* Samples are convex blends of the corners: if these lie in the padded map (with a
+         * margin for rounding), so do the samples, and nearest lookups need no clipping. */
+        int in_map = !s->bilinear;
+        for (int k = 0; k < 4 && in_map; ++k)
+            in_map = xs[k] >= 0.5 && xs[k] <= W + 0.5 && ys[k] >= 0.5 && ys[k] <= H + 0.5;
         int n_inside = 0;
-        for (int j = 0; j < n_sil; ++j) {
-            double u, v;
-            int inside = 0;
-            blend(xs, ys, s->sil_weights + 4 * j, &u, &v);
-            if (s->bilinear) {
-                sil_sum += bilinear_cost(cam->silhouette, W, H, u, v, &inside);
-            } else {
-                sil_sum += nearest_cost(cam->silhouette, W, H, u, v);
-                if (want_g_x)
-                    inside = nearest_inside(W, H, u, v);
-            }
-            if (!want_g_x || !inside)
+        for (int j = 0; j < n_across; ++j) {
+            hm_line l = quad_line(xs, ys, s->across[j]);
+            if (in_map && !want_g_x) {
+                sil_sum += line_cost_in_map(cam->silhouette, stride, l, s->axial, n_axial);
                 continue;
-            if (s->union_g_x) {
-                /* Count a sample once: skip it if an earlier visible cone's quad covers it. */
-                double uu = u - shift, vv = v - shift;
-                int covered = 0;
-                for (int k = 0; k < c && !covered; ++k)
-                    covered = visible[k] && inside_quad(uu, vv, quads[k]);
-                if (covered)
-                    continue;
             }
-            ++n_inside;
+            for (int i = 0; i < n_axial; ++i) {
+                double u = l.sx + s->axial[i] * l.dx, v = l.sy + s->axial[i] * l.dy;
+                int inside;
+                sil_sum += sample_cost(cam->silhouette, W, H, s->bilinear, u, v, &inside);
+                if (!want_g_x || !inside)
+                    continue;
+                if (s->union_g_x) {
+                    /* Count a sample once: skip it if an earlier visible cone's quad covers
+                     * it. */
+                    double uu = u - shift, vv = v - shift;
+                    int covered = 0;
+                    for (int k = 0; k < c && !covered; ++k)
+                        covered = visible[k] && inside_quad(uu, vv, quads[k]);
+                    if (covered)
+                        continue;
+                }
+                ++n_inside;
+            }
         }
         if (s->use_edges) {
-            for (int j = 0; j < n_edge; ++j) {
-                double u, v;
-                int inside;
-                blend(xs, ys, s->edge_weights + 4 * j, &u, &v);
-                if (s->bilinear)
-                    edge_sum += bilinear_cost(cam->edges, W, H, u, v, &inside);
-                else
-                    edge_sum += nearest_cost(cam->edges, W, H, u, v);
+            for (int side = 0; side < 2; ++side) {
+                hm_line l = quad_line(xs, ys, (double)side);
+                if (in_map) {
+                    edge_sum += line_cost_in_map(cam->edges, stride, l, s->edge_axial, n_edge);
+                    continue;
+                }
+                for (int i = 0; i < n_edge; ++i) {
+                    int inside;
+                    edge_sum += sample_cost(cam->edges, W, H, s->bilinear,
+                                            l.sx + s->edge_axial[i] * l.dx,
+                                            l.sy + s->edge_axial[i] * l.dy, &inside);
+                }
             }
         }
         if (want_g_x && n_inside > 0)
             area_sum += quad_area(quads[c]) * ((double)n_inside / n_sil);
     }
     *e_sil = sil_sum / ((double)N_CONES * n_sil);
-    *e_edge = s->use_edges ? edge_sum / ((double)N_CONES * n_edge) : 0.0;
+    *e_edge = s->use_edges ? edge_sum / ((double)N_CONES * n_edge_samples) : 0.0;
     *g_x = want_g_x ? fmin(area_sum / ((double)W * H), 1.0) : NAN;
 }
 
@@ -551,7 +625,7 @@ int hmmapf_weighting_terms(int64_t n, const double *q, const hm_body *body,
                            double *log_w, uint8_t *valid, double *e_sil, double *e_edge,
                            double *g_x, double *ratio_w)
 {
-    if (n_cameras < 1 || s->n_sil < 1 || s->n_edge_samples < 1)
+    if (n_cameras < 1 || s->n_axial < 1 || s->n_across < 1 || s->n_edge < 2)
         return -1;
     for (int64_t i = 0; i < n; ++i) {
         const double *qi = q + i * N_DOF;

@@ -79,17 +79,27 @@ class WeightingSettings:
                 raise ConfigError(f'{name} must be a bool, got {getattr(self, name)!r}')
 
     @property
+    def sample_grid(self):
+        """The fractions the samples of a cone are made of, three 1-D float64 arrays.
+
+        ``a_sil`` (n_axial,) along the axis and ``b_sil`` (n_across,) across it (the silhouette
+        samples are their grid), and ``a_edge`` (n_edge,) along each long side (b = 0 and 1).
+        """
+        a_sil = (np.arange(self.n_axial) + 0.5) / self.n_axial
+        b_sil = (np.arange(self.n_across) + 0.5) / self.n_across
+        return a_sil, b_sil, np.linspace(0.0, 1.0, self.n_edge)
+
+    @property
     def silhouette_fractions(self):
         """(a, b) of the silhouette samples of one cone, each (n_axial * n_across,)."""
-        a = (np.arange(self.n_axial) + 0.5) / self.n_axial
-        b = (np.arange(self.n_across) + 0.5) / self.n_across
+        a, b, _ = self.sample_grid
         aa, bb = np.meshgrid(a, b, indexing='ij')
         return aa.ravel(), bb.ravel()
 
     @property
     def edge_fractions(self):
         """(a, b) of the edge samples of one cone, each (2 * n_edge,): side b = 0, then b = 1."""
-        a = np.linspace(0.0, 1.0, self.n_edge)
+        a = self.sample_grid[2]
         return np.concatenate([a, a]), np.repeat([0.0, 1.0], self.n_edge)
 
 

@@ -9,7 +9,6 @@ from hmmapf_ros.errors import ConfigError, EvidenceError
 from hmmapf_ros.evidence import CameraEvidence
 from hmmapf_ros.likelihood.numpy_backend import _weighting_terms_numpy
 from hmmapf_ros.likelihood.prepared import padded_cost, padded_map
-from hmmapf_ros.likelihood.projection import _bilinear_weights
 from hmmapf_ros.likelihood.settings import WeightingSettings, WeightingTerms
 
 def _check_inputs(poses, evidence, settings, limits):
@@ -128,12 +127,10 @@ class FrameWeighting:
         self.backend = resolve_backend(backend)
         self._native = None
         if self.backend == 'native':
-            s = self.settings
             maps = [(padded_map(ev, 'silhouette'), padded_map(ev, 'edges'))
                     for ev in self.evidence]
-            self._native = native.NativeWeighting(
-                shape, self.evidence, maps, s, limits,
-                _bilinear_weights(*s.silhouette_fractions), _bilinear_weights(*s.edge_fractions))
+            self._native = native.NativeWeighting(shape, self.evidence, maps, self.settings,
+                                                  limits)
 
     def terms(self, poses):
         """Every term of the weighting function for ``poses`` ((n, 31) or (31,)).
