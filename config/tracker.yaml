@@ -44,6 +44,9 @@
     # Exponent of the foreground-ratio factor (Eq. 9); 0 = standard weighting. Range [0.0,
     # 50.0]. (read-only)
     gamma: 0.0
+    # Threads each layer's particles are weighed on (0: one per CPU the process may use); the
+    # result is the same for any count. Range [0, 64]. (read-only)
+    weighting_threads: 0
     # Joint limits in the weighting: 'auto' (known-subject models), 'on', 'off'. One of: auto,
     # on, off. (read-only)
     use_limits: 'auto'

@@ -6,7 +6,8 @@ small array operations per call; the C port evaluates Eqs. 8 and 9 in one pass p
 is an order of magnitude faster there. It is a port, not a second model: the same forward
 kinematics, self-intersection test, quad projection, samples and normalisation (summed in
 another order), and the tests hold the two to 1e-9. ctypes releases the GIL during the
-call, so other Python threads (the tracker node's evidence extraction) run meanwhile.
+call, so other Python threads (the tracker node's evidence extraction) run meanwhile, and a
+call's particles can be split over threads (``WeightingSettings.n_threads``).
 
 The library is built by CMake (colcon) or by ``setup.py`` (pip) and installed next to this
 module. Without it everything still works on numpy: :func:`available` says which one runs and
@@ -18,6 +19,7 @@ The same library holds the per-pixel Gaussian mixture background model
 :mod:`hmmapf_ros.evidence.background` runs in place of OpenCV's MOG2 when it is built.
 """
 
+from concurrent.futures import ThreadPoolExecutor
 import ctypes
 import functools
 import os
@@ -31,6 +33,8 @@ from hmmapf_ros.errors import ConfigError
 
 #: The ABI version this module speaks (``HMMAPF_NATIVE_ABI`` in the C file).
 ABI_VERSION = 5
+#: Below this many particles per thread, splitting a call costs more than it saves.
+MIN_PARTICLES_PER_THREAD = 64
 _LIBRARY_GLOBS = ('libhmmapf_native.so', '_hmmapf_native*.so', 'libhmmapf_native.dylib',
                   '_hmmapf_native*.pyd')
 
@@ -342,6 +346,28 @@ def cone_quads(poses, shape, camera):
     return quads, visible.view(bool)
 
 
+_POOLS = {}
+_POOLS_LOCK = threading.Lock()
+
+
+def _pool(n_workers):
+    """A process-wide pool of ``n_workers`` threads (made on first use, kept)."""
+    with _POOLS_LOCK:
+        if n_workers not in _POOLS:
+            _POOLS[n_workers] = ThreadPoolExecutor(n_workers, thread_name_prefix='weighting')
+        return _POOLS[n_workers]
+
+
+def split_rows(n, n_threads, min_rows=MIN_PARTICLES_PER_THREAD):
+    """Contiguous row ranges [(start, stop), ...] for up to ``n_threads`` threads.
+
+    At most one range per ``min_rows`` rows (one range for fewer), sizes differing by <= 1.
+    """
+    k = max(1, min(int(n_threads), n // max(int(min_rows), 1)))
+    bounds = [n * j // k for j in range(k + 1)]
+    return list(zip(bounds[:-1], bounds[1:]))
+
+
 class NativeWeighting:
     """The weighting function of one frame, prepared once for the C port and called per layer.
 
@@ -379,6 +405,7 @@ class NativeWeighting:
             s.lower[:] = [float(x) for x in limits.lower]
             s.upper[:] = [float(x) for x in limits.upper]
         self._settings = s
+        self.n_threads = settings.threads
         self.n_cameras = len(evidence)
         self._cameras = (_Camera * self.n_cameras)()
         for c, (ev, (silhouette, edges)) in enumerate(zip(evidence, maps)):
@@ -412,10 +439,22 @@ class NativeWeighting:
         log_w = np.empty(n)
         valid = np.empty(n, dtype=np.uint8)
         terms = np.empty((4, n, self.n_cameras))
-        status = self._lib.hmmapf_weighting_terms(
-            n, _address(q), ctypes.byref(self._body), ctypes.byref(self._settings),
-            self.n_cameras, self._cameras, _address(log_w), _address(valid),
-            _address(terms[0]), _address(terms[1]), _address(terms[2]), _address(terms[3]))
-        if status != 0:
-            raise RuntimeError(f'hmmapf_weighting_terms refused its input (status {status})')
+        ranges = split_rows(n, self.n_threads)
+        # Each particle is weighed on its own, so the rows can be split over threads (ctypes
+        # releases the GIL for each call) without changing any result.
+        jobs = [_pool(len(ranges) - 1).submit(self._rows, q, log_w, valid, terms, *r)
+                for r in ranges[1:]]
+        statuses = [self._rows(q, log_w, valid, terms, *ranges[0])] + [j.result() for j in jobs]
+        if any(statuses):
+            raise RuntimeError(f'hmmapf_weighting_terms refused its input (status {statuses})')
         return log_w, valid.view(bool), terms[0], terms[1], terms[2], terms[3]
+
+    def _rows(self, q, log_w, valid, terms, start, stop):
+        """Weigh rows start:stop of q into the same rows of the outputs; the C status."""
+        c = self.n_cameras
+        row, cell = q.itemsize * N_DOF, terms.itemsize * c
+        return self._lib.hmmapf_weighting_terms(
+            stop - start, _address(q) + start * row, ctypes.byref(self._body),
+            ctypes.byref(self._settings), c, self._cameras,
+            _address(log_w) + start * log_w.itemsize, _address(valid) + start,
+            *(_address(terms[k]) + start * cell for k in range(4)))

@@ -3,6 +3,7 @@
 from dataclasses import dataclass
 import math
 import numbers
+import os
 
 import numpy as np
 
@@ -45,6 +46,11 @@ class WeightingSettings:
         Reject poses outside the joint limits passed to :func:`log_weights`.
     reject_self_intersection : bool
         Reject self-intersecting poses.
+    n_threads : int
+        Threads the native backend splits a call's particles over (0: one per CPU this process
+        may run on, ``os.sched_getaffinity``); the result is the same for any count. A call
+        uses at most one thread per :data:`hmmapf_ros.native.MIN_PARTICLES_PER_THREAD`
+        particles (the numpy backend runs in the calling thread).
     """
 
     n_axial: int = 8
@@ -57,9 +63,10 @@ class WeightingSettings:
     ratio_mode: str = 'divide'
     use_limits: bool = True
     reject_self_intersection: bool = True
+    n_threads: int = 0
 
     def __post_init__(self):
-        for name, lo in (('n_axial', 1), ('n_across', 1), ('n_edge', 2)):
+        for name, lo in (('n_axial', 1), ('n_across', 1), ('n_edge', 2), ('n_threads', 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < lo:
                 raise ConfigError(f'{name} must be an integer >= {lo}, got {value!r}')
@@ -77,6 +84,16 @@ class WeightingSettings:
         for name in ('use_edges', 'use_limits', 'reject_self_intersection'):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f'{name} must be a bool, got {getattr(self, name)!r}')
+
+    @property
+    def threads(self):
+        """int: the thread count ``n_threads`` stands for (>= 1)."""
+        if self.n_threads:
+            return self.n_threads
+        try:
+            return max(len(os.sched_getaffinity(0)), 1)
+        except AttributeError:                  # not on Linux
+            return os.cpu_count() or 1
 
     @property
     def sample_grid(self):

@@ -171,6 +171,9 @@ TRACKER_PARAMETERS = (
           '(Eq. 8)'),
     _live('gamma', 'tracker.weighting.gamma', 'Exponent of the foreground-ratio factor (Eq. 9); '
           '0 = standard weighting', range=(0.0, 50.0)),
+    _live('weighting_threads', 'tracker.weighting.n_threads', 'Threads each layer\'s particles '
+          'are weighed on (0: one per CPU the process may use); the result is the same for any '
+          'count', range=(0, 64)),
     _live('use_limits', 'tracker.use_limits', "Joint limits in the weighting: 'auto' "
           "(known-subject models), 'on', 'off'", choices=LIMIT_MODES),
     _live('evidence_scale', 'evidence.scale', 'Image resize factor for the evidence maps '

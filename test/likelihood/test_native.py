@@ -1,5 +1,6 @@
 """The C weighting function (hmmapf_ros.native) against the numpy one, and how it is chosen."""
 
+from dataclasses import replace
 import os
 import subprocess
 import sys
@@ -234,3 +235,38 @@ def test_many_samples_per_cone(rng):
     np.testing.assert_array_equal(np.isfinite(fast), np.isfinite(ref))
     ok = np.isfinite(ref)
     np.testing.assert_allclose(fast[ok], ref[ok], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize('settings', [WeightingSettings(), SETTINGS[3], SETTINGS[4]])
+def test_threads_give_the_one_thread_result(rng, settings):
+    evidence = _evidence(rng)
+    poses = _poses(rng, evidence, 1000)
+    limits = JointLimits(lower=POSE - 0.35, upper=POSE + 0.35)
+    one = weighting_terms(poses, SHAPE, evidence, replace(settings, n_threads=1), limits,
+                          backend='native')
+    for n_threads in (2, 3, 7):
+        many = weighting_terms(poses, SHAPE, evidence, replace(settings, n_threads=n_threads),
+                               limits, backend='native')
+        for name in ('log_weights', 'valid', 'silhouette_error', 'edge_error', 'g_x', 'W'):
+            np.testing.assert_array_equal(getattr(many, name), getattr(one, name),
+                                          err_msg=f'{name}, {n_threads} threads')
+
+
+def test_rows_are_split_into_contiguous_ranges():
+    assert native.split_rows(1000, 3) == [(0, 333), (333, 666), (666, 1000)]
+    assert native.split_rows(100, 4, min_rows=40) == [(0, 50), (50, 100)]
+    assert native.split_rows(10, 4, min_rows=64) == [(0, 10)]
+    assert native.split_rows(0, 2) == [(0, 0)]
+    for n, k in ((1000, 7), (129, 2), (5000, 16)):
+        ranges = native.split_rows(n, k)
+        assert ranges[0][0] == 0 and ranges[-1][1] == n
+        assert all(a[1] == b[0] for a, b in zip(ranges, ranges[1:]))
+        sizes = [b - a for a, b in ranges]
+        assert max(sizes) - min(sizes) <= 1 and len(ranges) <= k
+
+
+def test_n_threads_is_validated_and_resolved():
+    with pytest.raises(ConfigError, match='n_threads must be an integer >= 0'):
+        WeightingSettings(n_threads=-1)
+    assert WeightingSettings(n_threads=3).threads == 3
+    assert WeightingSettings().threads == len(os.sched_getaffinity(0))
