@@ -17,6 +17,7 @@
  * No allocation, no global state, no I/O: every function is re-entrant.
  */
 
+#include <float.h>
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
@@ -289,34 +290,14 @@ static int self_intersecting(const double R[N_CONES][9], const double t[N_CONES]
 
 /* ------------------------------------------------------------------ projection */
 
-/* Camera.project_xyz for one optical-frame point; 0 if behind the camera or not finite. */
-static int project(const hm_camera *cam, double xc, double yc, double zc, double *u_out,
-                   double *v_out)
-{
-    if (!(zc > MIN_DEPTH_M))
-        return 0;
-    const double *d = cam->D, *k = cam->K;
-    double inv_z = 1.0 / zc;
-    double x = xc * inv_z, y = yc * inv_z;
-    double xx = x * x, yy = y * y, r2 = xx + yy;
-    double radial = ((r2 * d[4] + d[1]) * r2 + d[0]) * r2 + 1.0;
-    if (cam->n_distortion == 8)
-        radial /= ((r2 * d[7] + d[6]) * r2 + d[5]) * r2 + 1.0;
-    double xy2 = x * y * 2.0;
-    double xd = x * radial + d[2] * xy2 + (xx * 2.0 + r2) * d[3];
-    double yd = y * radial + d[3] * xy2 + (yy * 2.0 + r2) * d[2];
-    double u = xd * k[0] + k[2];
-    if (k[1] != 0.0)
-        u += k[1] * yd;
-    double v = yd * k[4] + k[5];
-    if (!(isfinite(u) && isfinite(v)))
-        return 0;
-    *u_out = u;
-    *v_out = v;
-    return 1;
-}
-
-/* likelihood._project_quads for one pose: quad corners (10 x 4 x 2) and visibility. */
+/*
+ * likelihood._project_quads for one pose: quad corners (10 x 4 x 2) and visibility.
+ *
+ * For speed it runs in two passes, the 40 corners in the optical frame, then their projection
+ * (Camera.project_xyz) in one branch-free loop that the compiler can vectorise; and the
+ * corners t -+ r side, far -+ r side are moved to the optical frame as R^T t - R^T eye
+ * -+ r R^T side (three rotations a cone instead of four), equal to rounding.
+ */
 static void project_quads(const double R[N_CONES][9], const double t[N_CONES][3],
                           const hm_body *body, const hm_camera *cam, double quads[N_CONES][4][2],
                           int visible[N_CONES])
@@ -325,47 +306,84 @@ static void project_quads(const double R[N_CONES][9], const double t[N_CONES][3]
     double eye_cam[3];
     for (int j = 0; j < 3; ++j)
         eye_cam[j] = Rc[j] * eye[0] + Rc[3 + j] * eye[1] + Rc[6 + j] * eye[2];
+    /* The line of sight to each axis mid-point in the cone frame, cross-section rescaled;
+     * cone by cone in separate loops, so that the divisions and square roots of different
+     * cones overlap. */
+    double sight_x[N_CONES], sight_y[N_CONES], ux[N_CONES], uy[N_CONES];
+    for (int c = 0; c < N_CONES; ++c) {
+        const double *Rk = R[c], *tk = t[c];
+        double d0 = tk[0] - eye[0], d1 = tk[1] - eye[1], d2 = tk[2] - eye[2];
+        sight_x[c] = (Rk[0] * d0 + Rk[3] * d1 + Rk[6] * d2) / body->scales[c][0];
+        sight_y[c] = (Rk[1] * d0 + Rk[4] * d1 + Rk[7] * d2) / body->scales[c][1];
+    }
+    for (int c = 0; c < N_CONES; ++c) {
+        double dx = sight_x[c], dy = sight_y[c];
+        double norm = sqrt(dx * dx + dy * dy);   /* np.hypot to rounding */
+        int end_on = !(norm > END_ON_TOL);
+        double safe = end_on ? 1.0 : norm;
+        ux[c] = end_on ? 1.0 : -dy / safe;
+        uy[c] = end_on ? 0.0 : dx / safe;
+    }
+    double px[4 * N_CONES], py[4 * N_CONES], pz[4 * N_CONES];
     for (int c = 0; c < N_CONES; ++c) {
         const double *Rk = R[c], *tk = t[c];
         double sx = body->scales[c][0], sy = body->scales[c][1];
         double len = body->cone_axis_lengths_m[c];
-        double d[3], far[3];
-        for (int i = 0; i < 3; ++i) {
-            d[i] = tk[i] - eye[i];
-            far[i] = tk[i] + Rk[3 * i + 2] * len;
-        }
-        /* The line of sight to the axis mid-point in the cone frame, cross-section rescaled. */
-        double dx = (Rk[0] * d[0] + Rk[3] * d[1] + Rk[6] * d[2]) / sx;
-        double dy = (Rk[1] * d[0] + Rk[4] * d[1] + Rk[7] * d[2]) / sy;
-        double norm = sqrt(dx * dx + dy * dy);   /* np.hypot to rounding */
-        double ux = 1.0, uy = 0.0;
-        if (norm > END_ON_TOL) {
-            ux = -dy / norm;
-            uy = dx / norm;
-        }
-        double side[3], corner[4][3];
+        double far[3];
         for (int i = 0; i < 3; ++i)
-            side[i] = Rk[3 * i] * sx * ux + Rk[3 * i + 1] * sy * uy;
-        double r_prox = body->radii_m[c][0], r_dist = body->radii_m[c][1];
+            far[i] = tk[i] + Rk[3 * i + 2] * len;
+        double side[3], side_cam[3], t_cam[3], far_cam[3];
+        for (int i = 0; i < 3; ++i)
+            side[i] = Rk[3 * i] * sx * ux[c] + Rk[3 * i + 1] * sy * uy[c];
         for (int i = 0; i < 3; ++i) {
-            double prox = side[i] * r_prox, dist = side[i] * r_dist;
-            corner[0][i] = tk[i] - prox;
-            corner[1][i] = far[i] - dist;
-            corner[2][i] = far[i] + dist;
-            corner[3][i] = tk[i] + prox;
+            side_cam[i] = Rc[i] * side[0] + Rc[3 + i] * side[1] + Rc[6 + i] * side[2];
+            t_cam[i] = Rc[i] * tk[0] + Rc[3 + i] * tk[1] + Rc[6 + i] * tk[2] - eye_cam[i];
+            far_cam[i] = Rc[i] * far[0] + Rc[3 + i] * far[1] + Rc[6 + i] * far[2] - eye_cam[i];
         }
-        int ok = 1;
-        for (int j = 0; j < 4 && ok; ++j) {
-            double p[3];
-            for (int i = 0; i < 3; ++i)
-                p[i] = Rc[i] * corner[j][0] + Rc[3 + i] * corner[j][1] + Rc[6 + i] * corner[j][2]
-                       - eye_cam[i];
-            ok = project(cam, p[0], p[1], p[2], &quads[c][j][0], &quads[c][j][1]);
+        double r_prox = body->radii_m[c][0], r_dist = body->radii_m[c][1];
+        double *x = px + 4 * c, *y = py + 4 * c, *z = pz + 4 * c;
+        x[0] = t_cam[0] - side_cam[0] * r_prox;
+        y[0] = t_cam[1] - side_cam[1] * r_prox;
+        z[0] = t_cam[2] - side_cam[2] * r_prox;
+        x[1] = far_cam[0] - side_cam[0] * r_dist;
+        y[1] = far_cam[1] - side_cam[1] * r_dist;
+        z[1] = far_cam[2] - side_cam[2] * r_dist;
+        x[2] = far_cam[0] + side_cam[0] * r_dist;
+        y[2] = far_cam[1] + side_cam[1] * r_dist;
+        z[2] = far_cam[2] + side_cam[2] * r_dist;
+        x[3] = t_cam[0] + side_cam[0] * r_prox;
+        y[3] = t_cam[1] + side_cam[1] * r_prox;
+        z[3] = t_cam[2] + side_cam[2] * r_prox;
+    }
+    const double *dd = cam->D, *k = cam->K;
+    const int rational = cam->n_distortion == 8, skew = k[1] != 0.0;
+    double u_out[4 * N_CONES], v_out[4 * N_CONES];
+    int ok[4 * N_CONES];
+    for (int j = 0; j < 4 * N_CONES; ++j) {
+        int front = pz[j] > MIN_DEPTH_M;
+        double inv_z = 1.0 / (front ? pz[j] : 1.0);
+        double x = px[j] * inv_z, y = py[j] * inv_z;
+        double xx = x * x, yy = y * y, r2 = xx + yy;
+        double radial = ((r2 * dd[4] + dd[1]) * r2 + dd[0]) * r2 + 1.0;
+        if (rational)
+            radial /= ((r2 * dd[7] + dd[6]) * r2 + dd[5]) * r2 + 1.0;
+        double xy2 = x * y * 2.0;
+        double xd = x * radial + dd[2] * xy2 + (xx * 2.0 + r2) * dd[3];
+        double yd = y * radial + dd[3] * xy2 + (yy * 2.0 + r2) * dd[2];
+        double u = xd * k[0] + k[2];
+        if (skew)
+            u += k[1] * yd;
+        double v = yd * k[4] + k[5];
+        u_out[j] = u;
+        v_out[j] = v;
+        ok[j] = front & (fabs(u) <= DBL_MAX) & (fabs(v) <= DBL_MAX);
+    }
+    for (int c = 0; c < N_CONES; ++c) {
+        visible[c] = ok[4 * c] & ok[4 * c + 1] & ok[4 * c + 2] & ok[4 * c + 3];
+        for (int j = 0; j < 4; ++j) {
+            quads[c][j][0] = visible[c] ? u_out[4 * c + j] : FAR_PX;
+            quads[c][j][1] = visible[c] ? v_out[4 * c + j] : FAR_PX;
         }
-        visible[c] = ok;
-        if (!ok)
-            for (int j = 0; j < 4; ++j)
-                quads[c][j][0] = quads[c][j][1] = FAR_PX;
     }
 }
 
