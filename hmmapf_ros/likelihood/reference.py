@@ -162,3 +162,97 @@ def log_weights_loop(poses, shape, evidence, settings=None, limits=None):
                 total += err - math.log(w)
         out[i] = -math.inf if rejected else -total / len(evidence)
     return out
+
+
+# ---------------------------------------------------------------------------- dense version
+
+
+def _dense_cone_costs(sil_cost, edge_cost, quad, width, height):
+    """Mean silhouette cost over every pixel of one quad and mean edge cost along its sides.
+
+    ``sil_cost`` and ``edge_cost`` are (H, W) maps of (1 - V)^2; a pixel outside the image
+    costs 1. The pixels are those whose centre lies in the quad (its centroid's pixel when none
+    does); the sides are the two long ones (corners 0-1 and 3-2), read every half pixel.
+    """
+    q = np.asarray(quad)
+    x0, y0 = np.floor(q.min(axis=0)).astype(int)
+    x1, y1 = np.ceil(q.max(axis=0)).astype(int)
+    # A quad far larger than the image (a cone grazing the camera) is clipped to a margin.
+    x0, x1 = max(x0, -width), min(x1, 2 * width)
+    y0, y1 = max(y0, -height), min(y1, 2 * height)
+    xs, ys = np.meshgrid(np.arange(x0, x1 + 1), np.arange(y0, y1 + 1))
+    xs, ys = xs.ravel(), ys.ravel()
+    cross = [(q[(k + 1) % 4, 0] - q[k, 0]) * (ys - q[k, 1])
+             - (q[(k + 1) % 4, 1] - q[k, 1]) * (xs - q[k, 0]) for k in range(4)]
+    cross = np.stack(cross)
+    inside = np.all(cross >= 0, axis=0) | np.all(cross <= 0, axis=0)
+    if not inside.any():
+        centre = q.mean(axis=0)
+        xs, ys = np.floor(centre + 0.5).astype(int)[:, None]
+        inside = np.ones(1, bool)
+
+    def read(cost, x, y):
+        out = np.ones(x.shape)
+        ok = (x >= 0) & (x < width) & (y >= 0) & (y < height)
+        out[ok] = cost[y[ok], x[ok]]
+        return out
+
+    e_sil = float(read(sil_cost, xs[inside], ys[inside]).mean())
+    side_costs = []
+    for a, b in ((q[0], q[1]), (q[3], q[2])):
+        steps = max(int(np.ceil(2.0 * np.hypot(*(b - a)))), 1)
+        f = np.linspace(0.0, 1.0, steps + 1)[:, None]
+        p = np.floor(a + f * (b - a) + 0.5).astype(int)
+        side_costs.append(read(edge_cost, p[:, 0], p[:, 1]))
+    return e_sil, float(np.concatenate(side_costs).mean())
+
+
+def dense_log_weights(poses, shape, evidence):
+    """The weighting function with every pixel of each projected cone: the dense reference.
+
+    Where the weighting function reads ``(1 - V)^2`` at a few samples per cone, this reads it
+    at every pixel of each cone's quad (silhouette term) and every half pixel along its two
+    long sides (edge term), by nearest pixel; each cone weighs equally, as in the sampled
+    version, and a cone that is not wholly in front of the camera costs 1. With W = 1 (no
+    foreground-ratio factor) and no rejection of poses::
+
+        log w = -(1 / C) sum_c (mean_k e_sil,c,k + mean_k e_edge,c,k)    (Eq. 8, dense)
+
+    The sampled likelihood estimates this; how well it ranks poses as this does is what the
+    benchmark ``benchmarks/bench_weighting.py`` and the rank test measure.
+
+    Parameters
+    ----------
+    poses : array_like, (n, 31) or (31,)
+    shape : BodyShape
+    evidence : sequence of CameraEvidence
+
+    Returns
+    -------
+    numpy.ndarray, (n,) float64
+        log w in [-2, 0] (finite poses only; others get -inf).
+    """
+    from hmmapf_ros.body import forward_kinematics
+    from hmmapf_ros.likelihood.projection import cone_quads
+    q, evidence, _ = _check_inputs(poses, evidence, None, None)
+    ok = np.all(np.isfinite(q), axis=1)
+    geometry = forward_kinematics(np.where(ok[:, None], q, 0.0), shape)
+    total = np.zeros(q.shape[0])
+    for ev in evidence:
+        cam = ev.camera
+        sil_cost = (1.0 - ev.silhouette.astype(np.float64)) ** 2
+        edge_cost = (1.0 - ev.edges.astype(np.float64)) ** 2
+        quads, visible = cone_quads(geometry, shape, cam)
+        for i in range(q.shape[0]):
+            err = 0.0
+            for k in range(N_CONES):
+                if not visible[i, k]:
+                    err += 2.0
+                    continue
+                e_sil, e_edge = _dense_cone_costs(sil_cost, edge_cost, quads[i, k], cam.width,
+                                                  cam.height)
+                err += e_sil + e_edge
+            total[i] += err / N_CONES
+    out = -total / len(evidence)
+    out[~ok] = -np.inf
+    return out
