@@ -41,7 +41,7 @@ from hmmapf_ros.body import default_body_shape, JointLimits  # noqa: E402
 from hmmapf_ros.camera.rig import load_rig  # noqa: E402
 from hmmapf_ros.evaluation.experiments import cpu_model, git_commit  # noqa: E402
 from hmmapf_ros.evidence import CameraEvidence, edge_map  # noqa: E402
-from hmmapf_ros.likelihood import FrameWeighting, padded_map, WeightingSettings  # noqa: E402
+from hmmapf_ros.likelihood import FrameWeighting, WeightingSettings  # noqa: E402
 from hmmapf_ros.likelihood.reference import dense_log_weights  # noqa: E402
 from hmmapf_ros.mocap.dataset import load_motion_dataset  # noqa: E402
 from hmmapf_ros.render.cone_raster import rasterise_silhouette, render_cone_image  # noqa: E402
@@ -121,8 +121,12 @@ class OldWeighting:
             item.D[:] = [float(x) for x in d]
             item.n_distortion, item.width, item.height = cam.D.size, cam.width, cam.height
             item.g_z = float(ev.foreground_fraction)
-            maps = [np.ascontiguousarray(padded_map(ev, name), dtype=np.float32)
-                    for name in ('silhouette', 'edges')]
+            maps = []
+            for name in ('silhouette', 'edges'):      # ABI 4: float32, padded with 0
+                value = getattr(ev, name)
+                padded = np.zeros((value.shape[0] + 2, value.shape[1] + 2), np.float32)
+                padded[1:-1, 1:-1] = value
+                maps.append(padded)
             self.keep.extend(maps)
             item.silhouette, item.edges = maps[0].ctypes.data, maps[1].ctypes.data
         self.body, self.settings, self.cams, self.n_cameras = body, s, cams, len(evidence)

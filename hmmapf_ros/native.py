@@ -32,7 +32,7 @@ from hmmapf_ros.body import N_CONES, N_DOF
 from hmmapf_ros.errors import ConfigError
 
 #: The ABI version this module speaks (``HMMAPF_NATIVE_ABI`` in the C file).
-ABI_VERSION = 5
+ABI_VERSION = 6
 #: Below this many particles per thread, splitting a call costs more than it saves.
 MIN_PARTICLES_PER_THREAD = 64
 _LIBRARY_GLOBS = ('libhmmapf_native.so', '_hmmapf_native*.so', 'libhmmapf_native.dylib',
@@ -68,6 +68,8 @@ class _Settings(ctypes.Structure):
         ('axial', ctypes.c_void_p),
         ('across', ctypes.c_void_p),
         ('edge_axial', ctypes.c_void_p),
+        ('value_of_level', ctypes.c_void_p),
+        ('cost_of_level', ctypes.c_void_p),
         ('lower', ctypes.c_double * N_DOF),
         ('upper', ctypes.c_double * N_DOF)]
 
@@ -376,8 +378,10 @@ class NativeWeighting:
     shape : BodyShape
     evidence : list of CameraEvidence
     maps : list of (numpy.ndarray, numpy.ndarray)
-        Per camera, the silhouette and edge maps zero-padded by one pixel, float32
-        (:func:`hmmapf_ros.likelihood.prepared.padded_map`).
+        Per camera, the levels of the silhouette and edge maps padded by one pixel of level 0,
+        uint8 (:func:`hmmapf_ros.likelihood.prepared.padded_map`).
+    value_of_level, cost_of_level : numpy.ndarray, (256,) float64
+        V and (1 - V)^2 of each level (:mod:`hmmapf_ros.likelihood.prepared`).
     settings : WeightingSettings
     limits : JointLimits or None
         Applied when given and ``settings.use_limits``.
@@ -386,7 +390,7 @@ class NativeWeighting:
     is used (the prepared maps are read-only).
     """
 
-    def __init__(self, shape, evidence, maps, settings, limits):
+    def __init__(self, shape, evidence, maps, settings, limits, value_of_level, cost_of_level):
         self._lib = _library()
         self._body = _body(shape)
         self._keep = []
@@ -401,6 +405,8 @@ class NativeWeighting:
         s.reject_self_intersection = int(settings.reject_self_intersection)
         s.gamma = float(settings.gamma)
         s.axial, s.across, s.edge_axial = (_address(a) for a in (axial, across, edge_axial))
+        s.value_of_level = _address(self._kept(value_of_level, np.float64))
+        s.cost_of_level = _address(self._kept(cost_of_level, np.float64))
         if s.use_limits:
             s.lower[:] = [float(x) for x in limits.lower]
             s.upper[:] = [float(x) for x in limits.upper]
@@ -412,8 +418,8 @@ class NativeWeighting:
             self._cameras[c] = _camera(ev.camera)
             item = self._cameras[c]         # the array's own element (assignment copied it)
             item.g_z = float(ev.foreground_fraction)
-            item.silhouette = _address(self._kept(silhouette, np.float32))
-            item.edges = _address(self._kept(edges, np.float32))
+            item.silhouette = _address(self._kept(silhouette, np.uint8))
+            item.edges = _address(self._kept(edges, np.uint8))
 
     def _kept(self, array, dtype):
         array = np.ascontiguousarray(array, dtype=dtype)

@@ -33,7 +33,7 @@
 #define N_AXIS_SAMPLES 11
 
 /* Keep in step with hmmapf_ros/native.py. */
-#define HMMAPF_NATIVE_ABI 5
+#define HMMAPF_NATIVE_ABI 6
 
 typedef struct {
     double lengths_m[N_LENGTHS];
@@ -52,8 +52,8 @@ typedef struct {
     int32_t height;
     int32_t reserved;
     double g_z;                   /* foreground fraction of the silhouette map */
-    const float *silhouette;       /* (H + 2) x (W + 2): FG, padded with 0 */
-    const float *edges;            /* (H + 2) x (W + 2): E, padded with 0 */
+    const uint8_t *silhouette;    /* (H + 2) x (W + 2): levels of FG, padded with 0 */
+    const uint8_t *edges;         /* (H + 2) x (W + 2): levels of E, padded with 0 */
 } hm_camera;
 
 typedef struct {
@@ -71,6 +71,8 @@ typedef struct {
     const double *axial;          /* (n_axial,) fractions a along the axis */
     const double *across;         /* (n_across,) fractions b across it */
     const double *edge_axial;     /* (n_edge,) fractions a of the edge samples on each side */
+    const double *value_of_level; /* (256,) V = q / 255 of a map level q */
+    const double *cost_of_level;  /* (256,) (1 - q / 255)^2 */
     double lower[N_DOF];
     double upper[N_DOF];
 } hm_settings;
@@ -413,18 +415,13 @@ static inline double clip(double x, double lo, double hi)
     return x < lo ? lo : (x > hi ? hi : x);
 }
 
-/*
- * likelihood._nearest for one sample (coordinates already shifted by 1.5). The numpy version
- * reads a precomputed float64 map of (1 - V)^2 padded with 1; computing (1 - V)^2 here from the
- * float32 map padded with 0 gives the same doubles and reads half the memory.
- */
-static inline double nearest_cost(const float *padded, int width, int height, double u,
-                                  double v)
+/* likelihood._nearest for one sample (coordinates already shifted by 1.5). */
+static inline double nearest_cost(const uint8_t *padded, const double *cost_of_level, int width,
+                                  int height, double u, double v)
 {
     intptr_t col = (intptr_t)clip(u, 0.0, width + 1.0);
     intptr_t row = (intptr_t)clip(v, 0.0, height + 1.0);
-    double residual = 1.0 - (double)padded[row * (width + 2) + col];
-    return residual * residual;
+    return cost_of_level[padded[row * (width + 2) + col]];
 }
 
 /* Whether a (shifted) nearest-pixel sample's pixel lies in the image (likelihood._nearest). */
@@ -436,8 +433,8 @@ static inline int nearest_inside(int width, int height, double u, double v)
 }
 
 /* likelihood._bilinear_cost for one sample: (1 - V)^2 of the bilinearly read map. */
-static double bilinear_cost(const float *padded, int width, int height, double u, double v,
-                            int *inside)
+static double bilinear_cost(const uint8_t *padded, const double *value_of_level, int width,
+                            int height, double u, double v, int *inside)
 {
     *inside = u >= -0.5 && u < width - 0.5 && v >= -0.5 && v < height - 0.5;
     intptr_t stride = width + 2;
@@ -446,8 +443,9 @@ static double bilinear_cost(const float *padded, int width, int height, double u
     double fu = uc - u0, fv = vc - v0;
     intptr_t i00 = (intptr_t)((v0 + 1.0) * stride + (u0 + 1.0));
     intptr_t du = u0 < width, dv = (v0 < height) * stride;
-    double m00 = padded[i00], m01 = padded[i00 + du];
-    double m10 = padded[i00 + dv], m11 = padded[i00 + dv + du];
+    double m00 = value_of_level[padded[i00]], m01 = value_of_level[padded[i00 + du]];
+    double m10 = value_of_level[padded[i00 + dv]];
+    double m11 = value_of_level[padded[i00 + dv + du]];
     double value = (1 - fv) * ((1 - fu) * m00 + fu * m01) + fv * ((1 - fu) * m10 + fu * m11);
     return (1.0 - value) * (1.0 - value);
 }
@@ -520,8 +518,8 @@ static inline hm_line quad_line(const double *xs, const double *ys, double b)
  * (coordinates shifted by 1.5): no clipping needed; two partial sums to shorten the chain of
  * additions.
  */
-static inline double line_cost_in_map(const float *padded, intptr_t stride, hm_line l,
-                                      const double *a, int n)
+static inline double line_cost_in_map(const uint8_t *padded, const double *cost_of_level,
+                                      intptr_t stride, hm_line l, const double *a, int n)
 {
     double s0 = 0.0, s1 = 0.0;
     int i = 0;
@@ -529,27 +527,24 @@ static inline double line_cost_in_map(const float *padded, intptr_t stride, hm_l
         intptr_t c0 = (intptr_t)(l.sx + a[i] * l.dx), r0 = (intptr_t)(l.sy + a[i] * l.dy);
         intptr_t c1 = (intptr_t)(l.sx + a[i + 1] * l.dx);
         intptr_t r1 = (intptr_t)(l.sy + a[i + 1] * l.dy);
-        double m0 = 1.0 - (double)padded[r0 * stride + c0];
-        double m1 = 1.0 - (double)padded[r1 * stride + c1];
-        s0 += m0 * m0;
-        s1 += m1 * m1;
+        s0 += cost_of_level[padded[r0 * stride + c0]];
+        s1 += cost_of_level[padded[r1 * stride + c1]];
     }
     if (i < n) {
         intptr_t c0 = (intptr_t)(l.sx + a[i] * l.dx), r0 = (intptr_t)(l.sy + a[i] * l.dy);
-        double m0 = 1.0 - (double)padded[r0 * stride + c0];
-        s0 += m0 * m0;
+        s0 += cost_of_level[padded[r0 * stride + c0]];
     }
     return s0 + s1;
 }
 
 /* One sample at (u, v) (shifted for nearest lookup) on any path: cost, and inside-ness. */
-static inline double sample_cost(const float *padded, int W, int H, int bilinear, double u,
-                                 double v, int *inside)
+static inline double sample_cost(const uint8_t *padded, const hm_settings *s, int W, int H,
+                                 double u, double v, int *inside)
 {
-    if (bilinear)
-        return bilinear_cost(padded, W, H, u, v, inside);
+    if (s->bilinear)
+        return bilinear_cost(padded, s->value_of_level, W, H, u, v, inside);
     *inside = nearest_inside(W, H, u, v);
-    return nearest_cost(padded, W, H, u, v);
+    return nearest_cost(padded, s->cost_of_level, W, H, u, v);
 }
 
 /* The terms of one pose in one camera: e_sil, e_edge, g_x (NaN when gamma = 0). */
@@ -586,13 +581,14 @@ static void camera_terms(const double R[N_CONES][9], const double t[N_CONES][3],
         for (int j = 0; j < n_across; ++j) {
             hm_line l = quad_line(xs, ys, s->across[j]);
             if (in_map && !want_g_x) {
-                sil_sum += line_cost_in_map(cam->silhouette, stride, l, s->axial, n_axial);
+                sil_sum += line_cost_in_map(cam->silhouette, s->cost_of_level, stride, l,
+                                            s->axial, n_axial);
                 continue;
             }
             for (int i = 0; i < n_axial; ++i) {
                 double u = l.sx + s->axial[i] * l.dx, v = l.sy + s->axial[i] * l.dy;
                 int inside;
-                sil_sum += sample_cost(cam->silhouette, W, H, s->bilinear, u, v, &inside);
+                sil_sum += sample_cost(cam->silhouette, s, W, H, u, v, &inside);
                 if (!want_g_x || !inside)
                     continue;
                 if (s->union_g_x) {
@@ -612,12 +608,13 @@ static void camera_terms(const double R[N_CONES][9], const double t[N_CONES][3],
             for (int side = 0; side < 2; ++side) {
                 hm_line l = quad_line(xs, ys, (double)side);
                 if (in_map) {
-                    edge_sum += line_cost_in_map(cam->edges, stride, l, s->edge_axial, n_edge);
+                    edge_sum += line_cost_in_map(cam->edges, s->cost_of_level, stride, l,
+                                                 s->edge_axial, n_edge);
                     continue;
                 }
                 for (int i = 0; i < n_edge; ++i) {
                     int inside;
-                    edge_sum += sample_cost(cam->edges, W, H, s->bilinear,
+                    edge_sum += sample_cost(cam->edges, s, W, H,
                                             l.sx + s->edge_axial[i] * l.dx,
                                             l.sy + s->edge_axial[i] * l.dy, &inside);
                 }

@@ -3,7 +3,7 @@
 import numpy as np
 
 from hmmapf_ros.body import forward_kinematics, N_CONES, self_intersecting
-from hmmapf_ros.likelihood.prepared import padded_cost, padded_map
+from hmmapf_ros.likelihood.prepared import padded_cost, padded_map, VALUE_OF_LEVEL
 from hmmapf_ros.likelihood.projection import (
     _bilinear_weights, _ConeFrames, _FAR_PX, _project_quads, _quad_areas)
 from hmmapf_ros.likelihood.settings import MAX_TRANSLATION_M, WeightingTerms
@@ -47,7 +47,7 @@ def _nearest(cost, uv, width, height, want_inside=True, in_image=False):
 
 
 def _bilinear_cost(padded, uv, width, height):
-    """Bilinear lookup of a zero-padded map V at (2, N, S) samples -> ((1 - V)^2, inside)."""
+    """Bilinear lookup of a padded level map at (2, N, S) samples -> ((1 - V)^2, inside)."""
     u, v = uv[0], uv[1]
     inside = (u >= -0.5) & (u < width - 0.5) & (v >= -0.5) & (v < height - 0.5)
     value = _lookup(padded, u, v, width, height)
@@ -55,7 +55,7 @@ def _bilinear_cost(padded, uv, width, height):
 
 
 def _lookup(padded, u, v, width, height):
-    """Read a zero-padded map (H + 2, W + 2) bilinearly; outside the image reads 0."""
+    """Read a padded level map (H + 2, W + 2) uint8 bilinearly as V; outside the image is 0."""
     flat = padded.ravel()
     stride = width + 2
     uc = np.clip(u, -1.0, width)
@@ -68,10 +68,10 @@ def _lookup(padded, u, v, width, height):
     # At the far clip (u0 = W or v0 = H) the fraction is 0, so the neighbour is only guarded.
     du = (u0 < width).astype(np.intp)
     dv = (v0 < height).astype(np.intp) * stride
-    m00 = flat[i00].astype(np.float64)
-    m01 = flat[i00 + du].astype(np.float64)
-    m10 = flat[i00 + dv].astype(np.float64)
-    m11 = flat[i00 + dv + du].astype(np.float64)
+    m00 = VALUE_OF_LEVEL[flat[i00]]
+    m01 = VALUE_OF_LEVEL[flat[i00 + du]]
+    m10 = VALUE_OF_LEVEL[flat[i00 + dv]]
+    m11 = VALUE_OF_LEVEL[flat[i00 + dv + du]]
     return (1 - fv) * ((1 - fu) * m00 + fu * m01) + fv * ((1 - fu) * m10 + fu * m11)
 
 

@@ -45,6 +45,15 @@ def _loop_point(quad, a, b):
     return u, v
 
 
+def _loop_levels(image):
+    """The map as the weighting reads it: 256 levels, V rounded to the nearest multiple of
+    1/255 (written out here apart from :func:`hmmapf_ros.likelihood.prepared.levels`)."""
+    out = np.empty(image.shape)
+    for index, value in np.ndenumerate(image):
+        out[index] = round(min(max(float(value), 0.0), 1.0) * 255.0) / 255.0
+    return out
+
+
 def _loop_read(image, u, v, interpolation):
     height, width = image.shape
 
@@ -92,6 +101,7 @@ def log_weights_loop(poses, shape, evidence, settings=None, limits=None):
     edge_a, edge_b = s.edge_fractions
     lengths = shape.cone_axis_lengths_m
     out = np.empty(q.shape[0])
+    maps = [(_loop_levels(ev.silhouette), _loop_levels(ev.edges)) for ev in evidence]
     for i, pose in enumerate(q):
         if not all(math.isfinite(x) for x in pose) or \
                 any(abs(x) > MAX_TRANSLATION_M for x in pose[3:6]):
@@ -106,7 +116,7 @@ def log_weights_loop(poses, shape, evidence, settings=None, limits=None):
             continue
         total = 0.0
         rejected = False
-        for ev in evidence:
+        for ev, (silhouette, edges) in zip(evidence, maps):
             cam = ev.camera
             sil_sum, sil_count, edge_sum, edge_count = 0.0, 0, 0.0, 0
             area_sum = 0.0
@@ -124,7 +134,7 @@ def log_weights_loop(poses, shape, evidence, settings=None, limits=None):
                         sil_sum += 1.0
                         continue
                     u, v = _loop_point(quad, a, b)
-                    fg = _loop_read(ev.silhouette, u, v, s.interpolation)
+                    fg = _loop_read(silhouette, u, v, s.interpolation)
                     sil_sum += (1.0 - fg) ** 2
                     if -0.5 <= u < cam.width - 0.5 and -0.5 <= v < cam.height - 0.5:
                         if s.g_x_method == 'union' and any(
@@ -138,7 +148,7 @@ def log_weights_loop(poses, shape, evidence, settings=None, limits=None):
                         edge_sum += 1.0
                         continue
                     u, v = _loop_point(quad, a, b)
-                    e = _loop_read(ev.edges, u, v, s.interpolation)
+                    e = _loop_read(edges, u, v, s.interpolation)
                     edge_sum += (1.0 - e) ** 2
                 if quad is not None:
                     (x0, y0), (x1, y1), (x2, y2), (x3, y3) = quad

@@ -8,7 +8,8 @@ from hmmapf_ros.body.kinematics import as_pose_array
 from hmmapf_ros.errors import ConfigError, EvidenceError
 from hmmapf_ros.evidence import CameraEvidence
 from hmmapf_ros.likelihood.numpy_backend import _weighting_terms_numpy
-from hmmapf_ros.likelihood.prepared import padded_cost, padded_map
+from hmmapf_ros.likelihood.prepared import (
+    COST_OF_LEVEL, padded_cost, padded_map, VALUE_OF_LEVEL)
 from hmmapf_ros.likelihood.settings import WeightingSettings, WeightingTerms
 
 def _check_inputs(poses, evidence, settings, limits):
@@ -78,7 +79,7 @@ def resolve_backend(backend):
 def prepare_evidence(evidence, backend='auto'):
     """Make the per-frame maps a backend reads, ahead of the weighting (e.g. in a worker thread).
 
-    The native backend reads the zero-padded float32 maps
+    The native backend reads the padded uint8 level maps
     (:func:`hmmapf_ros.likelihood.prepared.padded_map`); the numpy one, for nearest-pixel
     lookups, the padded float64 cost maps (:func:`~hmmapf_ros.likelihood.prepared.padded_cost`).
     Both are kept per evidence object by :mod:`hmmapf_ros.likelihood.prepared`.
@@ -130,7 +131,7 @@ class FrameWeighting:
             maps = [(padded_map(ev, 'silhouette'), padded_map(ev, 'edges'))
                     for ev in self.evidence]
             self._native = native.NativeWeighting(shape, self.evidence, maps, self.settings,
-                                                  limits)
+                                                  limits, VALUE_OF_LEVEL, COST_OF_LEVEL)
 
     def terms(self, poses):
         """Every term of the weighting function for ``poses`` ((n, 31) or (31,)).

@@ -361,12 +361,24 @@ def test_the_prepared_maps_are_padded_known_answers_made_once_per_evidence():
     silhouette[2:5, 3:7] = 0.5
     ev = CameraEvidence(cam, silhouette, np.ones((12, 16), np.float32))
     padded = padded_map(ev, 'silhouette')
-    assert padded.shape == (14, 18) and padded.dtype == np.float32
-    assert padded[0].sum() == 0 and padded[3, 4] == 0.5 and not padded.flags.writeable
+    assert padded.shape == (14, 18) and padded.dtype == np.uint8
+    # 0.5 is level 127.5, rounded to even: 128, i.e. V = 128 / 255
+    assert padded[0].sum() == 0 and padded[3, 4] == 128 and not padded.flags.writeable
     cost = padded_cost(ev, 'silhouette')
-    assert cost.dtype == np.float64 and cost[0, 0] == 1.0 and cost[3, 4] == 0.25
+    assert cost.dtype == np.float64 and cost[0, 0] == 1.0 and cost[3, 4] == (127 / 255) ** 2
     assert cost[1, 1] == 1.0 and padded_cost(ev, 'edges')[5, 5] == 0.0
     assert padded_map(ev, 'silhouette') is padded             # made once, kept with ev
     assert prepare_evidence(ev, 'numpy') is ev and padded_cost(ev, 'silhouette') is cost
     other = CameraEvidence(cam, silhouette, np.ones((12, 16), np.float32))
     assert padded_map(other, 'silhouette') is not padded
+
+
+def test_maps_are_read_at_256_levels():
+    from hmmapf_ros.likelihood.prepared import COST_OF_LEVEL, levels, VALUE_OF_LEVEL
+    v = np.array([-0.5, 0.0, 0.5 / 255, 1.5 / 255, 0.3, 0.999, 1.0, 7.0, np.float32(0.7)])
+    np.testing.assert_array_equal(levels(v), [0, 0, 0, 2, 76, 255, 255, 255, 178])
+    assert levels(v).dtype == np.uint8
+    grid = np.linspace(0.0, 1.0, 10001)
+    assert np.abs(VALUE_OF_LEVEL[levels(grid)] - grid).max() <= 0.5 / 255 + 1e-15
+    np.testing.assert_array_equal(COST_OF_LEVEL, (1.0 - np.arange(256) / 255.0) ** 2)
+    assert VALUE_OF_LEVEL[0] == 0.0 and VALUE_OF_LEVEL[255] == 1.0 and COST_OF_LEVEL[0] == 1.0
