@@ -29,7 +29,9 @@ of cell centres, ``a = (i + 1/2) / n_axial``, ``b = (j + 1/2) / n_across`` (inte
 the edge term uses ``n_edge`` points ``a = i / (n_edge - 1)`` on each of the two long sides
 (b = 0 and b = 1). Every cone gets the same number of samples (so each cone weighs equally,
 unlike the reference's fixed pixel step, which lets the torso dominate). Maps are read by
-nearest pixel (the reference's rounding) or bilinearly; a sample outside the image reads
+nearest pixel (the reference's rounding) or bilinearly, at 256 levels: V is taken as
+``rint(255 V) / 255`` (within 1/510; the reference keeps its maps as bytes too), so that a map
+takes a byte a pixel (:mod:`hmmapf_ros.likelihood.prepared`); a sample outside the image reads
 FG = 0 / E = 0, i.e. costs 1 (the reference skips such samples, which rewards leaving the
 image). A cone with any corner behind the camera is wholly outside.
 
@@ -58,9 +60,12 @@ outside ``limits`` (when given and ``use_limits``), and self-intersecting poses
 (``reject_self_intersection``) get log w = -inf; no NaN is ever returned.
 
 :func:`log_weights` runs one of two implementations that agree to rounding: the C port of
-:mod:`hmmapf_ros.native` (one pass per particle; the default when it is built) and a numpy
-version vectorised over particles (one Python loop over cameras only). :func:`log_weights_loop`
-is a plain per-particle, per-camera, per-sample version for tests. :class:`FrameWeighting`
+:mod:`hmmapf_ros.native` (one pass per particle, the particles split over
+``WeightingSettings.n_threads`` threads; the default when it is built) and a numpy version
+vectorised over particles (one Python loop over cameras only). :func:`log_weights_loop` is a
+plain per-particle, per-camera, per-sample version for tests, and
+:func:`hmmapf_ros.likelihood.reference.dense_log_weights` the dense reference (every pixel of
+each cone) that the sampled likelihood's ranking of poses is measured against. :class:`FrameWeighting`
 prepares one frame's evidence once for the several calls of an annealing step.
 """
 
