@@ -380,11 +380,11 @@ class NativeWeighting:
     maps : list of (numpy.ndarray, numpy.ndarray)
         Per camera, the levels of the silhouette and edge maps padded by one pixel of level 0,
         uint8 (:func:`hmmapf_ros.likelihood.prepared.padded_map`).
-    value_of_level, cost_of_level : numpy.ndarray, (256,) float64
-        V and (1 - V)^2 of each level (:mod:`hmmapf_ros.likelihood.prepared`).
     settings : WeightingSettings
     limits : JointLimits or None
         Applied when given and ``settings.use_limits``.
+    value_of_level, cost_of_level : numpy.ndarray, (256,) float64
+        V and (1 - V)^2 of each level (:mod:`hmmapf_ros.likelihood.prepared`).
 
     The maps are referenced, not copied: they must stay alive and unchanged while this object
     is used (the prepared maps are read-only).
