@@ -15,9 +15,10 @@ SHAPE = default_body_shape()
 POSE = np.zeros(31)
 POSE[5] = 0.95
 # The sampled likelihood at the default settings (8 x 4 silhouette and 2 x 10 edge samples a
-# cone) ranked these poses as the dense reference does with rho 0.990-0.997 before and after
-# the native sampler's rewrite (benchmarks/bench_weighting.py prints both); 4 x 2 and 2 x 5
-# samples fall to 0.96-0.98 on the same poses, 2 x 1 and 2 x 3 to 0.86-0.93.
+# cone) ranks the poses of the test below as the dense reference does with rho 0.9934-0.9935,
+# and c4e5521's native build (float32 maps, 4-corner blends) did with 0.9934-0.9936; on the
+# 4-camera scene of benchmarks/bench_weighting.py both give 0.992-0.997, 4 x 2 and 2 x 5
+# samples 0.96-0.98, and 2 x 1 and 2 x 3 samples 0.86-0.93.
 RHO_FLOOR = 0.985
 
 
