@@ -4,9 +4,10 @@ At the paper's setting (40 particles, 2 cameras) the numpy weighting function of
 :mod:`hmmapf_ros.likelihood` spends nearly all of its time in the fixed cost of some two hundred
 small array operations per call; the C port evaluates Eqs. 8 and 9 in one pass per particle and
 is an order of magnitude faster there. It is a port, not a second model: the same forward
-kinematics, self-intersection test, quad projection, sample layout and normalisation, in the
-same operation order, and the tests hold the two to 1e-9. ctypes releases the GIL during the
-call, so other Python threads (the tracker node's evidence extraction) run meanwhile.
+kinematics, self-intersection test, quad projection, samples and normalisation (summed in
+another order), and the tests hold the two to 1e-9. ctypes releases the GIL during the
+call, so other Python threads (the tracker node's evidence extraction) run meanwhile, and a
+call's particles can be split over threads (``WeightingSettings.n_threads``).
 
 The library is built by CMake (colcon) or by ``setup.py`` (pip) and installed next to this
 module. Without it everything still works on numpy: :func:`available` says which one runs and
@@ -18,6 +19,7 @@ The same library holds the per-pixel Gaussian mixture background model
 :mod:`hmmapf_ros.evidence.background` runs in place of OpenCV's MOG2 when it is built.
 """
 
+from concurrent.futures import ThreadPoolExecutor
 import ctypes
 import functools
 import os
@@ -30,7 +32,9 @@ from hmmapf_ros.body import N_CONES, N_DOF
 from hmmapf_ros.errors import ConfigError
 
 #: The ABI version this module speaks (``HMMAPF_NATIVE_ABI`` in the C file).
-ABI_VERSION = 4
+ABI_VERSION = 6
+#: Below this many particles per thread, splitting a call costs more than it saves.
+MIN_PARTICLES_PER_THREAD = 64
 _LIBRARY_GLOBS = ('libhmmapf_native.so', '_hmmapf_native*.so', 'libhmmapf_native.dylib',
                   '_hmmapf_native*.pyd')
 
@@ -57,19 +61,17 @@ class _Camera(ctypes.Structure):
 
 
 class _Settings(ctypes.Structure):
-    _fields_ = [('n_sil', ctypes.c_int32),
-                ('n_edge_samples', ctypes.c_int32),
-                ('use_edges', ctypes.c_int32),
-                ('bilinear', ctypes.c_int32),
-                ('union_g_x', ctypes.c_int32),
-                ('divide', ctypes.c_int32),
-                ('use_limits', ctypes.c_int32),
-                ('reject_self_intersection', ctypes.c_int32),
-                ('gamma', ctypes.c_double),
-                ('sil_weights', ctypes.c_void_p),
-                ('edge_weights', ctypes.c_void_p),
-                ('lower', ctypes.c_double * N_DOF),
-                ('upper', ctypes.c_double * N_DOF)]
+    _fields_ = [(name, ctypes.c_int32) for name in (
+        'n_axial', 'n_across', 'n_edge', 'use_edges', 'bilinear', 'union_g_x', 'divide',
+        'use_limits', 'reject_self_intersection', 'reserved')] + [
+        ('gamma', ctypes.c_double),
+        ('axial', ctypes.c_void_p),
+        ('across', ctypes.c_void_p),
+        ('edge_axial', ctypes.c_void_p),
+        ('value_of_level', ctypes.c_void_p),
+        ('cost_of_level', ctypes.c_void_p),
+        ('lower', ctypes.c_double * N_DOF),
+        ('upper', ctypes.c_double * N_DOF)]
 
 
 class _BackgroundParams(ctypes.Structure):
@@ -346,6 +348,28 @@ def cone_quads(poses, shape, camera):
     return quads, visible.view(bool)
 
 
+_POOLS = {}
+_POOLS_LOCK = threading.Lock()
+
+
+def _pool(n_workers):
+    """A process-wide pool of ``n_workers`` threads (made on first use, kept)."""
+    with _POOLS_LOCK:
+        if n_workers not in _POOLS:
+            _POOLS[n_workers] = ThreadPoolExecutor(n_workers, thread_name_prefix='weighting')
+        return _POOLS[n_workers]
+
+
+def split_rows(n, n_threads, min_rows=MIN_PARTICLES_PER_THREAD):
+    """Contiguous row ranges [(start, stop), ...] for up to ``n_threads`` threads.
+
+    At most one range per ``min_rows`` rows (one range for fewer), sizes differing by <= 1.
+    """
+    k = max(1, min(int(n_threads), n // max(int(min_rows), 1)))
+    bounds = [n * j // k for j in range(k + 1)]
+    return list(zip(bounds[:-1], bounds[1:]))
+
+
 class NativeWeighting:
     """The weighting function of one frame, prepared once for the C port and called per layer.
 
@@ -354,28 +378,25 @@ class NativeWeighting:
     shape : BodyShape
     evidence : list of CameraEvidence
     maps : list of (numpy.ndarray, numpy.ndarray)
-        Per camera, the silhouette and edge maps zero-padded by one pixel, float32
-        (:func:`hmmapf_ros.likelihood.prepared.padded_map`).
+        Per camera, the levels of the silhouette and edge maps padded by one pixel of level 0,
+        uint8 (:func:`hmmapf_ros.likelihood.prepared.padded_map`).
     settings : WeightingSettings
     limits : JointLimits or None
         Applied when given and ``settings.use_limits``.
-    sil_weights, edge_weights : numpy.ndarray, (S, 4) float64
-        The corner weights of the silhouette and edge samples
-        (:func:`hmmapf_ros.likelihood.projection._bilinear_weights`).
+    value_of_level, cost_of_level : numpy.ndarray, (256,) float64
+        V and (1 - V)^2 of each level (:mod:`hmmapf_ros.likelihood.prepared`).
 
     The maps are referenced, not copied: they must stay alive and unchanged while this object
     is used (the prepared maps are read-only).
     """
 
-    def __init__(self, shape, evidence, maps, settings, limits, sil_weights, edge_weights):
+    def __init__(self, shape, evidence, maps, settings, limits, value_of_level, cost_of_level):
         self._lib = _library()
         self._body = _body(shape)
         self._keep = []
         s = _Settings()
-        sil_weights = self._kept(sil_weights, np.float64)
-        edge_weights = self._kept(edge_weights, np.float64)
-        s.n_sil = sil_weights.shape[0]
-        s.n_edge_samples = edge_weights.shape[0]
+        axial, across, edge_axial = (self._kept(a, np.float64) for a in settings.sample_grid)
+        s.n_axial, s.n_across, s.n_edge = axial.size, across.size, edge_axial.size
         s.use_edges = int(settings.use_edges)
         s.bilinear = int(settings.interpolation == 'bilinear')
         s.union_g_x = int(settings.g_x_method == 'union')
@@ -383,20 +404,22 @@ class NativeWeighting:
         s.use_limits = int(limits is not None and settings.use_limits)
         s.reject_self_intersection = int(settings.reject_self_intersection)
         s.gamma = float(settings.gamma)
-        s.sil_weights = _address(sil_weights)
-        s.edge_weights = _address(edge_weights)
+        s.axial, s.across, s.edge_axial = (_address(a) for a in (axial, across, edge_axial))
+        s.value_of_level = _address(self._kept(value_of_level, np.float64))
+        s.cost_of_level = _address(self._kept(cost_of_level, np.float64))
         if s.use_limits:
             s.lower[:] = [float(x) for x in limits.lower]
             s.upper[:] = [float(x) for x in limits.upper]
         self._settings = s
+        self.n_threads = settings.threads
         self.n_cameras = len(evidence)
         self._cameras = (_Camera * self.n_cameras)()
         for c, (ev, (silhouette, edges)) in enumerate(zip(evidence, maps)):
             self._cameras[c] = _camera(ev.camera)
             item = self._cameras[c]         # the array's own element (assignment copied it)
             item.g_z = float(ev.foreground_fraction)
-            item.silhouette = _address(self._kept(silhouette, np.float32))
-            item.edges = _address(self._kept(edges, np.float32))
+            item.silhouette = _address(self._kept(silhouette, np.uint8))
+            item.edges = _address(self._kept(edges, np.uint8))
 
     def _kept(self, array, dtype):
         array = np.ascontiguousarray(array, dtype=dtype)
@@ -422,10 +445,22 @@ class NativeWeighting:
         log_w = np.empty(n)
         valid = np.empty(n, dtype=np.uint8)
         terms = np.empty((4, n, self.n_cameras))
-        status = self._lib.hmmapf_weighting_terms(
-            n, _address(q), ctypes.byref(self._body), ctypes.byref(self._settings),
-            self.n_cameras, self._cameras, _address(log_w), _address(valid),
-            _address(terms[0]), _address(terms[1]), _address(terms[2]), _address(terms[3]))
-        if status != 0:
-            raise RuntimeError(f'hmmapf_weighting_terms refused its input (status {status})')
+        ranges = split_rows(n, self.n_threads)
+        # Each particle is weighed on its own, so the rows can be split over threads (ctypes
+        # releases the GIL for each call) without changing any result.
+        jobs = [_pool(len(ranges) - 1).submit(self._rows, q, log_w, valid, terms, *r)
+                for r in ranges[1:]]
+        statuses = [self._rows(q, log_w, valid, terms, *ranges[0])] + [j.result() for j in jobs]
+        if any(statuses):
+            raise RuntimeError(f'hmmapf_weighting_terms refused its input (status {statuses})')
         return log_w, valid.view(bool), terms[0], terms[1], terms[2], terms[3]
+
+    def _rows(self, q, log_w, valid, terms, start, stop):
+        """Weigh rows start:stop of q into the same rows of the outputs; the C status."""
+        c = self.n_cameras
+        row, cell = q.itemsize * N_DOF, terms.itemsize * c
+        return self._lib.hmmapf_weighting_terms(
+            stop - start, _address(q) + start * row, ctypes.byref(self._body),
+            ctypes.byref(self._settings), c, self._cameras,
+            _address(log_w) + start * log_w.itemsize, _address(valid) + start,
+            *(_address(terms[k]) + start * cell for k in range(4)))

@@ -1,11 +1,13 @@
 /*
  * hmmapf_native: the weighting function of the annealed particle filter in C.
  *
- * A line-for-line port of the numpy implementation in hmmapf_ros/likelihood.py (Eqs. 8 and 9 of
- * Darby, Li & Costen 2008), with the forward kinematics of hmmapf_ros/body/kinematics.py and the
+ * A port of the numpy implementation in hmmapf_ros/likelihood/ (Eqs. 8 and 9 of Darby, Li &
+ * Costen 2008), with the forward kinematics of hmmapf_ros/body/kinematics.py and the
  * self-intersection test of hmmapf_ros/body/limits.py. See those modules' docstrings for the
- * model; this file keeps their operation order so that both agree to rounding (the tests hold
- * them to 1e-9), and it adds nothing of its own.
+ * model; this file reads the same samples and agrees with them to rounding (the tests hold the
+ * two to 1e-9), and it adds nothing of its own. Where it departs from their operation order it
+ * is for speed and says so: samples are stepped along lines of the quad (quad_line), lookups of
+ * cones that lie wholly in the padded map skip the clipping, and the sums run in two halves.
  *
  * Why C: at the paper's 40 particles the numpy version spends its time in per-call overhead of
  * some two hundred small array operations per camera; one pass over each particle here does the
@@ -15,6 +17,7 @@
  * No allocation, no global state, no I/O: every function is re-entrant.
  */
 
+#include <float.h>
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
@@ -30,7 +33,7 @@
 #define N_AXIS_SAMPLES 11
 
 /* Keep in step with hmmapf_ros/native.py. */
-#define HMMAPF_NATIVE_ABI 4
+#define HMMAPF_NATIVE_ABI 6
 
 typedef struct {
     double lengths_m[N_LENGTHS];
@@ -49,22 +52,27 @@ typedef struct {
     int32_t height;
     int32_t reserved;
     double g_z;                   /* foreground fraction of the silhouette map */
-    const float *silhouette;       /* (H + 2) x (W + 2): FG, padded with 0 */
-    const float *edges;            /* (H + 2) x (W + 2): E, padded with 0 */
+    const uint8_t *silhouette;    /* (H + 2) x (W + 2): levels of FG, padded with 0 */
+    const uint8_t *edges;         /* (H + 2) x (W + 2): levels of E, padded with 0 */
 } hm_camera;
 
 typedef struct {
-    int32_t n_sil;                /* silhouette samples per cone */
-    int32_t n_edge_samples;       /* edge samples per cone (both sides) */
+    int32_t n_axial;              /* silhouette samples per cone along the axis */
+    int32_t n_across;             /* ... and across it (an n_axial x n_across grid) */
+    int32_t n_edge;               /* edge samples on each of the two long sides */
     int32_t use_edges;
     int32_t bilinear;             /* 0: nearest pixel */
     int32_t union_g_x;            /* g_x_method == 'union' */
     int32_t divide;               /* ratio_mode == 'divide' */
     int32_t use_limits;
     int32_t reject_self_intersection;
+    int32_t reserved;
     double gamma;
-    const double *sil_weights;    /* (n_sil, 4) bilinear weights of the quad corners */
-    const double *edge_weights;   /* (n_edge_samples, 4) */
+    const double *axial;          /* (n_axial,) fractions a along the axis */
+    const double *across;         /* (n_across,) fractions b across it */
+    const double *edge_axial;     /* (n_edge,) fractions a of the edge samples on each side */
+    const double *value_of_level; /* (256,) V = q / 255 of a map level q */
+    const double *cost_of_level;  /* (256,) (1 - q / 255)^2 */
     double lower[N_DOF];
     double upper[N_DOF];
 } hm_settings;
@@ -284,34 +292,14 @@ static int self_intersecting(const double R[N_CONES][9], const double t[N_CONES]
 
 /* ------------------------------------------------------------------ projection */
 
-/* Camera.project_xyz for one optical-frame point; 0 if behind the camera or not finite. */
-static int project(const hm_camera *cam, double xc, double yc, double zc, double *u_out,
-                   double *v_out)
-{
-    if (!(zc > MIN_DEPTH_M))
-        return 0;
-    const double *d = cam->D, *k = cam->K;
-    double inv_z = 1.0 / zc;
-    double x = xc * inv_z, y = yc * inv_z;
-    double xx = x * x, yy = y * y, r2 = xx + yy;
-    double radial = ((r2 * d[4] + d[1]) * r2 + d[0]) * r2 + 1.0;
-    if (cam->n_distortion == 8)
-        radial /= ((r2 * d[7] + d[6]) * r2 + d[5]) * r2 + 1.0;
-    double xy2 = x * y * 2.0;
-    double xd = x * radial + d[2] * xy2 + (xx * 2.0 + r2) * d[3];
-    double yd = y * radial + d[3] * xy2 + (yy * 2.0 + r2) * d[2];
-    double u = xd * k[0] + k[2];
-    if (k[1] != 0.0)
-        u += k[1] * yd;
-    double v = yd * k[4] + k[5];
-    if (!(isfinite(u) && isfinite(v)))
-        return 0;
-    *u_out = u;
-    *v_out = v;
-    return 1;
-}
-
-/* likelihood._project_quads for one pose: quad corners (10 x 4 x 2) and visibility. */
+/*
+ * likelihood._project_quads for one pose: quad corners (10 x 4 x 2) and visibility.
+ *
+ * For speed it runs in two passes, the 40 corners in the optical frame, then their projection
+ * (Camera.project_xyz) in one branch-free loop that the compiler can vectorise; and the
+ * corners t -+ r side, far -+ r side are moved to the optical frame as R^T t - R^T eye
+ * -+ r R^T side (three rotations a cone instead of four), equal to rounding.
+ */
 static void project_quads(const double R[N_CONES][9], const double t[N_CONES][3],
                           const hm_body *body, const hm_camera *cam, double quads[N_CONES][4][2],
                           int visible[N_CONES])
@@ -320,47 +308,84 @@ static void project_quads(const double R[N_CONES][9], const double t[N_CONES][3]
     double eye_cam[3];
     for (int j = 0; j < 3; ++j)
         eye_cam[j] = Rc[j] * eye[0] + Rc[3 + j] * eye[1] + Rc[6 + j] * eye[2];
+    /* The line of sight to each axis mid-point in the cone frame, cross-section rescaled;
+     * cone by cone in separate loops, so that the divisions and square roots of different
+     * cones overlap. */
+    double sight_x[N_CONES], sight_y[N_CONES], ux[N_CONES], uy[N_CONES];
+    for (int c = 0; c < N_CONES; ++c) {
+        const double *Rk = R[c], *tk = t[c];
+        double d0 = tk[0] - eye[0], d1 = tk[1] - eye[1], d2 = tk[2] - eye[2];
+        sight_x[c] = (Rk[0] * d0 + Rk[3] * d1 + Rk[6] * d2) / body->scales[c][0];
+        sight_y[c] = (Rk[1] * d0 + Rk[4] * d1 + Rk[7] * d2) / body->scales[c][1];
+    }
+    for (int c = 0; c < N_CONES; ++c) {
+        double dx = sight_x[c], dy = sight_y[c];
+        double norm = sqrt(dx * dx + dy * dy);   /* np.hypot to rounding */
+        int end_on = !(norm > END_ON_TOL);
+        double safe = end_on ? 1.0 : norm;
+        ux[c] = end_on ? 1.0 : -dy / safe;
+        uy[c] = end_on ? 0.0 : dx / safe;
+    }
+    double px[4 * N_CONES], py[4 * N_CONES], pz[4 * N_CONES];
     for (int c = 0; c < N_CONES; ++c) {
         const double *Rk = R[c], *tk = t[c];
         double sx = body->scales[c][0], sy = body->scales[c][1];
         double len = body->cone_axis_lengths_m[c];
-        double d[3], far[3];
-        for (int i = 0; i < 3; ++i) {
-            d[i] = tk[i] - eye[i];
-            far[i] = tk[i] + Rk[3 * i + 2] * len;
-        }
-        /* The line of sight to the axis mid-point in the cone frame, cross-section rescaled. */
-        double dx = (Rk[0] * d[0] + Rk[3] * d[1] + Rk[6] * d[2]) / sx;
-        double dy = (Rk[1] * d[0] + Rk[4] * d[1] + Rk[7] * d[2]) / sy;
-        double norm = hypot(dx, dy);
-        double ux = 1.0, uy = 0.0;
-        if (norm > END_ON_TOL) {
-            ux = -dy / norm;
-            uy = dx / norm;
-        }
-        double side[3], corner[4][3];
+        double far[3];
         for (int i = 0; i < 3; ++i)
-            side[i] = Rk[3 * i] * sx * ux + Rk[3 * i + 1] * sy * uy;
-        double r_prox = body->radii_m[c][0], r_dist = body->radii_m[c][1];
+            far[i] = tk[i] + Rk[3 * i + 2] * len;
+        double side[3], side_cam[3], t_cam[3], far_cam[3];
+        for (int i = 0; i < 3; ++i)
+            side[i] = Rk[3 * i] * sx * ux[c] + Rk[3 * i + 1] * sy * uy[c];
         for (int i = 0; i < 3; ++i) {
-            double prox = side[i] * r_prox, dist = side[i] * r_dist;
-            corner[0][i] = tk[i] - prox;
-            corner[1][i] = far[i] - dist;
-            corner[2][i] = far[i] + dist;
-            corner[3][i] = tk[i] + prox;
+            side_cam[i] = Rc[i] * side[0] + Rc[3 + i] * side[1] + Rc[6 + i] * side[2];
+            t_cam[i] = Rc[i] * tk[0] + Rc[3 + i] * tk[1] + Rc[6 + i] * tk[2] - eye_cam[i];
+            far_cam[i] = Rc[i] * far[0] + Rc[3 + i] * far[1] + Rc[6 + i] * far[2] - eye_cam[i];
         }
-        int ok = 1;
-        for (int j = 0; j < 4 && ok; ++j) {
-            double p[3];
-            for (int i = 0; i < 3; ++i)
-                p[i] = Rc[i] * corner[j][0] + Rc[3 + i] * corner[j][1] + Rc[6 + i] * corner[j][2]
-                       - eye_cam[i];
-            ok = project(cam, p[0], p[1], p[2], &quads[c][j][0], &quads[c][j][1]);
+        double r_prox = body->radii_m[c][0], r_dist = body->radii_m[c][1];
+        double *x = px + 4 * c, *y = py + 4 * c, *z = pz + 4 * c;
+        x[0] = t_cam[0] - side_cam[0] * r_prox;
+        y[0] = t_cam[1] - side_cam[1] * r_prox;
+        z[0] = t_cam[2] - side_cam[2] * r_prox;
+        x[1] = far_cam[0] - side_cam[0] * r_dist;
+        y[1] = far_cam[1] - side_cam[1] * r_dist;
+        z[1] = far_cam[2] - side_cam[2] * r_dist;
+        x[2] = far_cam[0] + side_cam[0] * r_dist;
+        y[2] = far_cam[1] + side_cam[1] * r_dist;
+        z[2] = far_cam[2] + side_cam[2] * r_dist;
+        x[3] = t_cam[0] + side_cam[0] * r_prox;
+        y[3] = t_cam[1] + side_cam[1] * r_prox;
+        z[3] = t_cam[2] + side_cam[2] * r_prox;
+    }
+    const double *dd = cam->D, *k = cam->K;
+    const int rational = cam->n_distortion == 8, skew = k[1] != 0.0;
+    double u_out[4 * N_CONES], v_out[4 * N_CONES];
+    int ok[4 * N_CONES];
+    for (int j = 0; j < 4 * N_CONES; ++j) {
+        int front = pz[j] > MIN_DEPTH_M;
+        double inv_z = 1.0 / (front ? pz[j] : 1.0);
+        double x = px[j] * inv_z, y = py[j] * inv_z;
+        double xx = x * x, yy = y * y, r2 = xx + yy;
+        double radial = ((r2 * dd[4] + dd[1]) * r2 + dd[0]) * r2 + 1.0;
+        if (rational)
+            radial /= ((r2 * dd[7] + dd[6]) * r2 + dd[5]) * r2 + 1.0;
+        double xy2 = x * y * 2.0;
+        double xd = x * radial + dd[2] * xy2 + (xx * 2.0 + r2) * dd[3];
+        double yd = y * radial + dd[3] * xy2 + (yy * 2.0 + r2) * dd[2];
+        double u = xd * k[0] + k[2];
+        if (skew)
+            u += k[1] * yd;
+        double v = yd * k[4] + k[5];
+        u_out[j] = u;
+        v_out[j] = v;
+        ok[j] = front & (fabs(u) <= DBL_MAX) & (fabs(v) <= DBL_MAX);
+    }
+    for (int c = 0; c < N_CONES; ++c) {
+        visible[c] = ok[4 * c] & ok[4 * c + 1] & ok[4 * c + 2] & ok[4 * c + 3];
+        for (int j = 0; j < 4; ++j) {
+            quads[c][j][0] = visible[c] ? u_out[4 * c + j] : FAR_PX;
+            quads[c][j][1] = visible[c] ? v_out[4 * c + j] : FAR_PX;
         }
-        visible[c] = ok;
-        if (!ok)
-            for (int j = 0; j < 4; ++j)
-                quads[c][j][0] = quads[c][j][1] = FAR_PX;
     }
 }
 
@@ -390,18 +415,13 @@ static inline double clip(double x, double lo, double hi)
     return x < lo ? lo : (x > hi ? hi : x);
 }
 
-/*
- * likelihood._nearest for one sample (coordinates already shifted by 1.5). The numpy version
- * reads a precomputed float64 map of (1 - V)^2 padded with 1; computing (1 - V)^2 here from the
- * float32 map padded with 0 gives the same doubles and reads half the memory.
- */
-static inline double nearest_cost(const float *padded, int width, int height, double u,
-                                  double v)
+/* likelihood._nearest for one sample (coordinates already shifted by 1.5). */
+static inline double nearest_cost(const uint8_t *padded, const double *cost_of_level, int width,
+                                  int height, double u, double v)
 {
     intptr_t col = (intptr_t)clip(u, 0.0, width + 1.0);
     intptr_t row = (intptr_t)clip(v, 0.0, height + 1.0);
-    double residual = 1.0 - (double)padded[row * (width + 2) + col];
-    return residual * residual;
+    return cost_of_level[padded[row * (width + 2) + col]];
 }
 
 /* Whether a (shifted) nearest-pixel sample's pixel lies in the image (likelihood._nearest). */
@@ -413,8 +433,8 @@ static inline int nearest_inside(int width, int height, double u, double v)
 }
 
 /* likelihood._bilinear_cost for one sample: (1 - V)^2 of the bilinearly read map. */
-static double bilinear_cost(const float *padded, int width, int height, double u, double v,
-                            int *inside)
+static double bilinear_cost(const uint8_t *padded, const double *value_of_level, int width,
+                            int height, double u, double v, int *inside)
 {
     *inside = u >= -0.5 && u < width - 0.5 && v >= -0.5 && v < height - 0.5;
     intptr_t stride = width + 2;
@@ -423,8 +443,9 @@ static double bilinear_cost(const float *padded, int width, int height, double u
     double fu = uc - u0, fv = vc - v0;
     intptr_t i00 = (intptr_t)((v0 + 1.0) * stride + (u0 + 1.0));
     intptr_t du = u0 < width, dv = (v0 < height) * stride;
-    double m00 = padded[i00], m01 = padded[i00 + du];
-    double m10 = padded[i00 + dv], m11 = padded[i00 + dv + du];
+    double m00 = value_of_level[padded[i00]], m01 = value_of_level[padded[i00 + du]];
+    double m10 = value_of_level[padded[i00 + dv]];
+    double m11 = value_of_level[padded[i00 + dv + du]];
     double value = (1 - fv) * ((1 - fu) * m00 + fu * m01) + fv * ((1 - fu) * m10 + fu * m11);
     return (1.0 - value) * (1.0 - value);
 }
@@ -459,14 +480,6 @@ static inline void shifted_corners(const double q[4][2], double shift, double *x
     }
 }
 
-/* A sample as the bilinear blend of the (shifted) corners, in the numpy version's order. */
-static inline void blend(const double *xs, const double *ys, const double *w, double *u,
-                         double *v)
-{
-    *u = xs[0] * w[0] + xs[1] * w[1] + xs[2] * w[2] + xs[3] * w[3];
-    *v = ys[0] * w[0] + ys[1] * w[1] + ys[2] * w[2] + ys[3] * w[3];
-}
-
 /* ------------------------------------------------------------------ the weighting function */
 
 /* Eq. 9's W (likelihood.foreground_ratio_factor). */
@@ -479,6 +492,61 @@ static double ratio_factor(double g_z, double g_x, double gamma)
     return pow(clip(1.0 - ratio, 0.0, 1.0), gamma);
 }
 
+/*
+ * The samples of one line of a quad: the points S + a_i D for the fractions a_i. A point of
+ * the quad at fractions (a, b) is the bilinear blend of its corners,
+ *     (1 - a)(1 - b) P0 + a (1 - b) P1 + a b P2 + (1 - a) b P3,
+ * which for a fixed b is S + a D with S = (1 - b) P0 + b P3 and D = (1 - b)(P1 - P0) +
+ * b (P2 - P3): the same points (to rounding) for two multiply-adds each.
+ */
+typedef struct {
+    double sx, sy, dx, dy;
+} hm_line;
+
+static inline hm_line quad_line(const double *xs, const double *ys, double b)
+{
+    hm_line l;
+    l.sx = (1.0 - b) * xs[0] + b * xs[3];
+    l.sy = (1.0 - b) * ys[0] + b * ys[3];
+    l.dx = (1.0 - b) * (xs[1] - xs[0]) + b * (xs[2] - xs[3]);
+    l.dy = (1.0 - b) * (ys[1] - ys[0]) + b * (ys[2] - ys[3]);
+    return l;
+}
+
+/*
+ * Sum of (1 - V)^2 over nearest-pixel samples of a line that lies wholly in the padded map
+ * (coordinates shifted by 1.5): no clipping needed; two partial sums to shorten the chain of
+ * additions.
+ */
+static inline double line_cost_in_map(const uint8_t *padded, const double *cost_of_level,
+                                      intptr_t stride, hm_line l, const double *a, int n)
+{
+    double s0 = 0.0, s1 = 0.0;
+    int i = 0;
+    for (; i + 1 < n; i += 2) {
+        intptr_t c0 = (intptr_t)(l.sx + a[i] * l.dx), r0 = (intptr_t)(l.sy + a[i] * l.dy);
+        intptr_t c1 = (intptr_t)(l.sx + a[i + 1] * l.dx);
+        intptr_t r1 = (intptr_t)(l.sy + a[i + 1] * l.dy);
+        s0 += cost_of_level[padded[r0 * stride + c0]];
+        s1 += cost_of_level[padded[r1 * stride + c1]];
+    }
+    if (i < n) {
+        intptr_t c0 = (intptr_t)(l.sx + a[i] * l.dx), r0 = (intptr_t)(l.sy + a[i] * l.dy);
+        s0 += cost_of_level[padded[r0 * stride + c0]];
+    }
+    return s0 + s1;
+}
+
+/* One sample at (u, v) (shifted for nearest lookup) on any path: cost, and inside-ness. */
+static inline double sample_cost(const uint8_t *padded, const hm_settings *s, int W, int H,
+                                 double u, double v, int *inside)
+{
+    if (s->bilinear)
+        return bilinear_cost(padded, s->value_of_level, W, H, u, v, inside);
+    *inside = nearest_inside(W, H, u, v);
+    return nearest_cost(padded, s->cost_of_level, W, H, u, v);
+}
+
 /* The terms of one pose in one camera: e_sil, e_edge, g_x (NaN when gamma = 0). */
 static void camera_terms(const double R[N_CONES][9], const double t[N_CONES][3],
                          const hm_body *body, const hm_camera *cam, const hm_settings *s,
@@ -488,54 +556,75 @@ static void camera_terms(const double R[N_CONES][9], const double t[N_CONES][3],
     int visible[N_CONES];
     project_quads(R, t, body, cam, quads, visible);
     const int W = cam->width, H = cam->height;
+    const intptr_t stride = W + 2;
     const double shift = s->bilinear ? 0.0 : 1.5;
     const int want_g_x = s->gamma > 0.0;
-    const int n_sil = s->n_sil, n_edge = s->n_edge_samples;
+    const int n_axial = s->n_axial, n_across = s->n_across, n_edge = s->n_edge;
+    const int n_sil = n_axial * n_across, n_edge_samples = 2 * n_edge;
     double sil_sum = 0.0, edge_sum = 0.0, area_sum = 0.0;
     for (int c = 0; c < N_CONES; ++c) {
+        if (!visible[c]) {
+            /* Every sample of a cone that is not wholly in front reads 0: it costs 1. */
+            sil_sum += n_sil;
+            if (s->use_edges)
+                edge_sum += n_edge_samples;
+            continue;
+        }
         double xs[4], ys[4];
         shifted_corners(quads[c], shift, xs, ys);
+        /* Samples are convex blends of the corners: if these lie in the padded map (with a
+         * margin for rounding), so do the samples, and nearest lookups need no clipping. */
+        int in_map = !s->bilinear;
+        for (int k = 0; k < 4 && in_map; ++k)
+            in_map = xs[k] >= 0.5 && xs[k] <= W + 0.5 && ys[k] >= 0.5 && ys[k] <= H + 0.5;
         int n_inside = 0;
-        for (int j = 0; j < n_sil; ++j) {
-            double u, v;
-            int inside = 0;
-            blend(xs, ys, s->sil_weights + 4 * j, &u, &v);
-            if (s->bilinear) {
-                sil_sum += bilinear_cost(cam->silhouette, W, H, u, v, &inside);
-            } else {
-                sil_sum += nearest_cost(cam->silhouette, W, H, u, v);
-                if (want_g_x)
-                    inside = nearest_inside(W, H, u, v);
-            }
-            if (!want_g_x || !inside)
+        for (int j = 0; j < n_across; ++j) {
+            hm_line l = quad_line(xs, ys, s->across[j]);
+            if (in_map && !want_g_x) {
+                sil_sum += line_cost_in_map(cam->silhouette, s->cost_of_level, stride, l,
+                                            s->axial, n_axial);
                 continue;
-            if (s->union_g_x) {
-                /* Count a sample once: skip it if an earlier visible cone's quad covers it. */
-                double uu = u - shift, vv = v - shift;
-                int covered = 0;
-                for (int k = 0; k < c && !covered; ++k)
-                    covered = visible[k] && inside_quad(uu, vv, quads[k]);
-                if (covered)
-                    continue;
             }
-            ++n_inside;
+            for (int i = 0; i < n_axial; ++i) {
+                double u = l.sx + s->axial[i] * l.dx, v = l.sy + s->axial[i] * l.dy;
+                int inside;
+                sil_sum += sample_cost(cam->silhouette, s, W, H, u, v, &inside);
+                if (!want_g_x || !inside)
+                    continue;
+                if (s->union_g_x) {
+                    /* Count a sample once: skip it if an earlier visible cone's quad covers
+                     * it. */
+                    double uu = u - shift, vv = v - shift;
+                    int covered = 0;
+                    for (int k = 0; k < c && !covered; ++k)
+                        covered = visible[k] && inside_quad(uu, vv, quads[k]);
+                    if (covered)
+                        continue;
+                }
+                ++n_inside;
+            }
         }
         if (s->use_edges) {
-            for (int j = 0; j < n_edge; ++j) {
-                double u, v;
-                int inside;
-                blend(xs, ys, s->edge_weights + 4 * j, &u, &v);
-                if (s->bilinear)
-                    edge_sum += bilinear_cost(cam->edges, W, H, u, v, &inside);
-                else
-                    edge_sum += nearest_cost(cam->edges, W, H, u, v);
+            for (int side = 0; side < 2; ++side) {
+                hm_line l = quad_line(xs, ys, (double)side);
+                if (in_map) {
+                    edge_sum += line_cost_in_map(cam->edges, s->cost_of_level, stride, l,
+                                                 s->edge_axial, n_edge);
+                    continue;
+                }
+                for (int i = 0; i < n_edge; ++i) {
+                    int inside;
+                    edge_sum += sample_cost(cam->edges, s, W, H,
+                                            l.sx + s->edge_axial[i] * l.dx,
+                                            l.sy + s->edge_axial[i] * l.dy, &inside);
+                }
             }
         }
         if (want_g_x && n_inside > 0)
             area_sum += quad_area(quads[c]) * ((double)n_inside / n_sil);
     }
     *e_sil = sil_sum / ((double)N_CONES * n_sil);
-    *e_edge = s->use_edges ? edge_sum / ((double)N_CONES * n_edge) : 0.0;
+    *e_edge = s->use_edges ? edge_sum / ((double)N_CONES * n_edge_samples) : 0.0;
     *g_x = want_g_x ? fmin(area_sum / ((double)W * H), 1.0) : NAN;
 }
 
@@ -551,7 +640,7 @@ int hmmapf_weighting_terms(int64_t n, const double *q, const hm_body *body,
                            double *log_w, uint8_t *valid, double *e_sil, double *e_edge,
                            double *g_x, double *ratio_w)
 {
-    if (n_cameras < 1 || s->n_sil < 1 || s->n_edge_samples < 1)
+    if (n_cameras < 1 || s->n_axial < 1 || s->n_across < 1 || s->n_edge < 2)
         return -1;
     for (int64_t i = 0; i < n; ++i) {
         const double *qi = q + i * N_DOF;

@@ -3,6 +3,7 @@
 from dataclasses import dataclass
 import math
 import numbers
+import os
 
 import numpy as np
 
@@ -45,6 +46,11 @@ class WeightingSettings:
         Reject poses outside the joint limits passed to :func:`log_weights`.
     reject_self_intersection : bool
         Reject self-intersecting poses.
+    n_threads : int
+        Threads the native backend splits a call's particles over (0: one per CPU this process
+        may run on, ``os.sched_getaffinity``); the result is the same for any count. A call
+        uses at most one thread per :data:`hmmapf_ros.native.MIN_PARTICLES_PER_THREAD`
+        particles (the numpy backend runs in the calling thread).
     """
 
     n_axial: int = 8
@@ -57,9 +63,10 @@ class WeightingSettings:
     ratio_mode: str = 'divide'
     use_limits: bool = True
     reject_self_intersection: bool = True
+    n_threads: int = 0
 
     def __post_init__(self):
-        for name, lo in (('n_axial', 1), ('n_across', 1), ('n_edge', 2)):
+        for name, lo in (('n_axial', 1), ('n_across', 1), ('n_edge', 2), ('n_threads', 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < lo:
                 raise ConfigError(f'{name} must be an integer >= {lo}, got {value!r}')
@@ -79,17 +86,37 @@ class WeightingSettings:
                 raise ConfigError(f'{name} must be a bool, got {getattr(self, name)!r}')
 
     @property
+    def threads(self):
+        """int: the thread count ``n_threads`` stands for (>= 1)."""
+        if self.n_threads:
+            return self.n_threads
+        try:
+            return max(len(os.sched_getaffinity(0)), 1)
+        except AttributeError:                  # not on Linux
+            return os.cpu_count() or 1
+
+    @property
+    def sample_grid(self):
+        """The fractions the samples of a cone are made of, three 1-D float64 arrays.
+
+        ``a_sil`` (n_axial,) along the axis and ``b_sil`` (n_across,) across it (the silhouette
+        samples are their grid), and ``a_edge`` (n_edge,) along each long side (b = 0 and 1).
+        """
+        a_sil = (np.arange(self.n_axial) + 0.5) / self.n_axial
+        b_sil = (np.arange(self.n_across) + 0.5) / self.n_across
+        return a_sil, b_sil, np.linspace(0.0, 1.0, self.n_edge)
+
+    @property
     def silhouette_fractions(self):
         """(a, b) of the silhouette samples of one cone, each (n_axial * n_across,)."""
-        a = (np.arange(self.n_axial) + 0.5) / self.n_axial
-        b = (np.arange(self.n_across) + 0.5) / self.n_across
+        a, b, _ = self.sample_grid
         aa, bb = np.meshgrid(a, b, indexing='ij')
         return aa.ravel(), bb.ravel()
 
     @property
     def edge_fractions(self):
         """(a, b) of the edge samples of one cone, each (2 * n_edge,): side b = 0, then b = 1."""
-        a = np.linspace(0.0, 1.0, self.n_edge)
+        a = self.sample_grid[2]
         return np.concatenate([a, a]), np.repeat([0.0, 1.0], self.n_edge)
 
 
