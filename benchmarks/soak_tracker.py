@@ -170,6 +170,8 @@ def main(argv=None):
                   f'{row[5]:9d}  {row[6]:4d}  {row[7]:6.1f}  {row[8]:10d}  {row[9]:>5}  '
                   f'{row[10]:>7}  {row[11]:>6}  {row[12]:>10}', flush=True)
             next_report += args.report_s
+    except KeyboardInterrupt:
+        print('interrupted', flush=True)
     finally:
         player.send_signal(signal.SIGINT)
         player.wait(timeout=20)
