@@ -76,6 +76,11 @@
     sync_slop_s: 0.005
     # A camera silent for this long is left out until it returns (s). Range [0.05, 600.0].
     camera_timeout_s: 1.0
+    # After a jump in time (a bag looped or replayed, a driver restarted) learn the background
+    # anew from the next background_frames frames instead of keeping it: for inputs that start
+    # with the empty scene each time, so that a tracker started while a person was in view
+    # comes back.
+    relearn_background_on_jump: false
     # "images": read the cameras' images and compute their evidence here. "evidence": read the
     # silhouette and edge maps of one `evidence` node per camera (<cam>/hmmapf/silhouette,
     # edges, evidence_camera_info) and only filter; the evidence parameters are then the

@@ -339,10 +339,14 @@ class TrackerNode(Node):
             cause = ('back', 'a bag looped or replayed, a driver restarted, a clock reset') \
                 if after < before else ('forward', 'a clock set forward, a stream back after a '
                                         'long silence, a skipped gap')
+            relearn = self.p['relearn_background_on_jump'] and not self.evidence_input
+            if relearn:
+                self.live.rig.forget_backgrounds()
             self.get_logger().warning(
                 f'time jumped {cause[0]} on {jump_cam}/{jump_topic}: stamp {after} ns after '
-                f'{before} ns ({cause[1]}); starting the synchroniser and the track again '
-                f'(the background is kept)')
+                f'{before} ns ({cause[1]}); starting the synchroniser and the track again ' +
+                ('and learning the background anew (relearn_background_on_jump)' if relearn
+                 else '(the background is kept)'))
         if synced is None:
             return
         self.stats['sets'] += 1

@@ -89,6 +89,11 @@ class TrackerNodeSettings:
         'stamp': each image is synchronised with the camera_info of the same stamp (within
         the slop). 'arrival': only images are synchronised; each uses the latest camera_info
         of its camera, for drivers that stamp the two differently.
+    relearn_background_on_jump : bool
+        After a jump in time (a bag looped or replayed, a driver restarted), learn every
+        camera's background anew from the next ``background_frames`` frames instead of keeping
+        it: for inputs that start with the empty scene each time, so that a tracker started
+        while a person was in view (and so learned a wrong background) comes back.
     input_mode : {'images', 'evidence'}
         'images': the tracker reads the cameras' images and computes their evidence itself.
         'evidence': it reads the silhouette and edge maps that one ``evidence`` node per
@@ -113,6 +118,7 @@ class TrackerNodeSettings:
     world_frame: str = 'world'
     camera_info_pairing: str = 'stamp'
     input_mode: str = 'images'
+    relearn_background_on_jump: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, 'cameras', tuple(self.cameras))
@@ -246,6 +252,11 @@ TRACKER_PARAMETERS = (
                   'synchronised set (s)', range=(0.0, 1.0), read_only=False),
     _tracker('camera_timeout_s', 'camera_timeout_s', 'A camera silent for this long is left '
              'out until it returns (s)', range=(0.05, 600.0), read_only=False),
+    _tracker('relearn_background_on_jump', 'relearn_background_on_jump', 'After a jump in '
+             'time (a bag looped or replayed, a driver restarted) learn the background anew '
+             'from the next background_frames frames instead of keeping it: for inputs that '
+             'start with the empty scene each time, so that a tracker started while a person '
+             'was in view comes back', read_only=False),
     _tracker('input_mode', 'input_mode', '"images": read the cameras\' images and compute '
              'their evidence here. "evidence": read the silhouette and edge maps of one '
              '`evidence` node per camera (<cam>/hmmapf/silhouette, edges, '

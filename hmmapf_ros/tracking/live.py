@@ -234,7 +234,14 @@ class RigEvidence:
 
     def background_progress(self):
         """dict: background frames learned so far per camera."""
-        return {name: ex.n_background_frames(name) for name, (ex, _) in self._extractors.items()}
+        return {name: ex.n_background_frames(name)
+                for name, (ex, _) in list(self._extractors.items())}
+
+    def forget_backgrounds(self):
+        """Drop every camera's background model: the next ``background_frames`` frames of each
+        camera are learned anew (after a jump in time, for a bag whose every pass starts with
+        the empty scene). Frames whose evidence already runs finish with the old model."""
+        self._extractors = {}
 
     def _extractor(self, camera):
         """The camera's extractor and the camera it was made for (new if the size changed)."""

@@ -4,7 +4,8 @@ A short dataset bag (2 cameras at half size, 16 empty-room and 16 person frames)
 loop with its recorded stamps, so every pass starts with the stamps jumping back. Each test
 breaks one thing and asserts that the system comes back, and what it loses:
 
-- the tracker killed (SIGKILL) and started again: the new one learns the background at the next
+- the tracker killed (SIGKILL) and started again: it comes up mid-stream, maybe with the person
+  in view, and with ``relearn_background_on_jump`` learns the background anew from the next
   pass's empty frames and tracks again;
 - the player killed and started again (the only publisher gone from the graph and back): the
   tracker, which kept running, tracks again, having logged the jump back once;
@@ -57,13 +58,17 @@ class Graph:
         self.logs[process.pid] = log
         return process
 
-    def tracker(self, name='tracker'):
-        return self.start(name, [executable('tracker'), '--ros-args', '-p', 'background_frames:=10',
-                                 '-p', 'n_particles:=20', '-p', 'init_mode:=ground_truth'])
+    def tracker(self, name='tracker', *params):
+        args = [executable('tracker'), '--ros-args', '-p', 'background_frames:=10', '-p',
+                'n_particles:=20', '-p', 'init_mode:=ground_truth']
+        return self.start(name, args + [a for p in params for a in ('-p', p)])
 
-    def player(self, bag, name='player'):
+    def player(self, bag, name='player', wait=True):
+        # With a tracker: wait for its subscriptions, so that a tracker that is up learns its
+        # background from the empty frames at the bag's start.
         return self.start(name, [executable('player'), '--ros-args', '-p', f'bag:={bag}', '-p',
-                                 f'rate:={RATE}', '-p', 'loop:=true'])
+                                 f'rate:={RATE}', '-p', 'loop:=true', '-p',
+                                 f'wait_for_subscribers_s:={30.0 if wait else 0.0}'])
 
     def listener(self):
         return self.start('listener', [PYTHON, '-P', str(HELPERS / 'estimate_listener.py'),
@@ -154,12 +159,14 @@ def test_a_tracker_killed_and_started_again_tracks_again(graph, loop_bag):
     first.kill()                                        # SIGKILL: no clean-up at all
     first.wait(timeout=10)
     killed = time.monotonic()
-    second = graph.tracker('tracker_2')
+    # Started mid-stream, it may learn its background while the person is in view; at the next
+    # pass (the stamps jump back) it learns it anew from the empty frames.
+    second = graph.tracker('tracker_2', 'relearn_background_on_jump:=true')
     estimates = graph.wait_for(_tracked_after(killed), 6 * PASS_S + 30,
                                'the restarted tracker tracks again')
     back = min(e['wall'] for e in estimates if e['wall'] > killed and e['status'] == TRACKING)
-    # What it loses: the rest of the pass it was killed in, a pass to learn the background
-    # from the empty-room frames, and its start-up (at most two passes more under load).
+    # What it loses: its start-up, the rest of the pass it came up in and the next pass's
+    # background frames (a pass more under load).
     assert back - killed < 4 * PASS_S + 20, (back - killed, PASS_S)
     assert 'Traceback' not in graph.log(second)
 
@@ -211,7 +218,7 @@ def test_a_recorder_stopped_by_sigterm_leaves_a_complete_bag(graph, loop_bag, tm
         executable('recorder'), '--ros-args', '-p', f'out:={out}', '-p',
         'topics:=[/cam0/camera_info, /ground_truth/markers]'])
     time.sleep(2.0)
-    graph.player(loop_bag)
+    graph.player(loop_bag, wait=False)
     _wait_for_log(graph, recorder, 'recording 2 topics')
     time.sleep(PASS_S + 2.0)
     recorder.send_signal(signal.SIGTERM)
@@ -236,7 +243,7 @@ def test_a_recorder_killed_by_sigkill_loses_at_most_its_flush_period(graph, loop
         executable('recorder'), '--ros-args', '-p', f'out:={out}', '-p',
         'topics:=[/cam0/camera_info]', '-p', 'flush_period_s:=0.5'])
     time.sleep(2.0)
-    graph.player(loop_bag)
+    graph.player(loop_bag, wait=False)
     _wait_for_log(graph, recorder, 'recording 1 topics')
     time.sleep(2 * PASS_S)
     recorder.kill()

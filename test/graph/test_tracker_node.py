@@ -232,6 +232,32 @@ def test_a_replayed_input_whose_stamps_jump_back_is_tracked_again(tmp_path):
     assert text.count('time jumped back') == 1 and 'Traceback' not in text
 
 
+def test_a_background_learned_with_the_person_in_view_is_learned_anew_after_a_jump(tmp_path):
+    require_built_package()
+    env = isolated_ros_env()
+    log = tmp_path / 'tracker.log'
+    args = [_tracker_exe(), '--ros-args', '-p', 'background_frames:=5', '-p', 'n_particles:=20',
+            '-p', 'init_mode:=auto', '-p', 'relearn_background_on_jump:=true']
+    with open(log, 'w') as stream:
+        tracker = subprocess.Popen(args, env=env, stdout=stream, stderr=subprocess.STDOUT)
+        try:
+            feeder = subprocess.run([PYTHON, str(HELPERS / 'tracker_feeder.py'), 'person_first'],
+                                    env=env, capture_output=True, text=True, timeout=180)
+        finally:
+            assert _stop(tracker) == 0
+    assert feeder.returncode == 0, feeder.stderr
+    estimates = [json.loads(line) for line in feeder.stdout.splitlines()][:-1]
+    first = 1_000_000_000_000
+    # after the rewind: 6 empty sets (the new background), then 8 person sets
+    person = {first + 50_000_000 * k for k in range(7, 15)}
+    jumped = next(i for i in range(1, len(estimates))
+                  if estimates[i]['stamp'] < estimates[i - 1]['stamp'])
+    tracked = [e for e in estimates[jumped:] if e['status'] == 3 and e['stamp'] in person]
+    assert len(tracked) >= 3, [e['status'] for e in estimates]
+    text = log.read_text()
+    assert 'learning the background anew' in text and 'Traceback' not in text
+
+
 def test_camera_info_stamped_off_its_image_is_named_and_paired_by_arrival_on_request(tmp_path):
     require_built_package()
     env = isolated_ros_env()

@@ -262,6 +262,11 @@ SCRIPTS = {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'],
         'steps': [('background', 6), ('person', 8), ('rewind', 0), ('background', 6),
                   ('person', 8)]},
+    # a tracker started while the person is in view learns them into its background; the
+    # input then starts again (stamps jump back 0.65 s, beyond jump_back_s) with the empty room
+    'person_first': {
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'],
+        'steps': [('person', 14), ('rewind', 0), ('background', 6), ('person', 8)]},
     # nobody walks: background, then the empty room (a second tracker's input)
     'empty_room': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'],
