@@ -145,7 +145,7 @@ def on_estimate(m):
 drops = []
 def on_diag(m):
     for s in m.status:
-        if s.name.startswith('hmmapf_tracker'):
+        if 'hmmapf_tracker' in s.name:
             diag.update({kv.key: kv.value for kv in s.values})
             if 'dropped_sets' in diag:
                 drops.append((time.time(), int(diag['dropped_sets'])))
