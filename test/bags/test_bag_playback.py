@@ -30,7 +30,9 @@ def test_settings_validation():
             ({'bag': 'b', 'topics': ('cam0/image_raw',)}, 'absolute ROS topic name'),
             ({'bag': 'b', 'topics': ('/a', '/a')}, 'lists a topic twice'),
             ({'bag': 'b', 'remap': ('/a:/b',)}, 'remap entries must look like /from:=/to'),
-            ({'bag': 'b', 'wait_for_topics': ('ground_truth',)}, 'absolute ROS topic name')]:
+            ({'bag': 'b', 'wait_for_topics': ('ground_truth',)}, 'absolute ROS topic name'),
+            ({'bag': 'b', 'max_gap_s': -1.0}, 'max_gap_s must be a finite number'),
+            ({'bag': 'b', 'skip_gaps': True, 'max_gap_s': 0.0}, 'skip_gaps needs max_gap_s')]:
         with pytest.raises(ConfigError, match=message):
             PlayerSettings(**kwargs)
 
@@ -125,3 +127,16 @@ def test_restamp_header_that_is_not_the_first_field(tmp_path):
     assert [d.id for d in decoded] == [0, 1, 2]
     # Recorded stamps 100, 100, 101 s -> new stamps 7, 7, 8 s.
     assert [d.header.stamp.sec for d in decoded] == [7, 7, 8]
+
+
+def test_skip_gaps_takes_every_gap_of_max_gap_s_or_more_out_of_the_wall_offsets(bag):
+    # The test bag's frames are 0.1 s apart: with max_gap_s 0.1 every step between frames is a
+    # gap, and messages of one frame (equal log times) are never apart.
+    with BagReader(bag.path) as reader:
+        plain = list(playback_schedule(reader, PlayerSettings(bag='b')))
+        skipped = list(playback_schedule(reader, PlayerSettings(bag='b', max_gap_s=0.1,
+                                                                skip_gaps=True)))
+        assert reader.gaps(0.1) and reader.gaps(0.2) == []
+    assert [d.message for d in skipped] == [d.message for d in plain]
+    assert all(d.wall_offset_s == 0.0 for d in skipped)
+    assert plain[-1].wall_offset_s == pytest.approx(5 / FPS)
