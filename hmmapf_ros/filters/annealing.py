@@ -20,6 +20,8 @@ an arm, the global pose, ...) is swapped between the two, so good sub-solutions 
 different particles can combine.
 """
 
+from functools import lru_cache
+
 import numpy as np
 
 from hmmapf_ros import native
@@ -197,11 +199,25 @@ def crossover(particles, groups, rate, rng):
     first, second = order[0:n - 1:2], order[1:n:2]
     swap = rng.random(first.size) < rate
     chosen_group = rng.integers(0, len(groups), size=first.size)
-    group_masks = np.zeros((len(groups), d), dtype=bool)
-    for g, columns in enumerate(groups):
-        group_masks[g, list(columns)] = True
-    mask = group_masks[chosen_group] & swap[:, None]          # (pairs, d): columns to swap
+    mask = _group_masks(_as_key(groups), d)[chosen_group] & swap[:, None]   # (pairs, d)
     a, b = out[first], out[second]
     out[first] = np.where(mask, b, a)
     out[second] = np.where(mask, a, b)
     return out
+
+
+def _as_key(groups):
+    """The groups as a tuple of tuples of int (hashable, for :func:`_group_masks`)."""
+    if isinstance(groups, tuple) and all(isinstance(g, tuple) for g in groups):
+        return groups
+    return tuple(tuple(int(c) for c in columns) for columns in groups)
+
+
+@lru_cache(maxsize=16)
+def _group_masks(groups, d):
+    """(len(groups), d) bool: row g marks the columns of group g (read-only, cached)."""
+    masks = np.zeros((len(groups), d), dtype=bool)
+    for g, columns in enumerate(groups):
+        masks[g, list(columns)] = True
+    masks.flags.writeable = False
+    return masks
