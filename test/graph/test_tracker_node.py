@@ -1,6 +1,7 @@
 """The tracker node over real DDS: bad input never stops it, and its parameters are checked."""
 
 import json
+import os
 from pathlib import Path
 import signal
 import subprocess
@@ -28,16 +29,20 @@ def _stop(process, timeout=20):
         return None
 
 
-def _feed(tracker_args, script):
-    """Run the tracker, feed it a tracker_feeder.py script, stop it (exit 0); the JSON lines."""
+def _feed(tracker_args, script, log=None):
+    """Run the tracker, feed it a tracker_feeder.py script, stop it (exit 0); the JSON lines.
+
+    ``log``: a path for the tracker's stdout and stderr (default: discarded).
+    """
     env = isolated_ros_env()
-    tracker = subprocess.Popen(tracker_args, env=env, stdout=subprocess.DEVNULL,
-                               stderr=subprocess.DEVNULL)
-    try:
-        feeder = subprocess.run([PYTHON, str(HELPERS / 'tracker_feeder.py'), script],
-                                env=env, capture_output=True, text=True, timeout=180)
-    finally:
-        assert _stop(tracker) == 0
+    with open(log or os.devnull, 'w') as stream:
+        tracker = subprocess.Popen(tracker_args, env=env, stdout=stream,
+                                   stderr=subprocess.STDOUT)
+        try:
+            feeder = subprocess.run([PYTHON, str(HELPERS / 'tracker_feeder.py'), script],
+                                    env=env, capture_output=True, text=True, timeout=180)
+        finally:
+            assert _stop(tracker) == 0
     assert feeder.returncode == 0, feeder.stderr
     return [json.loads(line) for line in feeder.stdout.splitlines()]
 
@@ -209,19 +214,10 @@ def test_camera_extrinsics_come_from_tf_static_in_the_world_frame():
 
 def test_a_replayed_input_whose_stamps_jump_back_is_tracked_again(tmp_path):
     require_built_package()
-    env = isolated_ros_env()
     log = tmp_path / 'tracker.log'
     args = [_tracker_exe(), '--ros-args', '-p', 'background_frames:=5', '-p', 'n_particles:=20',
             '-p', 'init_mode:=auto']
-    with open(log, 'w') as stream:
-        tracker = subprocess.Popen(args, env=env, stdout=stream, stderr=subprocess.STDOUT)
-        try:
-            feeder = subprocess.run([PYTHON, str(HELPERS / 'tracker_feeder.py'), 'replayed'],
-                                    env=env, capture_output=True, text=True, timeout=180)
-        finally:
-            assert _stop(tracker) == 0
-    assert feeder.returncode == 0, feeder.stderr
-    estimates = [json.loads(line) for line in feeder.stdout.splitlines()][:-1]
+    estimates = _feed(args, 'replayed', log)[:-1]
     first = 1_000_000_000_000
     # each pass's person sets are stamped 7..14 sets after the start
     person = {first + 50_000_000 * k for k in range(7, 15)}
@@ -236,19 +232,10 @@ def test_a_replayed_input_whose_stamps_jump_back_is_tracked_again(tmp_path):
 
 def test_a_background_learned_with_the_person_in_view_is_learned_anew_after_a_jump(tmp_path):
     require_built_package()
-    env = isolated_ros_env()
     log = tmp_path / 'tracker.log'
     args = [_tracker_exe(), '--ros-args', '-p', 'background_frames:=5', '-p', 'n_particles:=20',
             '-p', 'init_mode:=auto', '-p', 'relearn_background_on_jump:=true']
-    with open(log, 'w') as stream:
-        tracker = subprocess.Popen(args, env=env, stdout=stream, stderr=subprocess.STDOUT)
-        try:
-            feeder = subprocess.run([PYTHON, str(HELPERS / 'tracker_feeder.py'), 'person_first'],
-                                    env=env, capture_output=True, text=True, timeout=180)
-        finally:
-            assert _stop(tracker) == 0
-    assert feeder.returncode == 0, feeder.stderr
-    estimates = [json.loads(line) for line in feeder.stdout.splitlines()][:-1]
+    estimates = _feed(args, 'person_first', log)[:-1]
     first = 1_000_000_000_000
     # after the rewind: 6 empty sets (the new background), then 8 person sets
     person = {first + 50_000_000 * k for k in range(7, 15)}
@@ -262,23 +249,13 @@ def test_a_background_learned_with_the_person_in_view_is_learned_anew_after_a_ju
 
 def test_camera_info_stamped_off_its_image_is_named_and_paired_by_arrival_on_request(tmp_path):
     require_built_package()
-    env = isolated_ros_env()
     base = [_tracker_exe(), '--ros-args', '-p', 'background_frames:=5', '-p',
             'n_particles:=20', '-p', 'init_mode:=auto']
     runs = {}
     for pairing in ('stamp', 'arrival'):
         log = tmp_path / f'{pairing}.log'
-        with open(log, 'w') as stream:
-            tracker = subprocess.Popen(base + ['-p', f'camera_info_pairing:={pairing}'],
-                                       env=env, stdout=stream, stderr=subprocess.STDOUT)
-            try:
-                feeder = subprocess.run([PYTHON, str(HELPERS / 'tracker_feeder.py'),
-                                         'info_offset'], env=env, capture_output=True,
-                                        text=True, timeout=180)
-            finally:
-                assert _stop(tracker) == 0
-        assert feeder.returncode == 0, feeder.stderr
-        estimates = [json.loads(line) for line in feeder.stdout.splitlines()][:-1]
+        estimates = _feed(base + ['-p', f'camera_info_pairing:={pairing}'], 'info_offset',
+                          log)[:-1]
         runs[pairing] = (estimates, log.read_text())
     estimates, text = runs['stamp']
     assert estimates == [], estimates                   # no set of the rig completes
