@@ -15,7 +15,11 @@ truth. Per frame it records:
   of poses, R layers' worth, timed after the step (so "weighting (rest)" = weighting minus it),
   by the weighting backend in use (the C port of :mod:`hmmapf_ros.native` when it is built),
 * the end-to-end wall time of ``LiveTracker.process``; the real-time factor is the video's
-  frame period (1/60 s) over the median of it (> 1: faster than real time).
+  frame period (1/60 s) over the median of it (> 1: faster than real time),
+* for the per-stage rows also the throughput over the whole run (:func:`time_live_wall`:
+  wall time over the frames divided by their number), one set at a time and with the node's
+  overlap (set n + 1's evidence in the worker threads while set n is filtered, as
+  :mod:`hmmapf_ros.tracking.scheduler` schedules a busy node).
 
 Medians over frames are reported (the machine is shared, so means would carry other work's
 noise). Peak memory: ``resource.getrusage`` (the process's maximum resident set) and the
@@ -285,6 +289,58 @@ def time_live(scene, filter_settings, evidence_scale=0.5, weighting=None, seed=0
     return out
 
 
+def time_live_wall(scene, filter_settings, evidence_scale=0.5, seed=0, overlap=False):
+    """Track a rendered scene and return the wall time over the run per frame (ms).
+
+    With ``overlap``, :meth:`LiveTracker.prepare` of set n + 1 is called before
+    :meth:`LiveTracker.finish` of set n, so the next set's evidence (C background model and
+    OpenCV, which release the GIL) runs in the worker threads while the filter step runs in
+    this thread: the node's schedule when sets arrive faster than it finishes them
+    (:mod:`hmmapf_ros.tracking.scheduler`). Without, one set at a time (``process``).
+
+    Parameters
+    ----------
+    scene : RenderedScene
+    filter_settings : FilterSettings
+    evidence_scale : float
+    seed : int
+    overlap : bool
+
+    Returns
+    -------
+    float
+        Wall milliseconds from the second person frame's prepare to the last finish, divided
+        by the frames in between (the first person frame initialises and is not timed).
+    """
+    from hmmapf_ros.tracking.live import LiveSettings, LiveTracker
+    model = ActivityModel.load(DATA_DIR / 'walk_known_07.npz')
+    settings = LiveSettings(background_frames=len(scene.background),
+                            evidence=EvidenceSettings(scale=evidence_scale),
+                            tracker=TrackerSettings(filter=filter_settings))
+    live = LiveTracker(model, scene.shape, settings, np.random.default_rng(seed))
+    try:
+        for frames in scene.background:
+            live.process(frames)
+        live.process(scene.frames[0], scene.poses[0])
+        timed = scene.frames[1:]
+        if not timed:
+            return float('nan')
+        start = time.perf_counter()
+        if overlap:
+            pending = live.prepare(timed[0])
+            for frames in timed[1:]:
+                following = live.prepare(frames)
+                live.finish(pending)
+                pending = following
+            live.finish(pending)
+        else:
+            for frames in timed:
+                live.process(frames)
+        return 1000.0 * (time.perf_counter() - start) / len(timed)
+    finally:
+        live.close()
+
+
 def step_peak_memory(scene, filter_settings, evidence_scale=0.5):
     """tracemalloc peak (MiB) of Python allocations during one filter step of a scene."""
     from hmmapf_ros.tracking import Tracker
@@ -352,6 +408,9 @@ def run_benchmark(settings=None, progress=None):
     for kind, n in (('hmm_apf', 40), ('apf', 40), ('apf', 200)):
         note(f'stages: {kind} {n}x5')
         row = time_live(base, FilterSettings(kind=kind, n_particles=n), s.evidence_scale)
+        for key, overlap in (('wall', False), ('overlapped', True)):
+            row[key] = time_live_wall(base, FilterSettings(kind=kind, n_particles=n),
+                                      s.evidence_scale, overlap=overlap)
         out['stages'].append({'filter': kind, 'particles': n, **row})
     for n in s.particles:
         for kind in ('hmm_apf', 'apf'):
@@ -420,8 +479,9 @@ def markdown_report(results, metadata):
         lines += ['```bash', metadata['command'], '```', '']
     lines += ['## Per-stage time per frame (2 cameras, 640x480)', '',
               '| filter | B x R | evidence / camera | evidence (set) | ' +
-              ' | '.join(STAGES) + ' | filter step | end to end | real-time factor |',
-              '|' + '---|' * (9 + len(STAGES) - 2)]
+              ' | '.join(STAGES) + ' | filter step | end to end | real-time factor | '
+              'run / frame | run / frame, overlapped | real-time factor, overlapped |',
+              '|' + '---|' * (12 + len(STAGES) - 2)]
     for row in results['stages']:
         cams = [k for k in row if k.startswith('evidence/')]
         per_cam = ', '.join(_fmt(row[k]) for k in sorted(cams))
@@ -429,11 +489,18 @@ def markdown_report(results, metadata):
                      f'{_fmt(row.get("evidence"))} | ' +
                      ' | '.join(_fmt(row.get(k), 2) for k in STAGES) +
                      f' | {_fmt(row.get("step"))} | {_fmt(row.get("total"))} | '
-                     f'{_fmt(period / row.get("total", np.nan), 2)} |')
+                     f'{_fmt(period / row.get("total", np.nan), 2)} | '
+                     f'{_fmt(row.get("wall"))} | {_fmt(row.get("overlapped"))} | '
+                     f'{_fmt(period / row.get("overlapped", np.nan), 2)} |')
     lines += ['', f'Real-time factor = frame period ({period:.1f} ms at {results["fps"]:g} '
               'fps) / end-to-end time per frame (LiveTracker.process on decoded images: '
               'evidence + filter); above 1 is faster than real time. Decoding the bag\'s JPEG '
-              'images is not included.', '',
+              'images is not included. "Run / frame": the wall time of a whole run of the '
+              'frames over their number (a mean, stalls included), one set at a time; '
+              '"overlapped": the same run as the node schedules it when it is busy (the next '
+              'set\'s evidence in the worker threads while this set is filtered, '
+              'LiveTracker.prepare before finish), so it shows what the two cores give '
+              'together.', '',
               '## Scaling with particles per layer (2 cameras, 640x480, 5 layers)', '',
               '| filter | B x R | evaluations / frame | filter step | weighting | '
               'propagation | end to end | real-time factor | frames timed |',
