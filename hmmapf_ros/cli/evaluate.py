@@ -100,7 +100,7 @@ def _parser():
 
 
 def _one(args, progress):
-    from hmmapf_ros.evaluation.experiments import run_tasks, Task, machine_metadata
+    from hmmapf_ros.evaluation.experiments import git_commit, run_tasks, Task, machine_metadata
     from hmmapf_ros.evaluation.offline import RunConfig
     from hmmapf_ros.evaluation.results import (
         markdown_table, plot_fig2, summarise, write_results_csv, write_results_json)
@@ -121,9 +121,10 @@ def _one(args, progress):
     evidence = EvidenceSettings(scale=args.evidence_scale)
     tasks = [Task(args.bag, config, seed, 'single', args.cache_dir, evidence)
              for seed in range(args.seeds)]
+    commit = git_commit()                # the code that runs, before any later commit
     runs = [r for _, r in run_tasks(tasks, args.processes, progress)]
     out = Path(args.out or '/tmp/hmmapf_eval/results')
-    write_results_json(out / 'results.json', runs, machine_metadata())
+    write_results_json(out / 'results.json', runs, machine_metadata(commit))
     write_results_csv(out / 'results.csv', runs)
     summary = summarise(runs)
     table = markdown_table([summary])
@@ -137,11 +138,13 @@ def _one(args, progress):
 
 def _all(args, progress, argv):
     from hmmapf_ros.evaluation.experiments import (
-        machine_metadata, paper_experiments, render_bags, run_experiments, write_report)
+        git_commit, machine_metadata, paper_experiments, render_bags, run_experiments,
+        write_report)
     from hmmapf_ros.evaluation.results import write_results_csv, write_results_json
     from hmmapf_ros.evaluation.body_size import body_size_experiment, render_body_size_bags
     from hmmapf_ros.evaluation.robustness import render_robustness_bags, robustness_experiment
     start = time.perf_counter()
+    commit = git_commit()                # the code that runs, before any later commit
     note = None if args.quiet else (lambda m: print(m, file=sys.stderr))
     wanted = set(args.only or ('a_known', 'a_unknown', 'b_mono', 'c_rho', 'c_particles',
                                'd_auto', 'e_robust', 'f_body_size'))
@@ -159,7 +162,7 @@ def _all(args, progress, argv):
         experiments.append(body_size_experiment(args.bags_dir, args.robustness_seeds,
                                                 args.frames, args.subjects))
     results, seconds = run_experiments(experiments, args.cache_dir, args.processes, progress)
-    metadata = machine_metadata()
+    metadata = machine_metadata(commit)
     metadata['experiments'] = {e.key: {'title': e.title, 'measures': list(e.measures)}
                                for e in experiments}
     metadata['experiment_wall_s'] = seconds

@@ -323,11 +323,19 @@ def git_commit(directory=None):
         return 'unknown'
 
 
-def machine_metadata():
-    """dict: when, where and from what the results come."""
+def machine_metadata(commit=None):
+    """dict: when, where and from what the results come.
+
+    Parameters
+    ----------
+    commit : str, optional
+        :func:`git_commit` as read when the work started (the code that ran); default: read
+        now. A long run should read it first: the tree may be committed to meanwhile.
+    """
     return {'utc': time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime()),
             'cpu': cpu_model(), 'cores': os.cpu_count(), 'python': platform.python_version(),
-            'numpy': np.__version__, 'host': platform.node(), 'commit': git_commit(),
+            'numpy': np.__version__, 'host': platform.node(),
+            'commit': git_commit() if commit is None else commit,
             'numpy_threads': os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}
 
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from hmmapf_ros.errors import ConfigError
-from hmmapf_ros.evaluation.experiments import auto_init_outcome, check_claims, write_report
+from hmmapf_ros.evaluation.experiments import (
+    auto_init_outcome, check_claims, git_commit, machine_metadata, write_report)
 from hmmapf_ros.evaluation.offline import RunResult
 from hmmapf_ros.evaluation.results import (
     group_runs, markdown_table, plot_fig2, read_results_csv, read_results_json, summarise,
@@ -142,3 +143,27 @@ def test_the_paper_experiments_follow_its_protocol(tmp_path):
         assert c.retrain.min_walking_speed_m_s > 0
     for key in ('a_known', 'a_unknown'):
         assert all(c.retrain.min_walking_speed_m_s == 0 for c in experiments[key].configs)
+
+
+def test_the_commit_of_a_run_is_the_one_read_at_its_start(tmp_path):
+    import subprocess
+    repo = tmp_path / 'repo'
+    repo.mkdir()
+
+    def git(*args):
+        return subprocess.run(['git', '-c', 'user.name=t', '-c', 'user.email=t@t', *args],
+                              cwd=repo, check=True, capture_output=True, text=True).stdout
+    git('init', '-q')
+    (repo / 'a.txt').write_text('1\n')
+    git('add', 'a.txt')
+    git('commit', '-q', '-m', 'one')
+    first = git_commit(repo)
+    assert first == git('rev-parse', '--short=12', 'HEAD').strip()
+    (repo / 'a.txt').write_text('2\n')
+    assert git_commit(repo) == first + '-dirty'         # a changed tracked file
+    git('commit', '-q', '-am', 'two')
+    assert git_commit(repo) != first
+    # a run that read the commit at its start reports that one, not the tree's later state
+    assert machine_metadata(first)['commit'] == first
+    (tmp_path / 'not-a-repo').mkdir()
+    assert git_commit(tmp_path / 'not-a-repo') == 'unknown'
