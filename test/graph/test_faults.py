@@ -18,6 +18,7 @@ A camera that stops and returns is covered by ``test_tracker_node.py`` (feeder s
 """
 
 import json
+from pathlib import Path
 import signal
 import subprocess
 import time
@@ -48,6 +49,7 @@ class Graph:
         self.estimates = tmp_path / 'estimates.jsonl'
         self.processes = []
         self.logs = {}
+        self.listening = False
 
     def start(self, name, args):
         log = self.tmp / f'{name}.log'
@@ -65,12 +67,20 @@ class Graph:
 
     def player(self, bag, name='player', wait=True):
         # With a tracker: wait for its subscriptions, so that a tracker that is up learns its
-        # background from the empty frames at the bag's start.
+        # background from the empty frames at the bag's start; with a listener, wait until it
+        # has found the tracker's estimate publisher, so it misses none of those frames' output.
+        if self.listening:
+            ready = Path(f'{self.estimates}.ready')
+            end = time.monotonic() + 60.0
+            while not ready.exists():
+                assert time.monotonic() < end, 'the listener found no estimate publisher'
+                time.sleep(0.1)
         return self.start(name, [executable('player'), '--ros-args', '-p', f'bag:={bag}', '-p',
                                  f'rate:={RATE}', '-p', 'loop:=true', '-p',
                                  f'wait_for_subscribers_s:={30.0 if wait else 0.0}'])
 
     def listener(self):
+        self.listening = True
         return self.start('listener', [PYTHON, '-P', str(HELPERS / 'estimate_listener.py'),
                                        str(self.estimates)])
 

@@ -5,10 +5,13 @@
 Subscribes ``<NAMESPACE>/hmmapf/estimate`` (reliable, depth 100) and appends
 ``{"stamp": ns, "status": code, "wall": monotonic s, "joints": [31 values or none],
 "n_cameras": n}`` to OUT_FILE per estimate, flushed at once,
-so a test can read it while the run goes on. Exits 0 on SIGINT or SIGTERM.
+so a test can read it while the run goes on. Creates ``OUT_FILE.ready`` once a publisher of
+the topic (the tracker) is discovered, so a test can start the input only when no estimate
+will be missed. Exits 0 on SIGINT or SIGTERM.
 """
 
 import json
+from pathlib import Path
 import signal
 import sys
 import time
@@ -30,8 +33,15 @@ def main(out_path, namespace=''):
                               'joints': list(msg.joint_positions),
                               'n_cameras': int(msg.n_cameras)}) + '\n')
 
-    node.create_subscription(PoseEstimate, f'{namespace}/hmmapf/estimate', on_estimate,
-                             QoSProfile(depth=100))
+    topic = f'{namespace}/hmmapf/estimate'
+    node.create_subscription(PoseEstimate, topic, on_estimate, QoSProfile(depth=100))
+    ready = Path(f'{out_path}.ready')
+
+    def check_matched():
+        if not ready.exists() and node.count_publishers(topic) > 0:
+            ready.touch()
+
+    node.create_timer(0.1, check_matched)
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt))
     try:
         rclpy.spin(node)
