@@ -227,12 +227,15 @@ def main(script, namespace=''):
 
 
 SCRIPTS = {
+    # A bad frame is only decoded, and named, if its set is filtered: the first person sets
+    # (automatic initialisation, the slowest step) come well before the first bad one, and
+    # each bad case has 3 sets, so that sets the node drops while busy do not hide one.
     'bad_input': {
         'cameras': ['cam0', 'cam1', 'cam2'], 'posed': ['cam0', 'cam1'],
         'steps': [
-            ('background', 6), ('person', 4),
-            ('wrong_encoding', 2), ('person', 2), ('size_mismatch', 2), ('person', 2),
-            ('zero_k', 2), ('person', 2), ('nan_k', 2), ('person', 2),
+            ('background', 6), ('person', 8),
+            ('wrong_encoding', 3), ('person', 2), ('size_mismatch', 3), ('person', 2),
+            ('zero_k', 3), ('person', 2), ('nan_k', 3), ('person', 2),
             ('empty', 3), ('person', 4),
             ('cam1_stopped', 25), ('person', 6),
         ]},
@@ -245,10 +248,11 @@ SCRIPTS = {
     'compressed_only': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'compressed_only': True,
         'steps': [('background', 6), ('person', 4), ('corrupt_compressed', 2), ('person', 4)]},
-    # a camera driver that publishes with the sensor-data QoS (best effort)
+    # a camera driver that publishes with the sensor-data QoS (best effort); 16 person sets,
+    # as two trackers and two feeders share the host's two cores in the namespace test
     'best_effort': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'best_effort': True,
-        'steps': [('background', 6), ('person', 10)]},
+        'steps': [('background', 6), ('person', 16)]},
     # cameras named with a namespace of their own: rig/left/image_raw, ...
     'rig_names': {
         'cameras': ['rig/left', 'rig/right'], 'posed': ['rig/left', 'rig/right'],
