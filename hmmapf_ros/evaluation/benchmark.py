@@ -226,6 +226,19 @@ def time_filter_steps(model, shape, poses, frames, filter_settings, backend='aut
     return step_stages_ms(estimates, kinematics)
 
 
+def _live_tracker(scene, filter_settings, evidence_scale, weighting, seed):
+    """The LiveTracker the timings run: the shipped known-subject model, the scene's
+    background frame count, evidence at ``evidence_scale``."""
+    from hmmapf_ros.tracking.live import LiveSettings, LiveTracker
+    model = ActivityModel.load(DATA_DIR / 'walk_known_07.npz')
+    settings = LiveSettings(
+        background_frames=len(scene.background),
+        evidence=EvidenceSettings(scale=evidence_scale),
+        tracker=TrackerSettings(filter=filter_settings,
+                                weighting=weighting or WeightingSettings()))
+    return LiveTracker(model, scene.shape, settings, np.random.default_rng(seed))
+
+
 def time_live(scene, filter_settings, evidence_scale=0.5, weighting=None, seed=0,
               n_frames=None):
     """Track a rendered scene with LiveTracker and time every stage.
@@ -247,14 +260,7 @@ def time_live(scene, filter_settings, evidence_scale=0.5, weighting=None, seed=0
         the filter stages of :data:`STAGES`, ``step`` (the filter), ``tracking``
         (Tracker.process), ``total`` (LiveTracker.process); and ``frames`` timed.
     """
-    from hmmapf_ros.tracking.live import LiveSettings, LiveTracker
-    model = ActivityModel.load(DATA_DIR / 'walk_known_07.npz')
-    settings = LiveSettings(
-        background_frames=len(scene.background),
-        evidence=EvidenceSettings(scale=evidence_scale),
-        tracker=TrackerSettings(filter=filter_settings,
-                                weighting=weighting or WeightingSettings()))
-    live = LiveTracker(model, scene.shape, settings, np.random.default_rng(seed))
+    live = _live_tracker(scene, filter_settings, evidence_scale, weighting, seed)
     samples, estimates, kinematics = {}, [], []
 
     def add(key, seconds):
@@ -312,12 +318,7 @@ def time_live_wall(scene, filter_settings, evidence_scale=0.5, seed=0, overlap=F
         Wall milliseconds from the second person frame's prepare to the last finish, divided
         by the frames in between (the first person frame initialises and is not timed).
     """
-    from hmmapf_ros.tracking.live import LiveSettings, LiveTracker
-    model = ActivityModel.load(DATA_DIR / 'walk_known_07.npz')
-    settings = LiveSettings(background_frames=len(scene.background),
-                            evidence=EvidenceSettings(scale=evidence_scale),
-                            tracker=TrackerSettings(filter=filter_settings))
-    live = LiveTracker(model, scene.shape, settings, np.random.default_rng(seed))
+    live = _live_tracker(scene, filter_settings, evidence_scale, None, seed)
     try:
         for frames in scene.background:
             live.process(frames)
