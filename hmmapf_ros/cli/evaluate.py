@@ -54,7 +54,10 @@ def _parser():
                         help="the global translation's noise (auto: isotropic with 2+ cameras)")
     parser.add_argument('--travel-weight', type=float, default=t.travel_heading_weight,
                         help='kappa of the walking-direction prior (0: off)')
-    parser.add_argument('--gamma', type=float, default=w.gamma, help='Eq. 9 exponent')
+    parser.add_argument('--gamma', type=float, default=None,
+                        help=f'Eq. 9 exponent (default {w.gamma} with 2+ cameras, '
+                             f'{w.monocular_gamma} with one; giving it or --no-edges sets both '
+                             f'for every rig)')
     parser.add_argument('--no-edges', action='store_true', help='silhouette-only weighting')
     parser.add_argument('--ratio-mode', choices=RATIO_MODES, default=w.ratio_mode,
                         help='how the Eq. 9 factor enters (divide = Eq. 8 as printed)')
@@ -109,8 +112,11 @@ def _one(args, progress):
         filter=FilterSettings(kind=args.filter, n_particles=args.particles,
                               n_layers=args.layers, temperature=args.temperature,
                               translation_noise=args.translation_noise),
-        weighting=WeightingSettings(use_edges=not args.no_edges, gamma=args.gamma,
-                                    ratio_mode=args.ratio_mode, g_x_method=args.g_x_method),
+        weighting=WeightingSettings(
+            use_edges=not args.no_edges,
+            gamma=WeightingSettings.gamma if args.gamma is None else args.gamma,
+            follow_camera_count=args.gamma is None and not args.no_edges,
+            ratio_mode=args.ratio_mode, g_x_method=args.g_x_method),
         travel_heading_weight=args.travel_weight)
     name = args.name or \
         f'{"HMM-APF" if args.filter == "hmm_apf" else "APF"} {args.particles}x{args.layers}'

@@ -185,9 +185,11 @@ MONOCULAR_TRAINING = TrainingSettings(min_walking_speed_m_s=0.3)
 
 
 def _tracker(kind, n, *, temperature=0.6, gamma=0.0, use_edges=True, **weighting):
+    # The rows name their weighting, whatever the rig (follow_camera_count off).
     return TrackerSettings(
         filter=FilterSettings(kind=kind, n_particles=n, n_layers=5, temperature=temperature),
-        weighting=WeightingSettings(use_edges=use_edges, gamma=gamma, **weighting))
+        weighting=WeightingSettings(use_edges=use_edges, gamma=gamma, follow_camera_count=False,
+                                    **weighting))
 
 
 def paper_experiments(bags_dir, seeds=10, n_frames=150, subjects=None, sweep_subject=None):

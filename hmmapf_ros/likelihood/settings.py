@@ -1,5 +1,6 @@
 """Settings and result types of the weighting function (Eqs. 8, 9)."""
 
+import dataclasses
 from dataclasses import dataclass
 import math
 import numbers
@@ -46,6 +47,16 @@ class WeightingSettings:
         Reject poses outside the joint limits passed to :func:`log_weights`.
     reject_self_intersection : bool
         Reject self-intersecting poses.
+    follow_camera_count : bool
+        With one camera, weigh with ``monocular_use_edges`` and ``monocular_gamma`` instead of
+        ``use_edges`` and ``gamma`` (:meth:`for_cameras`): the paper's monocular weighting is
+        silhouettes alone with the foreground-ratio factor (Sec. 6.1, Eq. 9, gamma = 5), its
+        two-camera one silhouettes and edges with W = 1. False: ``use_edges`` and ``gamma``
+        whatever the rig.
+    monocular_use_edges : bool
+        ``use_edges`` with one camera (when ``follow_camera_count``).
+    monocular_gamma : float
+        ``gamma`` with one camera (when ``follow_camera_count``).
     n_threads : int
         Threads the native backend splits a call's particles over (0: one per CPU this process
         may run on, ``os.sched_getaffinity``); the result is the same for any count. A call
@@ -63,6 +74,9 @@ class WeightingSettings:
     ratio_mode: str = 'divide'
     use_limits: bool = True
     reject_self_intersection: bool = True
+    follow_camera_count: bool = True
+    monocular_use_edges: bool = False
+    monocular_gamma: float = 5.0
     n_threads: int = 0
 
     def __post_init__(self):
@@ -70,9 +84,11 @@ class WeightingSettings:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < lo:
                 raise ConfigError(f'{name} must be an integer >= {lo}, got {value!r}')
-        if isinstance(self.gamma, bool) or not isinstance(self.gamma, numbers.Real) or \
-                not math.isfinite(self.gamma) or self.gamma < 0:
-            raise ConfigError(f'gamma must be a finite number >= 0, got {self.gamma!r}')
+        for name in ('gamma', 'monocular_gamma'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or \
+                    not math.isfinite(value) or value < 0:
+                raise ConfigError(f'{name} must be a finite number >= 0, got {value!r}')
         if self.interpolation not in INTERPOLATIONS:
             raise ConfigError(
                 f'interpolation must be one of {INTERPOLATIONS}, got {self.interpolation!r}')
@@ -81,9 +97,22 @@ class WeightingSettings:
                 f'g_x_method must be one of {G_X_METHODS}, got {self.g_x_method!r}')
         if self.ratio_mode not in RATIO_MODES:
             raise ConfigError(f'ratio_mode must be one of {RATIO_MODES}, got {self.ratio_mode!r}')
-        for name in ('use_edges', 'use_limits', 'reject_self_intersection'):
+        for name in ('use_edges', 'use_limits', 'reject_self_intersection',
+                     'follow_camera_count', 'monocular_use_edges'):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f'{name} must be a bool, got {getattr(self, name)!r}')
+
+    def for_cameras(self, n_cameras):
+        """WeightingSettings: the settings a frame of ``n_cameras`` cameras is weighed with.
+
+        With one camera and ``follow_camera_count``, ``use_edges`` and ``gamma`` are the
+        monocular ones; otherwise these settings unchanged.
+        """
+        if n_cameras != 1 or not self.follow_camera_count or (
+                self.use_edges == self.monocular_use_edges and self.gamma == self.monocular_gamma):
+            return self
+        return dataclasses.replace(self, use_edges=self.monocular_use_edges,
+                                   gamma=float(self.monocular_gamma))
 
     @property
     def threads(self):

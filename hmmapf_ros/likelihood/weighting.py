@@ -24,6 +24,7 @@ def _check_inputs(poses, evidence, settings, limits):
     for ev in evidence:
         if not isinstance(ev, CameraEvidence):
             raise EvidenceError(f'evidence must be CameraEvidence, got {type(ev).__name__}')
+    settings = settings.for_cameras(len(evidence))
     if limits is not None and not isinstance(limits, JointLimits):
         raise ConfigError(f'limits must be JointLimits or None, got {type(limits).__name__}')
     return q, evidence, settings

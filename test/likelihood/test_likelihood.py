@@ -139,7 +139,8 @@ def test_gamma_penalises_a_shrunken_model(scene):
     results = {}
     for mode in ('divide', 'multiply'):
         for gamma in (0.0, 5.0):
-            settings = WeightingSettings(use_edges=False, gamma=gamma, ratio_mode=mode)
+            settings = WeightingSettings(use_edges=False, gamma=gamma, ratio_mode=mode,
+                                         follow_camera_count=False)
             results[mode, gamma] = [weighting_terms(POSE, shape, mono, settings)
                                     for shape in thin]
     g_x = [t.g_x[0, 0] for t in results['divide', 5.0]]
@@ -167,8 +168,10 @@ def test_gamma_penalises_sitting_back(scene):
     sight /= np.linalg.norm(sight)
     poses = np.repeat(POSE[None], 5, axis=0)
     poses[:, 3:6] += np.arange(5)[:, None] * 0.25 * sight
-    plain = log_weights(poses, SHAPE, [ev], WeightingSettings(use_edges=False))
-    sized = log_weights(poses, SHAPE, [ev], WeightingSettings(use_edges=False, gamma=5.0))
+    plain = log_weights(poses, SHAPE, [ev], WeightingSettings(use_edges=False,
+                                                              follow_camera_count=False))
+    sized = log_weights(poses, SHAPE, [ev], WeightingSettings(use_edges=False, gamma=5.0,
+                                                              follow_camera_count=False))
     assert np.all(np.diff(sized) < 0)
     assert np.all(sized[1:] - sized[0] < 2.0 * (plain[1:] - plain[0]))
 
@@ -382,3 +385,28 @@ def test_maps_are_read_at_256_levels():
     assert np.abs(VALUE_OF_LEVEL[levels(grid)] - grid).max() <= 0.5 / 255 + 1e-15
     np.testing.assert_array_equal(COST_OF_LEVEL, (1.0 - np.arange(256) / 255.0) ** 2)
     assert VALUE_OF_LEVEL[0] == 0.0 and VALUE_OF_LEVEL[255] == 1.0 and COST_OF_LEVEL[0] == 1.0
+
+
+def test_one_camera_is_weighed_with_the_monocular_settings_unless_told_otherwise():
+    """Sec. 6.1: silhouettes and W (gamma = 5) with one camera, silhouettes and edges with two."""
+    settings = WeightingSettings()
+    mono = settings.for_cameras(1)
+    assert (mono.use_edges, mono.gamma) == (False, 5.0)
+    assert settings.for_cameras(2) is settings and settings.for_cameras(3) is settings
+    fixed = WeightingSettings(follow_camera_count=False)
+    assert fixed.for_cameras(1) is fixed
+    tuned = WeightingSettings(monocular_gamma=2.0, monocular_use_edges=True).for_cameras(1)
+    assert (tuned.use_edges, tuned.gamma) == (True, 2.0)
+    with pytest.raises(ConfigError):
+        WeightingSettings(monocular_gamma=-1.0)
+
+
+def test_the_weighting_function_follows_the_number_of_cameras_it_is_given(scene):
+    one = [scene[0]]
+    follow = weighting_terms(POSE, SHAPE, one, WeightingSettings())
+    explicit = weighting_terms(POSE, SHAPE, one, WeightingSettings(
+        use_edges=False, gamma=5.0, follow_camera_count=False))
+    np.testing.assert_array_equal(follow.log_weights, explicit.log_weights)
+    assert np.isfinite(follow.g_x).all()
+    two = weighting_terms(POSE, SHAPE, scene[:2], WeightingSettings())
+    assert np.isnan(two.g_x).all()         # gamma = 0: g_x is not computed
