@@ -44,12 +44,29 @@
     # Exponent of the foreground-ratio factor (Eq. 9); 0 = standard weighting. Range [0.0,
     # 50.0]. (read-only)
     gamma: 0.0
+    # With one camera, weigh with monocular_use_edges and monocular_gamma instead of use_edges
+    # and gamma (the paper's monocular weighting); false: use_edges and gamma whatever the
+    # rig. (read-only)
+    follow_camera_count: true
+    # use_edges with one camera (follow_camera_count). (read-only)
+    monocular_use_edges: false
+    # gamma with one camera (follow_camera_count). Range [0.0, 50.0]. (read-only)
+    monocular_gamma: 5.0
     # Threads each layer's particles are weighed on (0: one per CPU the process may use); the
     # result is the same for any count. Range [0, 64]. (read-only)
     weighting_threads: 0
     # Joint limits in the weighting: 'auto' (known-subject models), 'on', 'off'. One of: auto,
     # on, off. (read-only)
     use_limits: 'auto'
+    # Estimate the person's own mean pose while tracking: 'auto' (unknown-subject models),
+    # 'on', 'off'. One of: auto, on, off. (read-only)
+    adapt_to_person: 'auto'
+    # Seed the particles facing the walk again when the estimate's heading is this far from
+    # the walk's direction (degrees; 180: never). Range [0.0, 180.0]. (read-only)
+    reorient_after_deg: 40.0
+    # Fraction of the particles replaced by their left-right mirror before each step (0:
+    # none). Range [0.0, 0.5]. (read-only)
+    mirror_fraction: 0.0
     # Image resize factor for the evidence maps (camera model scales with it). Range [0.05,
     # 1.0]. (read-only)
     evidence_scale: 0.5

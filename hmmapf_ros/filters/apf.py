@@ -225,6 +225,32 @@ class AnnealedParticleFilter:
         self._states = states
         self._log_weights = np.full(n, -np.log(n))
 
+    def use_hmm(self, hmm):
+        """HMM-APF: walk ``hmm`` from now on (the same states and transitions, other means).
+
+        The K-step walk distributions (Eqs. 11-12) depend only on the transitions, so the
+        ones computed so far are kept when ``hmm`` has the same transition matrix.
+        """
+        old = self.propagator
+        if not isinstance(old, HmmPropagator):
+            raise ConfigError('use_hmm() needs an HMM-APF filter')
+        new = HmmPropagator(hmm, old.free_noise_std, old.temperature)
+        if np.array_equal(np.asarray(hmm.transmat_), np.asarray(old.hmm.transmat_)):
+            new._walk_cdfs.update(old._walk_cdfs)
+        self.propagator, self.hmm = new, hmm
+
+    def particle_poses(self):
+        """numpy.ndarray, shape (B, 31): the poses of the current particle set."""
+        if not self.initialised:
+            raise ConfigError('particle_poses() before initialise()')
+        return self.space.to_poses(self._states)
+
+    def replace_particles(self, index, poses):
+        """Put ``poses`` (k, 31) in place of particles ``index`` (k,), keeping their weights."""
+        if not self.initialised:
+            raise ConfigError('replace_particles() before initialise()')
+        self._states[np.asarray(index, dtype=np.int64)] = self.space.from_poses(poses)
+
     def step(self, log_likelihood):
         """Advance one time step (R annealing layers) on this frame's evidence.
 

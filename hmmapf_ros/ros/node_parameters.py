@@ -26,6 +26,7 @@ from hmmapf_ros.ros.parameters import ParameterSpec
 from hmmapf_ros.tracking.scheduler import QueueSettings
 from hmmapf_ros.ros.sync import SyncSettings
 from hmmapf_ros.tracking import LIMIT_MODES
+from hmmapf_ros.tracking.adaptation import ADAPTATION_MODES
 
 TRANSPORTS = ('auto', 'raw', 'compressed')
 INFO_PAIRINGS = ('stamp', 'arrival')
@@ -224,11 +225,26 @@ TRACKER_PARAMETERS = (
           '(Eq. 8)'),
     _live('gamma', 'tracker.weighting.gamma', 'Exponent of the foreground-ratio factor (Eq. 9); '
           '0 = standard weighting', range=(0.0, 50.0)),
+    _live('follow_camera_count', 'tracker.weighting.follow_camera_count', 'With one camera, '
+          'weigh with monocular_use_edges and monocular_gamma instead of use_edges and gamma '
+          "(the paper's monocular weighting); false: use_edges and gamma whatever the rig"),
+    _live('monocular_use_edges', 'tracker.weighting.monocular_use_edges', 'use_edges with one '
+          'camera (follow_camera_count)'),
+    _live('monocular_gamma', 'tracker.weighting.monocular_gamma', 'gamma with one camera '
+          '(follow_camera_count)', range=(0.0, 50.0)),
     _live('weighting_threads', 'tracker.weighting.n_threads', 'Threads each layer\'s particles '
           'are weighed on (0: one per CPU the process may use); the result is the same for any '
           'count', range=(0, 64)),
     _live('use_limits', 'tracker.use_limits', "Joint limits in the weighting: 'auto' "
           "(known-subject models), 'on', 'off'", choices=LIMIT_MODES),
+    _live('adapt_to_person', 'tracker.adaptation.mode', "Estimate the person's own mean pose "
+          "while tracking: 'auto' (unknown-subject models), 'on', 'off'",
+          choices=ADAPTATION_MODES),
+    _live('reorient_after_deg', 'tracker.reorient_after_deg', "Seed the particles facing the "
+          "walk again when the estimate's heading is this far from the walk's direction "
+          '(degrees; 180: never)', range=(0.0, 180.0)),
+    _live('mirror_fraction', 'tracker.mirror_fraction', 'Fraction of the particles replaced by '
+          'their left-right mirror before each step (0: none)', range=(0.0, 0.5)),
     _live('evidence_scale', 'evidence.scale', 'Image resize factor for the evidence maps '
           '(camera model scales with it)', range=(0.05, 1.0)),
     _live('background_frames', 'background_frames', 'Frames per camera that train its '

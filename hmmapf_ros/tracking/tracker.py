@@ -18,12 +18,15 @@ import time
 
 import numpy as np
 
+from hmmapf_ros.body.symmetry import mirror_pose
 from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.filters import FilterSettings, make_filter
+from hmmapf_ros.filters.annealing import find_beta, normalised_log_weights
 from hmmapf_ros.filters.initialisation import (
-    initialise_from_silhouettes, InitialisationSettings, MonitorSettings, refine_body_scale,
+    candidate_poses, initialise_from_silhouettes, InitialisationSettings, MonitorSettings, refine_body_scale,
     search_body_scale, TrackMonitor)
 from hmmapf_ros.likelihood import FrameWeighting, WeightingSettings
+from hmmapf_ros.tracking.adaptation import AdaptationSettings, MeanPoseAdaptation
 from hmmapf_ros.tracking.status import TrackStatus
 
 LIMIT_MODES = ('auto', 'on', 'off')
@@ -87,6 +90,21 @@ class TrackerSettings:
         Tracked frames over which the velocity is measured (>= 2).
     travel_min_speed_m_s : float
         Below this speed (standing, turning on the spot) there is no prior.
+    mirror_fraction : float
+        Before each step this fraction of the particles is replaced by its left-right mirror
+        (:func:`hmmapf_ros.body.symmetry.mirror_pose`; beyond the paper): where the views cannot
+        tell the legs apart the mirrored hypothesis stays alive in the set, and the annealing
+        keeps it when the evidence prefers it. 0 turns it off.
+    reorient_after_deg : float
+        When the walk's direction is known (the prior above is on) and the estimate's heading
+        is more than this far from it, the particle set is seeded again facing the walk
+        (:meth:`Tracker.reorient`): silhouettes seen at initialisation hardly tell a body
+        facing one camera from one facing the other, and the filter's small heading noise
+        takes seconds to turn a wrong start. With two or more cameras only (one camera sees
+        the walk's direction poorly in depth). 180 turns it off.
+    adaptation : AdaptationSettings
+        The person's own mean pose, estimated while tracking
+        (:mod:`hmmapf_ros.tracking.adaptation`; by default for unknown-subject models).
     """
 
     filter: FilterSettings = field(default_factory=FilterSettings)
@@ -100,6 +118,9 @@ class TrackerSettings:
     travel_heading_weight: float = 1.0
     travel_window: int = 10
     travel_min_speed_m_s: float = 0.3
+    mirror_fraction: float = 0.0
+    reorient_after_deg: float = 40.0
+    adaptation: AdaptationSettings = field(default_factory=AdaptationSettings)
 
     def __post_init__(self):
         if not 0.0 <= self.min_foreground_fraction < 1.0:
@@ -112,6 +133,11 @@ class TrackerSettings:
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
                 raise ConfigError(f'{name} must be finite and >= 0, got {value!r}')
+        if not 0.0 <= self.mirror_fraction <= 0.5:
+            raise ConfigError(f'mirror_fraction must be in [0, 0.5], got {self.mirror_fraction!r}')
+        if not 0.0 <= self.reorient_after_deg <= 180.0:
+            raise ConfigError(f'reorient_after_deg must be in [0, 180], got '
+                              f'{self.reorient_after_deg!r}')
         if isinstance(self.travel_window, bool) or \
                 not isinstance(self.travel_window, (int, np.integer)) or self.travel_window < 2:
             raise ConfigError(f'travel_window must be an integer >= 2, got '
@@ -135,6 +161,9 @@ class FrameResult:
     shape : hmmapf_ros.body.BodyShape or None
         The body shape the estimate was made with (the tracker's, scaled when it estimates the
         body's size).
+    mean_pose_offset : numpy.ndarray, shape (31,), or None
+        The person's mean-pose offset Delta in force after this frame (radians, at the learned
+        angles; :mod:`hmmapf_ros.tracking.adaptation`); None when the tracker does not adapt.
     """
 
     status: str
@@ -142,6 +171,7 @@ class FrameResult:
     reinitialisations: int
     processing_s: float
     shape: object = None
+    mean_pose_offset: object = None
 
 
 class Tracker:
@@ -164,11 +194,22 @@ class Tracker:
         # Rebuilt for the rig's number of cameras when a track starts (_start_filter).
         self._n_cameras = 0
         self.filter = make_filter(model, shape, settings.filter, rng, mean_pose, n_cameras=0)
+        self._base_mean_pose = getattr(self.filter.space, 'mean_pose', None)
+        # The tracker's own draws (mirrored particles, adaptation) come from children of rng,
+        # so that the filter's draws do not depend on them.
+        self._rng = _child_generator(rng)
+        self.adaptation = None
+        if settings.adaptation.applies_to(model.mode, settings.filter.kind):
+            self.adaptation = MeanPoseAdaptation(settings.adaptation, _child_generator(rng),
+                                                 model.subspace, model.hmm,
+                                                 self._base_mean_pose)
         use = settings.use_limits == 'on' or (settings.use_limits == 'auto'
                                               and model.mode == 'known')
         self.limits = model.joint_limits() if use else None
         self.monitor = TrackMonitor(settings.monitor)
         self.reinitialisations = 0
+        self.reorientations = 0
+        self._since_reorient = None
         self._lost = False
         self._travel = []          # the last travel_window estimated pelvis positions (x, y)
 
@@ -177,10 +218,26 @@ class Tracker:
         return any(e.foreground_fraction >= self.settings.min_foreground_fraction
                    for e in evidence)
 
+    def _mean_pose(self):
+        """The reconstruction mean in force: the model's, plus Delta when adapting."""
+        if self.adaptation is None or self._base_mean_pose is None:
+            return self._base_mean_pose
+        return self._base_mean_pose + self.adaptation.offset_pose()
+
     def _new_filter(self):
         self.filter = make_filter(self.model, self.shape, self.settings.filter,
-                                  self.filter.rng, getattr(self.filter.space, 'mean_pose', None),
-                                  n_cameras=self._n_cameras)
+                                  self.filter.rng, self._mean_pose(), n_cameras=self._n_cameras)
+
+    def _adapt(self, estimate, likelihood):
+        """Feed a tracked frame to the mean-pose adaptation; rebuild with a new Delta."""
+        if self.adaptation is not None and self.adaptation.observe(estimate,
+                                                                   likelihood.weighting):
+            self.filter.space.mean_pose = self._mean_pose()
+            if self.adaptation.hmm is not None:
+                self.filter.use_hmm(self.adaptation.hmm)
+
+    def _offset(self):
+        return None if self.adaptation is None else self.adaptation.offset_pose()
 
     def _start_filter(self, n_cameras):
         """Before a track starts: a filter for this many cameras (translation_noise 'auto')."""
@@ -189,10 +246,13 @@ class Tracker:
             self._new_filter()
 
     def reset(self):
-        """Forget the track; the next frame initialises again."""
+        """Forget the track (and the person's adapted mean); the next frame initialises."""
+        if self.adaptation is not None:
+            self.adaptation.reset()
         self._new_filter()
         self.monitor.reset()
         self._travel = []
+        self._since_reorient = None
 
     def travel_heading(self):
         """float or None: the direction the estimate has moved in (rad), if fast enough.
@@ -208,9 +268,58 @@ class Tracker:
             return None
         return float(np.arctan2(step[1], step[0]))
 
+    def _reorient_if_needed(self, likelihood):
+        """Seed the particles facing the walk when the estimate's heading is far from it."""
+        s = self.settings
+        travel = likelihood.travel_heading_rad
+        if self._since_reorient is not None:
+            self._since_reorient += 1
+        if travel is None or s.reorient_after_deg >= 180.0 or not self._travel or \
+                self._n_cameras < 2 or (
+                self._since_reorient is not None and self._since_reorient < s.travel_window):
+            return
+        heading = self._last_heading
+        if abs(np.angle(np.exp(1j * (heading - travel)))) <= np.deg2rad(s.reorient_after_deg):
+            return
+        self.reorient(likelihood, travel)
+
+    def _mirror_some_particles(self):
+        n = self.settings.filter.n_particles
+        k = int(round(self.settings.mirror_fraction * n))
+        if k == 0:
+            return
+        index = self._rng.choice(n, size=k, replace=False)
+        self.filter.replace_particles(index, mirror_pose(self.filter.particle_poses()[index]))
+
+    def reorient(self, likelihood, heading_rad):
+        """Seed the particle set again facing ``heading_rad``, where the estimate stands.
+
+        The candidates are those of the automatic initialisation (every HMM state as the
+        walking phase, :func:`hmmapf_ros.filters.initialisation.candidate_poses`) at the last
+        estimate's position and at headings within +-30 degrees of ``heading_rad``, weighed by
+        this frame's weighting function; the best ``n_hypotheses`` start the filter.
+        """
+        init = self.settings.initialisation
+        position = self._travel[-1]
+        mean_pose = getattr(self.filter.space, 'mean_pose', None)
+        candidates = np.concatenate([
+            candidate_poses(self.model, position, 1, mean_pose, heading_rad + np.deg2rad(d),
+                            self.shape) for d in (-30.0, -15.0, 0.0, 15.0, 30.0)])
+        log_w = np.asarray(likelihood(candidates), dtype=np.float64)
+        if not np.isfinite(log_w).any():
+            return
+        order = np.argsort(-log_w)[:init.n_hypotheses]
+        best = log_w[order]
+        weights = np.exp(normalised_log_weights(best, find_beta(
+            best, self.settings.filter.survival_rate)))
+        self.filter.initialise(poses=candidates[order], weights=weights)
+        self.reorientations += 1
+        self._since_reorient = 0
+
     def _remember(self, estimate):
         self._travel = (self._travel + [estimate.mean_pose[3:5].copy()])[
             -self.settings.travel_window:]
+        self._last_heading = float(estimate.mean_pose[2])
 
     def _use_body_scale(self, scale):
         """Track with the base shape scaled by ``scale`` from now on (a new filter)."""
@@ -269,10 +378,15 @@ class Tracker:
         likelihood = FrameLikelihood(self.shape, evidence, self.settings.weighting, self.limits)
         status = TrackStatus.TRACKING
         if initial_pose is not None:
+            if self.adaptation is not None:      # a given pose may be another person's
+                self.adaptation.reset()
             self._start_filter(len(evidence))
+            if self._base_mean_pose is not None:
+                self.filter.space.mean_pose = self._mean_pose()
             self.filter.initialise(np.asarray(initial_pose, dtype=np.float64))
             self.monitor.reset()
             self._travel = []
+            self._since_reorient = None
             if self._lost:
                 self.reinitialisations += 1
             self._lost = False
@@ -295,17 +409,30 @@ class Tracker:
             self._lost = False
             self.monitor.reset()
             self._travel = []
+            self._since_reorient = None
             if estimate is not None:
                 self._remember(estimate)
             return FrameResult(TrackStatus.INITIALISING, estimate, self.reinitialisations,
-                               time.perf_counter() - start, self.shape)
+                               time.perf_counter() - start, self.shape, self._offset())
         likelihood.travel_heading_rad = self.travel_heading()
         likelihood.travel_weight = self.settings.travel_heading_weight
+        self._reorient_if_needed(likelihood)
+        self._mirror_some_particles()
         estimate = self.filter.step(likelihood)
         self._remember(estimate)
         if self.monitor.update(estimate.best_log_weight):
             status = TrackStatus.LOST
             self._lost = True
             self.reset()
+        else:
+            self._adapt(estimate, likelihood)
         return FrameResult(status, estimate, self.reinitialisations, time.perf_counter() - start,
-                           self.shape)
+                           self.shape, self._offset())
+
+
+def _child_generator(rng):
+    """An independent Generator from ``rng``'s seed sequence, without drawing from ``rng``."""
+    try:
+        return rng.spawn(1)[0]
+    except (AttributeError, TypeError, ValueError):   # not made from a SeedSequence
+        return np.random.default_rng(rng.bit_generator.state['state']['state'] % (2 ** 63))

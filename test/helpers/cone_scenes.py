@@ -31,15 +31,19 @@ class ConeScene:
 
     ``placement`` (a :class:`hmmapf_ros.render.placement.WalkPlacement`) turns, bends or
     re-times the walk first; the cameras stay where they are relative to the world's axes.
+    ``pose_offset`` (31,) is added to every pose (a person whose mean pose differs).
     """
 
-    def __init__(self, trial_name='07_01', n_frames=60, n_cameras=2, placement=None):
+    def __init__(self, trial_name='07_01', n_frames=60, n_cameras=2, placement=None,
+                 pose_offset=None):
         dataset = load_motion_dataset()
         trial = dataset.trials[trial_name]
         if placement is None:
             self.poses = trial.poses[:n_frames]
         else:
             self.poses = place_trial(trial, placement, n_frames).poses
+        if pose_offset is not None:          # another person: the same walk, another mean pose
+            self.poses = self.poses + np.asarray(pose_offset, dtype=np.float64)
         self.shape = default_body_shape().with_lengths(dataset.limb_lengths_m(trial.subject))
         if placement is not None and placement.body_scale != 1.0:
             self.shape = self.shape.scaled(placement.body_scale)

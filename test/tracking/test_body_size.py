@@ -14,6 +14,7 @@ from hmmapf_ros.filters.initialisation import (
     InitialisationSettings, model_height, standing_pelvis_height)
 from hmmapf_ros.render.placement import WalkPlacement
 from hmmapf_ros.tracking import Tracker, TrackerSettings
+from hmmapf_ros.tracking.adaptation import AdaptationSettings
 
 
 @pytest.fixture(scope='module')
@@ -21,9 +22,9 @@ def model():
     return shipped_model('walk_unknown_except_07.npz')
 
 
-def _track(model, scene, shape, estimate, seed, n_frames=60):
+def _track(model, scene, shape, estimate, seed, n_frames=60, adaptation='auto'):
     settings = TrackerSettings(initialisation=InitialisationSettings(
-        estimate_body_scale=estimate))
+        estimate_body_scale=estimate), adaptation=AdaptationSettings(mode=adaptation))
     tracker = Tracker(model, shape, settings, np.random.default_rng(seed))
     errors = []
     for i, item in enumerate(scene.evidence[:n_frames]):
@@ -55,6 +56,8 @@ def test_the_body_scale_is_estimated_and_the_person_tracked(model, size):
               f'{height_error_mm:.0f} mm, mean error after frame 10 {errors[10:].mean():.0f} mm')
         assert abs(height_error_mm) < 50.0
         assert errors[10:].mean() < 70.0
-    # the same person tracked with the default shape, not estimated, is followed far worse
-    _, fixed = _track(model, scene, default, False, 0)
-    assert fixed[10:].mean() > 1.5 * errors[10:].mean()
+    # The same person tracked with the default shape, not estimated, is followed far worse
+    # (without the mean-pose adaptation, which makes up for part of a wrong size).
+    _, estimated = _track(model, scene, default, True, 0, adaptation='off')
+    _, fixed = _track(model, scene, default, False, 0, adaptation='off')
+    assert fixed[10:].mean() > 1.5 * estimated[10:].mean()
