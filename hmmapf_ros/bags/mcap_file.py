@@ -8,8 +8,13 @@ library's record parsers. What it adds to the library's own readers:
 * chunks are read one at a time, each checked against its CRC (Chunk record), so a corrupt
   chunk is named (byte offset, log-time range, the topics it holds) and can be skipped while the
   rest of the file still plays;
-* :func:`salvage_records` reads a file that has no summary or footer (a recording that was
-  killed) record by record up to its first incomplete or corrupt record.
+* :func:`survey_file` walks a file record by record, whatever its summary or footer (a
+  recording that was killed, a damaged summary, bytes appended): a chunk whose record is framed
+  correctly but whose data fails its CRC is skipped, and where the framing itself is broken the
+  walk resynchronises on the next self-consistent chunk whose CRC holds;
+  :func:`salvaged_messages` then reads the intact chunks again, one at a time, in log-time
+  order (:func:`hmmapf_ros.bags.salvage.recover_bag`), and :func:`summary_from_survey`
+  rebuilds the index a reader needs.
 
 Every failure raises :class:`McapFileError` (the reader turns it into a ``BagError`` naming the
 bag); no exception of the ``mcap`` library or of zstd escapes.
@@ -17,6 +22,7 @@ bag); no exception of the ``mcap`` library or of zstd escapes.
 
 import heapq
 import io
+import struct
 from typing import NamedTuple
 import zlib
 
@@ -235,36 +241,304 @@ def message_times(stream, size, summary):
     return sorted(times)
 
 
-class Salvaged(NamedTuple):
-    """What :func:`salvage_records` read from a file.
+# -- salvage: a file read record by record, past damage ------------------------------------
+
+OP_SCHEMA = 0x03
+OP_CHANNEL = 0x04
+OP_MESSAGE = 0x05
+OP_MESSAGE_INDEX = 0x07
+OP_DATA_END = 0x0F
+# Opcodes 0x01 (Header) to 0x0F (DataEnd) are MCAP's; anything else where a record should start
+# means the framing is broken.
+_KNOWN_OPCODES = frozenset(range(0x01, 0x10))
+_COMPRESSIONS = ('', 'zstd', 'lz4')
+# Chunk record body: message_start_time, message_end_time, uncompressed_size (uint64 each),
+# uncompressed_crc (uint32), the compression's name (uint32 length + bytes), then the records
+# (uint64 length + bytes).
+_CHUNK_HEAD = struct.Struct('<QQQII')
+_CHUNK_HEAD_READ = 9 + _CHUNK_HEAD.size + 8 + 8     # what _chunk_header needs (name <= 8 bytes)
+# Message record body: channel_id (uint16), sequence (uint32), log_time, publish_time (uint64).
+_MESSAGE_HEAD = struct.Struct('<HIQQ')
+# Schema and channel records larger than this are taken as a broken length field.
+_MAX_DEFINITION_BYTES = 16 << 20
+_SCAN_BLOCK = 1 << 20
+
+
+class _ChunkHeader(NamedTuple):
+    length: int             # of the record's body
+    start_ns: int
+    end_ns: int
+    uncompressed_size: int
+    crc: int
+    compression: str
+    data_offset: int        # file offset of the (compressed) records
+    data_length: int
+
+
+def _chunk_header(head, position, size):
+    """Return the :class:`_ChunkHeader` of the Chunk record whose first bytes are ``head``.
+
+    None unless the fields agree with each other: the record fits in the file, its compression
+    is one MCAP names, the records' length is exactly what the record's length leaves for them
+    and the time range is not reversed (the test a resynchronising scan relies on).
+    """
+    if len(head) < 9 + _CHUNK_HEAD.size or head[0] != OP_CHUNK:
+        return None
+    length = int.from_bytes(head[1:9], 'little')
+    if position + 9 + length > size:
+        return None
+    start_ns, end_ns, uncompressed, crc, name_length = _CHUNK_HEAD.unpack_from(head, 9)
+    names_end = 9 + _CHUNK_HEAD.size + name_length
+    if name_length > 8 or len(head) < names_end + 8:
+        return None
+    compression = bytes(head[9 + _CHUNK_HEAD.size:names_end]).decode('ascii', 'replace')
+    data_length = int.from_bytes(head[names_end:names_end + 8], 'little')
+    if compression not in _COMPRESSIONS or start_ns > end_ns or \
+            data_length != length - _CHUNK_HEAD.size - name_length - 8 or \
+            uncompressed > MAX_CHUNK_BYTES or (not compression and uncompressed != data_length):
+        return None
+    return _ChunkHeader(length, start_ns, end_ns, uncompressed, crc, compression,
+                        position + names_end + 8, data_length)
+
+
+def _decode_chunk(stream, header):
+    """Return a chunk's uncompressed records, checked against its CRC (ValueError if not)."""
+    stream.seek(header.data_offset)
+    raw = stream.read(header.data_length)
+    if len(raw) != header.data_length:
+        raise ValueError('the file ends inside it')
+    if header.compression == 'zstd':
+        import zstandard
+        try:
+            data = zstandard.ZstdDecompressor().decompress(
+                raw, max_output_size=header.uncompressed_size)
+        except zstandard.ZstdError as error:
+            raise ValueError(f'its zstd data does not decompress ({_describe(error)})') from None
+    elif header.compression == 'lz4':
+        try:
+            import lz4.frame
+            data = lz4.frame.decompress(raw)
+        except ImportError:
+            raise ValueError('it is lz4-compressed and lz4 is not installed') from None
+        except Exception as error:  # noqa: BLE001 - lz4 raises RuntimeError and others
+            raise ValueError(f'its lz4 data does not decompress ({_describe(error)})') from None
+    else:
+        data = raw
+    if len(data) != header.uncompressed_size:
+        raise ValueError(f'it decompresses to {len(data)} bytes, not the '
+                         f'{header.uncompressed_size} it states')
+    # The check that makes a flipped byte inside a chunk's data a skipped chunk rather than
+    # other data (MCAP specification, Chunk record: uncompressed_crc, 0 = not computed).
+    if header.crc and zlib.crc32(data) != header.crc:
+        raise ValueError('its CRC does not match its records')
+    return data
+
+
+def _chunk_contents(data, header):
+    """Yield ``(opcode, body)`` of the records inside a chunk's uncompressed data.
+
+    Raises ValueError for a record that overruns the chunk or a message logged outside the
+    chunk's time range.
+    """
+    view = memoryview(data)
+    position, end = 0, len(data)
+    while position < end:
+        if position + 9 > end:
+            raise ValueError('a record inside it is cut off')
+        opcode = data[position]
+        length = int.from_bytes(data[position + 1:position + 9], 'little')
+        if position + 9 + length > end:
+            raise ValueError('a record inside it overruns it')
+        body = view[position + 9:position + 9 + length]
+        if opcode == OP_MESSAGE:
+            if length < _MESSAGE_HEAD.size:
+                raise ValueError('a message record inside it is too short')
+            log_time = _MESSAGE_HEAD.unpack_from(body)[2]
+            if not header.start_ns <= log_time <= header.end_ns:
+                raise ValueError('it holds a message logged outside its time range')
+        yield opcode, body
+        position += 9 + length
+
+
+class SalvagedChunk(NamedTuple):
+    """A Chunk record found by :func:`survey_file`.
+
+    Attributes
+    ----------
+    offset : int
+        Byte offset of the record in the file.
+    length : int
+        Bytes of the whole record (opcode and length included).
+    start_ns, end_ns : int
+        Log times of its first and last message, as the record states them.
+    counts : dict of int to int
+        Messages per channel id (empty for a corrupt chunk).
+    index_offsets : dict of int to int
+        Channel id to the byte offset of the Message Index record that follows the chunk.
+    has_crc : bool
+        False if the record stores CRC 0 (not computed): its data could not be checked.
+    compression : str
+    compressed_size, uncompressed_size : int
+    reason : str
+        Why the chunk cannot be read ('' for an intact one).
+    """
+
+    offset: int
+    length: int
+    start_ns: int
+    end_ns: int
+    counts: dict
+    index_offsets: dict
+    has_crc: bool
+    compression: str
+    compressed_size: int
+    uncompressed_size: int
+    reason: str
+
+    def corrupt(self, topics):
+        """Return the chunk as a :class:`CorruptChunk` (``topics``: channel id to topic)."""
+        named = tuple(sorted({topics[c] for c in self.index_offsets if c in topics}))
+        return CorruptChunk(self.offset, self.start_ns, self.end_ns, named, self.reason)
+
+
+class Gap(NamedTuple):
+    """Bytes that hold no intact record, between two that do (the framing was broken).
+
+    Attributes
+    ----------
+    offset, end : int
+        The damaged bytes ``[offset, end)``; ``end`` is the offset of the next intact chunk.
+    reason : str
+        What was found at ``offset`` instead of a record.
+    """
+
+    offset: int
+    end: int
+    reason: str
+
+    def describe(self):
+        """Return ``'bytes a..b hold no intact record (...); reading went on at byte b'``."""
+        return (f'bytes {self.offset}..{self.end} hold no intact record ({self.reason}); '
+                f'reading went on at the chunk at byte {self.end}')
+
+
+class Survey(NamedTuple):
+    """What :func:`survey_file` found in an MCAP file (no message data is kept).
 
     Attributes
     ----------
     schemas : dict of int to mcap.records.Schema
+        The data section's schemas (from intact records only).
     channels : dict of int to mcap.records.Channel
-    messages : list of mcap.records.Message
-        In file order.
-    good_bytes : int
-        Bytes from the file's start to the end of its last complete, intact record.
+        The data section's channels (from intact records only).
+    chunks : list of SalvagedChunk
+        Every Chunk record found, intact or corrupt, in file order.
+    loose : list of tuple
+        ``(offset, length, channel_id, log_time_ns)`` of Message records outside chunks.
+    gaps : list of Gap
+        Stretches skipped to resynchronise on the next intact chunk.
+    tail : str
+        Why the end of the file was not read (a record cut off, bytes after the footer), or ''.
+    tail_offset : int
+        Where that end starts (the file's size if ``tail`` is '').
+    footer : bool
+        True if a Footer record followed by the closing magic was found.
     size : int
         The file's size.
-    stopped : str
-        Why reading stopped (``'end of file'``, a truncated record, a CRC mismatch, ...).
     """
 
     schemas: dict
     channels: dict
-    messages: list
-    good_bytes: int
+    chunks: list
+    loose: list
+    gaps: list
+    tail: str
+    tail_offset: int
+    footer: bool
     size: int
-    stopped: str
+
+    @property
+    def intact(self):
+        """list of SalvagedChunk: the chunks that can be read."""
+        return [c for c in self.chunks if not c.reason]
 
 
-def salvage_records(stream, size):
-    """Read an MCAP file record by record until its first incomplete or corrupt record.
+def _survey_chunk(stream, position, header):
+    """Return ``(SalvagedChunk, schemas, channels)`` of the chunk record at ``position``."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Channel, Schema
+    counts, schemas, channels = {}, {}, {}
+    reason = ''
+    try:
+        data = _decode_chunk(stream, header)
+        for opcode, body in _chunk_contents(data, header):
+            if opcode == OP_MESSAGE:
+                channel_id = _MESSAGE_HEAD.unpack_from(body)[0]
+                counts[channel_id] = counts.get(channel_id, 0) + 1
+            elif opcode == OP_SCHEMA:
+                schema = Schema.read(ReadDataStream(io.BytesIO(body)))
+                schemas[schema.id] = schema
+            elif opcode == OP_CHANNEL:
+                channel = Channel.read(ReadDataStream(io.BytesIO(body)))
+                channels[channel.id] = channel
+    except Exception as error:  # noqa: BLE001 - every failure of a chunk is corruption
+        reason = _describe(error)
+        counts, schemas, channels = {}, {}, {}
+    chunk = SalvagedChunk(position, 9 + header.length, header.start_ns, header.end_ns, counts,
+                          {}, bool(header.crc), header.compression, header.data_length,
+                          header.uncompressed_size, reason)
+    return chunk, schemas, channels
 
-    Chunks are checked against their CRCs; a chunk that fails ends the salvage there (what
-    follows a damaged record cannot be located reliably).
+
+def _next_chunk(stream, start, size):
+    """Return the offset of the first intact Chunk record at or after ``start``, or None.
+
+    A candidate is any 0x06 byte whose following bytes parse as a self-consistent chunk
+    header (:func:`_chunk_header`); it is taken if its data decompresses and matches its CRC.
+    The file is read in blocks of ``_SCAN_BLOCK`` bytes.
+    """
+    block_start = start
+    while block_start < size:
+        stream.seek(block_start)
+        block = stream.read(_SCAN_BLOCK + _CHUNK_HEAD_READ)
+        if not block:
+            return None
+        limit = min(len(block), _SCAN_BLOCK)
+        at = block.find(bytes([OP_CHUNK]), 0, limit)
+        while at >= 0:
+            header = _chunk_header(block[at:at + _CHUNK_HEAD_READ], block_start + at, size)
+            if header is not None:
+                try:
+                    _decode_chunk(stream, header)
+                    return block_start + at
+                except ValueError:
+                    pass
+            at = block.find(bytes([OP_CHUNK]), at + 1, limit)
+        block_start += limit
+    return None
+
+
+def survey_file(stream, size):
+    """Walk an MCAP file record by record, resynchronising past damage.
+
+    Every chunk is decompressed and checked against its CRC, one at a time (memory: about one
+    chunk). A chunk whose record is framed correctly but whose data is corrupt is listed and
+    skipped; where the framing itself is broken (an unknown opcode, a length that overruns the
+    file, a chunk header whose fields disagree, a schema or channel that does not parse) the
+    bytes are scanned for the next intact chunk (:func:`_next_chunk`) and the stretch is
+    listed as a :class:`Gap`. Schemas and channels are taken from the data section only (the
+    summary repeats them; it is checked by :func:`read_summary`).
+
+    Parameters
+    ----------
+    stream : binary file
+        Seekable.
+    size : int
+        The file's size in bytes.
+
+    Returns
+    -------
+    Survey
 
     Raises
     ------
@@ -272,51 +546,158 @@ def salvage_records(stream, size):
         If the file does not start with the MCAP magic.
     """
     from mcap.data_stream import ReadDataStream
-    from mcap.records import Channel, Chunk, Footer, Message, Schema
-    from mcap.stream_reader import breakup_chunk
+    from mcap.records import Channel, Schema
     stream.seek(0)
     if stream.read(len(MAGIC)) != MAGIC:
         raise McapFileError('not an MCAP file (no MCAP magic at its start)')
-    schemas, channels, messages = {}, {}, []
+    schemas, channels, chunks, loose, gaps = {}, {}, [], [], []
     position = len(MAGIC)
-    stopped = 'end of file'
-
-    def take(record):
-        if isinstance(record, Schema):
-            schemas[record.id] = record
-        elif isinstance(record, Channel):
-            channels[record.id] = record
-        elif isinstance(record, Message):
-            messages.append(record)
-
+    in_data, footer = True, False
+    tail, tail_offset = '', size
     while position < size:
         stream.seek(position)
-        head = stream.read(9)
+        head = stream.read(_CHUNK_HEAD_READ)
+        problem = None
+        opcode = head[0] if head else 0
+        length = int.from_bytes(head[1:9], 'little') if len(head) >= 9 else 0
         if len(head) < 9:
-            stopped = f'a truncated record at byte {position}'
-            break
-        opcode, length = head[0], int.from_bytes(head[1:], 'little')
-        if position + 9 + length > size or length > MAX_CHUNK_BYTES:
-            stopped = f'a truncated record at byte {position}'
-            break
-        body = stream.read(length)
-        try:
-            if opcode == OP_CHUNK:
-                for record in breakup_chunk(Chunk.read(ReadDataStream(io.BytesIO(body))),
-                                            validate_crc=True):
-                    take(record)
-            elif opcode == 0x03:
-                take(Schema.read(ReadDataStream(io.BytesIO(body))))
-            elif opcode == 0x04:
-                take(Channel.read(ReadDataStream(io.BytesIO(body))))
-            elif opcode == 0x05:
-                take(Message.read(ReadDataStream(io.BytesIO(body)), length))
-            elif opcode == OP_FOOTER:
-                Footer.read(ReadDataStream(io.BytesIO(body)))
-        except Exception as error:  # noqa: BLE001 - the first damaged record ends the salvage
-            stopped = f'a damaged record at byte {position} ({_describe(error)})'
-            break
+            problem = 'a record cut off by the end of the file'
+        elif opcode not in _KNOWN_OPCODES:
+            problem = f'an unknown record type 0x{opcode:02x}'
+        elif position + 9 + length > size:
+            problem = f'a record of {length} bytes, more than the file holds after it'
+        elif opcode == OP_CHUNK:
+            header = _chunk_header(head, position, size)
+            if header is None:
+                problem = 'a chunk record whose fields disagree'
+            else:
+                chunk, found_schemas, found_channels = _survey_chunk(stream, position, header)
+                chunks.append(chunk)
+                if in_data:
+                    schemas.update(found_schemas)
+                    channels.update(found_channels)
+        elif opcode in (OP_SCHEMA, OP_CHANNEL):
+            if length > _MAX_DEFINITION_BYTES:
+                problem = f'a schema or channel record of {length} bytes'
+            else:
+                stream.seek(position + 9)
+                body = stream.read(length)
+                try:
+                    record = (Schema if opcode == OP_SCHEMA else Channel).read(
+                        ReadDataStream(io.BytesIO(body)))
+                except Exception as error:  # noqa: BLE001 - a broken record
+                    problem = (f'a schema or channel record that does not parse '
+                               f'({_describe(error)})')
+                else:
+                    if in_data:
+                        (schemas if opcode == OP_SCHEMA else channels)[record.id] = record
+        elif opcode == OP_MESSAGE:
+            if length < _MESSAGE_HEAD.size or len(head) < 9 + _MESSAGE_HEAD.size:
+                problem = 'a message record too short to be one'
+            elif in_data:
+                channel_id, _, log_time, _ = _MESSAGE_HEAD.unpack_from(head, 9)
+                loose.append((position, 9 + length, channel_id, log_time))
+        elif opcode == OP_MESSAGE_INDEX:
+            if chunks and length >= 2 and len(head) >= 11:
+                chunks[-1].index_offsets.setdefault(int.from_bytes(head[9:11], 'little'),
+                                                    position)
+        elif opcode == OP_DATA_END:
+            in_data = False
+        elif opcode == OP_FOOTER:
+            stream.seek(position + 9 + length)
+            if length == _FOOTER_BYTES - 9 and stream.read(len(MAGIC)) == MAGIC:
+                footer = True
+                position += 9 + length + len(MAGIC)
+                if position < size:
+                    tail, tail_offset = (f'{size - position} bytes after the footer, appended '
+                                         f'to the file'), position
+                break
+            problem = 'a footer record without the closing magic'
+        if problem is not None:
+            found = _next_chunk(stream, position + 1, size)
+            where = 'in the summary section' if not in_data else f'at byte {position}'
+            if found is None:
+                tail, tail_offset = f'{problem} {where}', position
+                break
+            gaps.append(Gap(position, found, f'{problem} {where}'))
+            position = found
+            continue
         position += 9 + length
-        if opcode == OP_FOOTER:
-            break
-    return Salvaged(schemas, channels, messages, position, size, stopped)
+    return Survey(schemas, channels, chunks, loose, gaps, tail, tail_offset, footer, size)
+
+
+def summary_from_survey(survey):
+    """Return an :class:`mcap.summary.Summary` rebuilt from a :class:`Survey`.
+
+    What :func:`iter_messages` and :func:`message_times` need when a file's own summary is
+    lost: a chunk index per chunk found (corrupt ones too, so reading names and skips them),
+    the data section's schemas and channels, and statistics counted from the intact chunks.
+    """
+    from mcap.records import ChunkIndex, Statistics
+    from mcap.summary import Summary
+    summary = Summary()
+    summary.schemas = dict(survey.schemas)
+    summary.channels = dict(survey.channels)
+    counts = {}
+    for chunk in survey.chunks:
+        offsets = dict(chunk.index_offsets)
+        if not chunk.reason and set(offsets) != set(chunk.counts):
+            offsets = {}      # an index not to be trusted: the chunk is read for any channel
+        summary.chunk_indexes.append(ChunkIndex(
+            message_start_time=chunk.start_ns, message_end_time=chunk.end_ns,
+            chunk_start_offset=chunk.offset, chunk_length=chunk.length,
+            message_index_offsets=offsets, message_index_length=0,
+            compression=chunk.compression, compressed_size=chunk.compressed_size,
+            uncompressed_size=chunk.uncompressed_size))
+        for channel_id, n in chunk.counts.items():
+            counts[channel_id] = counts.get(channel_id, 0) + n
+    intact = [c for c in survey.intact if c.counts]
+    summary.statistics = Statistics(
+        message_count=sum(counts.values()), schema_count=len(summary.schemas),
+        channel_count=len(summary.channels), attachment_count=0, metadata_count=0,
+        chunk_count=len(survey.chunks), channel_message_counts=counts,
+        message_start_time=min((c.start_ns for c in intact), default=0),
+        message_end_time=max((c.end_ns for c in intact), default=0))
+    return summary
+
+
+def salvaged_messages(stream, survey):
+    """Yield ``(channel_id, log_time_ns, data)`` of every intact message, in log-time order.
+
+    Messages of equal log time come in file order. Chunks are read again one at a time as the
+    merge reaches their start time, so memory holds about one chunk (more only where chunks'
+    time ranges overlap).
+
+    Raises
+    ------
+    McapFileError
+        If a chunk that :func:`survey_file` found intact no longer is (the file changed).
+    """
+    heap = []
+    for chunk in survey.intact:
+        heapq.heappush(heap, (chunk.start_ns, 0, chunk.offset, 0, chunk))
+    for offset, length, channel_id, log_time in survey.loose:
+        heapq.heappush(heap, (log_time, 1, offset, 0, (offset, length, channel_id)))
+    while heap:
+        log_time, kind, offset, position, item = heapq.heappop(heap)
+        if kind == 2:
+            yield item
+        elif kind == 1:
+            stream.seek(item[0] + 9 + _MESSAGE_HEAD.size)
+            yield item[2], log_time, stream.read(item[1] - 9 - _MESSAGE_HEAD.size)
+        else:
+            stream.seek(offset)
+            header = _chunk_header(stream.read(_CHUNK_HEAD_READ), offset, survey.size)
+            try:
+                if header is None:
+                    raise ValueError('its header changed')
+                data = _decode_chunk(stream, header)
+                records = [(_MESSAGE_HEAD.unpack_from(body), bytes(body[_MESSAGE_HEAD.size:]))
+                           for opcode, body in _chunk_contents(data, header)
+                           if opcode == OP_MESSAGE]
+            except ValueError as error:
+                raise McapFileError(f'the chunk at byte {offset} changed while it was read '
+                                    f'({error})') from None
+            del data
+            for position, ((channel_id, _, time_ns, _), body) in enumerate(records):
+                heapq.heappush(heap, (time_ns, 2, offset, position, (channel_id, time_ns, body)))

@@ -70,13 +70,17 @@ class CheckedMcapStorage:
     settings : StorageSettings
     clock : callable, optional
         Monotonic seconds (default :func:`time.monotonic`); tests pass their own.
+    file_stem : str, optional
+        The MCAP file's name without ``.mcap`` (default ``path.name``; a bag written under a
+        temporary name and renamed afterwards gives its final name).
     """
 
-    def __init__(self, path, compression=None, settings=None, clock=time.monotonic):
+    def __init__(self, path, compression=None, settings=None, clock=time.monotonic,
+                 file_stem=None):
         from mcap.writer import CompressionType, Writer
         del compression
         self.settings = settings or StorageSettings()
-        self.path = path / f'{path.name}.mcap'
+        self.path = path / f'{file_stem or path.name}.mcap'
         self._clock = clock
         self._file = self.path.open('xb')
         self._writer = Writer(
@@ -151,6 +155,14 @@ class CheckedMcapStorage:
             os.fsync(self._file.fileno())
         self._file.close()
 
+    def discard(self):
+        """Close the file after a failed write, dropping what is still buffered (harmless if
+        closed). The complete chunks already written stay in the file."""
+        try:
+            self._file.close()
+        except OSError:
+            pass    # the buffered bytes could not be written either (ENOSPC): dropped
+
     def abort(self):
         """Close the file without a summary (what a crash leaves, minus the open chunk)."""
         try:
@@ -159,7 +171,7 @@ class CheckedMcapStorage:
             self._file.close()
 
 
-def rosbag2_writer(path, settings=None):
+def rosbag2_writer(path, settings=None, file_stem=None):
     """Return an unopened rosbags rosbag2 ``Writer`` (version 9) storing into CheckedMcapStorage.
 
     Parameters
@@ -167,6 +179,8 @@ def rosbag2_writer(path, settings=None):
     path : str or os.PathLike
         The bag directory to create.
     settings : StorageSettings, optional
+    file_stem : str, optional
+        The MCAP file's name without ``.mcap`` (default: the directory's name).
 
     Returns
     -------
@@ -179,7 +193,8 @@ def rosbag2_writer(path, settings=None):
     settings = settings or StorageSettings()
 
     class _Writer(Writer):
-        STORAGE_PLUGINS = {StoragePlugin.MCAP: lambda p, c: CheckedMcapStorage(p, c, settings)}
+        STORAGE_PLUGINS = {StoragePlugin.MCAP: lambda p, c: CheckedMcapStorage(
+            p, c, settings, file_stem=file_stem)}
 
     writer = _Writer(Path(path), version=9, storage_plugin=StoragePlugin.MCAP)
     if settings.compress:

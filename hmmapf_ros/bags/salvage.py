@@ -1,18 +1,29 @@
-"""Recovering a bag whose recording did not finish (``recover_bag``, the library side).
+"""Recovering a bag whose recording did not finish or whose file is damaged (``recover_bag``).
 
 A recorder killed by SIGKILL, a power cut or a full disk leaves a bag directory without
-``metadata.yaml`` and an MCAP file without summary or footer. :func:`recover_bag` reads that file
-record by record (:func:`hmmapf_ros.bags.mcap_file.salvage_records`: every complete chunk whose
-CRC holds) and writes what it finds as a new, complete bag, in log-time order, with each
-topic's type definition and QoS as recorded. The original is left as it is. With the recorder's
-default flush period (:class:`hmmapf_ros.bags.mcap_storage.StorageSettings`) every message
-received more than about 1 s before the crash is recovered.
+``metadata.yaml`` and an MCAP file without summary or footer; a damaged disk or copy leaves
+flipped bytes or bytes appended. :func:`recover_bag` walks that file record by record
+(:func:`hmmapf_ros.bags.mcap_file.survey_file`): a chunk whose record is framed correctly but
+whose data fails its CRC is skipped and listed, and where the framing itself is broken the walk
+scans forward to the next self-consistent chunk (opcode and length that parse, header fields
+that agree, a CRC that matches) and goes on from there. It then writes every message of every
+intact chunk as a new, complete bag, in log-time order, with each topic's type definition and
+QoS as recorded, reading the chunks a second time one at a time (memory: about one chunk, not
+the bag). The new bag is written as ``<out>.partial`` and renamed to ``<out>`` once it is
+complete, so an interrupted run leaves nothing in the way of the next one (which removes the
+stale ``.partial``). The original is left as it is. With the recorder's default flush period
+(:class:`hmmapf_ros.bags.mcap_storage.StorageSettings`) every message received more than about
+1 s before a crash is recovered.
 """
 
+import os
 from pathlib import Path
+import shutil
 from typing import NamedTuple
 
 from hmmapf_ros.errors import BagError
+
+PARTIAL_SUFFIX = '.partial'
 
 
 class Recovery(NamedTuple):
@@ -26,18 +37,30 @@ class Recovery(NamedTuple):
         Messages recovered per topic.
     first_ns, last_ns : int
         Log times of the first and last recovered message (0 if none).
+    skipped : tuple of str
+        One line per thing skipped: a corrupt chunk (byte offset, log-time range, topics,
+        reason), a stretch of bytes without an intact record, messages whose channel's
+        definition was lost.
+    tail : str
+        Why the end of the file was not read ('' if it was): a record cut off where a killed
+        recording stopped, or bytes appended after the footer.
     lost_bytes : int
-        Bytes of the file after its last intact record (what could not be read).
-    stopped : str
-        Why reading stopped.
+        Bytes of the file in skipped chunks and stretches and in the unread end.
     """
 
     out: Path
     counts: dict
     first_ns: int
     last_ns: int
+    skipped: tuple
+    tail: str
     lost_bytes: int
-    stopped: str
+
+    @property
+    def complete(self):
+        """bool: True if messages were recovered and nothing was skipped (an unread end is
+        what a killed recording leaves, not a skip)."""
+        return bool(sum(self.counts.values())) and not self.skipped
 
     def describe(self):
         """Return a short multi-line report."""
@@ -47,8 +70,11 @@ class Recovery(NamedTuple):
         if n:
             lines.append(f'log time {self.first_ns} .. {self.last_ns} ns '
                          f'({(self.last_ns - self.first_ns) * 1e-9:.3f} s)')
-        lines.append(f'reading stopped at {self.stopped}; {self.lost_bytes} bytes after it '
-                     f'were not recovered')
+        lines.extend(f'skipped: {line}' for line in self.skipped)
+        if self.tail:
+            lines.append(f'not read: {self.tail}')
+        if self.lost_bytes:
+            lines.append(f'{self.lost_bytes} bytes of the file were not recovered')
         return '\n'.join(lines)
 
 
@@ -74,8 +100,50 @@ def _recorded_qos(channel):
         return []
 
 
+def _clear_stale_partial(partial):
+    """Remove what an interrupted run left at ``partial`` (only a bag directory of ours)."""
+    if not os.path.lexists(partial):
+        return
+    entries = list(partial.iterdir()) if partial.is_dir() and not partial.is_symlink() else None
+    if entries is None or any(not e.is_file() or not (e.name == 'metadata.yaml' or
+                                                      e.suffix == '.mcap') for e in entries):
+        raise BagError(f'cannot write the recovered bag: {partial} exists and is not a bag '
+                       f'left by an interrupted recover_bag')
+    shutil.rmtree(partial)
+
+
+def _survey(source, path):
+    from hmmapf_ros.bags.mcap_file import McapFileError, read_summary, survey_file
+    try:
+        with open(source, 'rb') as stream:
+            size = os.fstat(stream.fileno()).st_size
+            survey = survey_file(stream, size)
+            used = {c for chunk in survey.intact for c in chunk.counts} | {
+                item[2] for item in survey.loose}
+            missing = used - set(survey.channels)
+            if missing:
+                # Their definitions were in a skipped chunk: the summary repeats them, where it
+                # is intact (its CRC checked).
+                try:
+                    summary = read_summary(stream, size)
+                except McapFileError:
+                    summary = None
+                if summary is not None:
+                    for channel_id in missing & set(summary.channels):
+                        channel = summary.channels[channel_id]
+                        survey.channels[channel_id] = channel
+                        if channel.schema_id in summary.schemas:
+                            survey.schemas.setdefault(channel.schema_id,
+                                                      summary.schemas[channel.schema_id])
+    except McapFileError as error:
+        raise BagError(f'bag {path}: cannot be recovered, {error}') from None
+    except OSError as error:
+        raise BagError(f'bag {path}: cannot be read ({error.strerror})') from None
+    return survey
+
+
 def recover_bag(path, out=None):
-    """Write the readable part of an unfinished bag as a new bag.
+    """Write every intact message of an unfinished or damaged bag as a new bag.
 
     Parameters
     ----------
@@ -83,10 +151,13 @@ def recover_bag(path, out=None):
         The bag directory (or its ``.mcap`` file).
     out : str or os.PathLike, optional
         The bag directory to create (must not exist); default ``<bag>_recovered`` beside it.
+        It is written as ``<out>.partial`` and renamed when complete.
 
     Returns
     -------
     Recovery
+        What was recovered and what was skipped (:attr:`Recovery.complete` is False if a
+        chunk or a stretch of bytes was skipped or nothing was found).
 
     Raises
     ------
@@ -95,7 +166,7 @@ def recover_bag(path, out=None):
         type's definition is missing and unknown here.
     """
     from rosbags.typesys import get_typestore, Stores
-    from hmmapf_ros.bags.mcap_file import McapFileError, salvage_records
+    from hmmapf_ros.bags.mcap_file import McapFileError, salvaged_messages
     from hmmapf_ros.bags.reader import _dependency_closure, _local_typestore, \
         _types_from_definition
     from hmmapf_ros.bags.recording import check_output_path
@@ -104,18 +175,15 @@ def recover_bag(path, out=None):
     bag_dir = Path(path) if Path(path).is_dir() else source.parent
     out = Path(out) if out is not None else bag_dir.with_name(bag_dir.name + '_recovered')
     check_output_path(out)
-    try:
-        with open(source, 'rb') as stream:
-            found = salvage_records(stream, source.stat().st_size)
-    except McapFileError as error:
-        raise BagError(f'bag {path}: cannot be recovered, {error}') from None
-    except OSError as error:
-        raise BagError(f'bag {path}: cannot be read ({error.strerror})') from None
+    partial = out.with_name(out.name + PARTIAL_SUFFIX)
+    _clear_stale_partial(partial)
+    check_output_path(partial)
+    survey = _survey(source, path)
 
     types, names = {}, {}
-    for channel_id, channel in found.channels.items():
-        schema = found.schemas.get(channel.schema_id)
-        if schema is None:
+    for channel_id, channel in survey.channels.items():
+        schema = survey.schemas.get(channel.schema_id)
+        if schema is None or not schema.name:
             continue
         names[channel_id] = schema.name
         if schema.encoding in ('ros2msg', 'ros2idl') and schema.data and \
@@ -135,30 +203,56 @@ def recover_bag(path, out=None):
     store.register({n: local.fielddefs[n] for n in _dependency_closure(local.fielddefs, missing)
                     if n not in store.fielddefs})
 
-    messages = sorted((m for m in found.messages if m.channel_id in names),
-                      key=lambda m: m.log_time)
-    present = {m.channel_id for m in messages}
-    used = [c for c in found.channels if c in present]
-    writer = rosbag2_writer(out, StorageSettings(flush_period_s=0.0))
+    found = {}
+    for chunk in survey.intact:
+        for channel_id, n in chunk.counts.items():
+            found[channel_id] = found.get(channel_id, 0) + n
+    for item in survey.loose:
+        found[item[2]] = found.get(item[2], 0) + 1
+    topics = {c: survey.channels[c].topic for c in survey.channels}
+    origin = min((c.start_ns for c in survey.chunks), default=None)
+    skipped = []
+    for chunk in survey.chunks:
+        if chunk.reason:
+            skipped.append(chunk.corrupt(topics).describe(origin))
+    skipped.extend(gap.describe() for gap in survey.gaps)
+    orphans = {c: n for c, n in found.items() if c not in names}
+    skipped.extend(f'{n} messages of channel {c}, whose definition was in a skipped chunk'
+                   for c, n in sorted(orphans.items()))
+    lost_bytes = sum(c.length for c in survey.chunks if c.reason) + sum(
+        g.end - g.offset for g in survey.gaps) + (survey.size - survey.tail_offset)
+
+    writer = rosbag2_writer(partial, StorageSettings(flush_period_s=0.0), file_stem=out.name)
     counts = {}
+    first_ns = last_ns = 0
     try:
         writer.open()
         connections = {}
-        for channel_id in used:
-            channel = found.channels[channel_id]
+        for channel_id in sorted(c for c in found if c in names):
+            channel = survey.channels[channel_id]
             connections[channel_id] = writer.add_connection(
                 channel.topic, names[channel_id], typestore=store,
                 offered_qos_profiles=_recorded_qos(channel))
             counts.setdefault(channel.topic, 0)
-        for message in messages:
-            writer.write(connections[message.channel_id], message.log_time, message.data)
-            topic = found.channels[message.channel_id].topic
-            counts[topic] += 1
+        with open(source, 'rb') as stream:
+            for channel_id, log_time, data in salvaged_messages(stream, survey):
+                connection = connections.get(channel_id)
+                if connection is None:
+                    continue
+                writer.write(connection, log_time, data)
+                counts[connection.topic] += 1
+                first_ns = first_ns or log_time
+                last_ns = log_time
         writer.close()
-    except BagError:
-        raise
-    except Exception as error:  # noqa: BLE001 - WriterError, OSError: name the output
-        raise BagError(f'cannot write the recovered bag {out}: {error}') from None
-    return Recovery(out, counts, messages[0].log_time if messages else 0,
-                    messages[-1].log_time if messages else 0, found.size - found.good_bytes,
-                    found.stopped)
+        os.rename(partial, out)
+    except BaseException as error:
+        if getattr(writer, 'storage', None) is not None:
+            writer.storage.discard()
+        shutil.rmtree(partial, ignore_errors=True)
+        if isinstance(error, BagError) or not isinstance(error, Exception):
+            raise
+        if isinstance(error, McapFileError):
+            raise BagError(f'bag {path}: cannot be recovered, {error}') from None
+        text = error.strerror if isinstance(error, OSError) and error.strerror else error
+        raise BagError(f'cannot write the recovered bag {out}: {text}') from None
+    return Recovery(out, counts, first_ns, last_ns, tuple(skipped), survey.tail, lost_bytes)

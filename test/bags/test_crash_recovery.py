@@ -78,7 +78,10 @@ def test_recover_bag_cli_writes_beside_and_never_over(tmp_path, capsys):
     bag, written, _ = _record_and_kill(tmp_path, 0.8)
     assert recover_cli.main([str(bag), '--out', str(tmp_path / 'fixed')]) == 0
     out = capsys.readouterr().out
-    assert f'into {tmp_path / "fixed"}: /count' in out and 'were not recovered' in out
+    assert f'into {tmp_path / "fixed"}: /count' in out and 'skipped' not in out
+    assert sorted(p.name for p in (tmp_path / 'fixed').iterdir()) == ['fixed.mcap',
+                                                                      'metadata.yaml']
+    assert not (tmp_path / 'fixed.partial').exists()
     assert recover_cli.main([str(bag), '--out', str(tmp_path / 'fixed')]) == 1
     assert 'exists already' in capsys.readouterr().err
     from rosbags.rosbag2 import Reader
