@@ -213,6 +213,22 @@ def iter_messages(stream, size, summary, channel_ids, start_ns, stop_ns, on_corr
                                       (record.channel_id, record.log_time, record.data)))
 
 
+def chunks_without_crc(stream, size, summary):
+    """Return how many of the summary's chunks store CRC 0 (their data cannot be checked).
+
+    Only each Chunk record's CRC field is read (4 bytes a chunk); a chunk index that points
+    outside the file is left to :func:`iter_messages` to report.
+    """
+    n = 0
+    for index in summary.chunk_indexes:
+        at = index.chunk_start_offset + 9 + 24      # opcode, length, two times, size
+        if index.chunk_start_offset + index.chunk_length > size or at + 4 > size:
+            continue
+        stream.seek(at)
+        n += stream.read(4) == bytes(4)
+    return n
+
+
 def message_times(stream, size, summary):
     """Return the sorted log times of every message, from the message index records.
 

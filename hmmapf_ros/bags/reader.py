@@ -19,6 +19,7 @@ names the file and says what is wrong; no exception of the underlying libraries 
 """
 
 from dataclasses import dataclass
+import os
 from pathlib import Path
 import struct
 from typing import NamedTuple
@@ -259,7 +260,7 @@ class BagReader:
         BagReader
             ``self``.
         """
-        from hmmapf_ros.bags.mcap_file import McapFileError, read_summary
+        from hmmapf_ros.bags.mcap_file import chunks_without_crc, McapFileError, read_summary
         if self._stream is not None:
             return self
         path = self.path
@@ -283,26 +284,62 @@ class BagReader:
             stream = open(path, 'rb')
         except OSError as error:
             raise BagError(f'bag {self.path}: cannot be opened ({error.strerror})') from None
+        rebuilt = []
         try:
-            self._size = path.stat().st_size
-            summary = read_summary(stream, self._size)
+            self._size = os.fstat(stream.fileno()).st_size
+            try:
+                summary = read_summary(stream, self._size)
+            except McapFileError as error:
+                summary, rebuilt = self._summary_from_chunks(stream, error)
             if summary is None or summary.statistics is None:
                 raise McapFileError('the file has no summary statistics (not written by a '
                                     'rosbag2 MCAP writer)')
+            unchecked = chunks_without_crc(stream, self._size, summary)
         except McapFileError as error:
             stream.close()
             hint = (f'; `python -m hmmapf_ros.cli.recover_bag {self.path}` salvages its complete '
                     f'chunks' if error.unfinished else '')
             raise BagError(f'bag {self.path}: cannot be read, {error}{hint}') from None
+        except OSError as error:
+            stream.close()
+            raise BagError(f'bag {self.path}: cannot be read ({error.strerror})') from None
         self._stream, self._summary = stream, summary
         try:
             self._index()
+            self.warnings = list(rebuilt)
+            if unchecked:
+                self.warnings.append(
+                    f'bag {self.path}: {unchecked} of {len(summary.chunk_indexes)} chunks carry '
+                    f'no CRC (their writer stored none, as rosbags\' own MCAP writer does): '
+                    f'altered data in them cannot be detected')
             if metadata is not None:
-                self.warnings = metadata_disagreements(metadata, self)
+                self.warnings.extend(metadata_disagreements(metadata, self))
         except BaseException:
             self.close()
             raise
         return self
+
+    def _summary_from_chunks(self, stream, error):
+        """Return (summary, warnings) rebuilt from the chunks of a file whose summary failed.
+
+        An unfinished file (no footer anywhere: a killed recording) is still refused, with the
+        pointer to recover_bag; a file whose summary or footer is damaged, or that has bytes
+        appended after its footer, is read from its chunks
+        (:func:`hmmapf_ros.bags.mcap_file.survey_file`) with a warning.
+        """
+        from hmmapf_ros.bags.mcap_file import summary_from_survey, survey_file
+        survey = survey_file(stream, self._size)
+        if error.unfinished and not survey.footer:
+            raise error
+        intact = len(survey.intact)
+        lines = [f'bag {self.path}: {error}; its messages are read from its chunks instead '
+                 f'({intact} of {len(survey.chunks)} intact; `python -m '
+                 f'hmmapf_ros.cli.recover_bag {self.path}` rebuilds its index)']
+        lines.extend(f'bag {self.path}: {gap.describe()}' for gap in survey.gaps)
+        if survey.loose:
+            lines.append(f'bag {self.path}: {len(survey.loose)} messages stored outside chunks '
+                         f'are not read')
+        return summary_from_survey(survey), lines
 
     def _index(self):
         from rosbags.typesys import get_typestore, Stores

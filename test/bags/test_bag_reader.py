@@ -201,22 +201,24 @@ def test_metadata_that_disagrees_is_reported_and_the_file_trusted(tmp_path, bag)
     with BagReader(copy) as reader:
         assert reader.start_time_ns == bag.messages[0][2]
         assert [(m.topic, m.log_time_ns) for m in reader.messages()] == expected
-        text = '\n'.join(reader.warnings)
+        # write_test_bag uses rosbags' writer: one line says its chunks carry no CRC
+        found = [line for line in reader.warnings if 'carry no CRC' not in line]
+        text = '\n'.join(found)
     topic = first['topic_metadata']['name']
     assert 'starting time' in text and '+100000000.000 s' in text
     assert f'{len(expected) + 3} messages, but the MCAP file holds {len(expected)}' in text
     assert f'{topic} is std_msgs/msg/Empty, but the MCAP file stores' in text
-    assert all(line.endswith('the MCAP file is trusted') for line in reader.warnings)
-    assert len(reader.warnings) == 4
+    assert all(line.endswith('the MCAP file is trusted') for line in found)
+    assert len(found) == 4 and len(reader.warnings) == 5
     for broken in ('rosbag2_bagfile_information: {version: 9}\n', ': : [ not yaml'):
         meta.write_text(broken)
         with BagReader(copy) as reader:
             assert [(m.topic, m.log_time_ns) for m in reader.messages()] == expected
-            assert len(reader.warnings) == 1 and 'metadata.yaml cannot be read' in \
-                reader.warnings[0]
+            assert len(reader.warnings) == 2 and 'metadata.yaml cannot be read' in \
+                reader.warnings[1]
     meta.write_text(original)
     with BagReader(copy) as reader:
-        assert reader.warnings == []
+        assert len(reader.warnings) == 1 and 'carry no CRC' in reader.warnings[0]
 
 
 def test_type_without_definition(tmp_path):

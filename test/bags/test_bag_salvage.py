@@ -290,3 +290,65 @@ def test_a_full_disk_while_recovering_leaves_no_output_in_the_way(tmp_path, smal
     with pytest.raises(BagError, match='cannot write the recovered bag .*No space left'):
         recover_bag(path, small_disk / 'fixed')
     assert os.listdir(small_disk) == []
+
+
+# -- readers: a bad summary or appended bytes fall back to the chunks ----------------------
+
+def _summary_start(data):
+    return int.from_bytes(data[-28:-20], 'little')      # Footer: summary_start, ..., magic
+
+
+def _flip_in_summary(data):
+    data[_summary_start(data) + 20] ^= 0x01
+    return data
+
+
+@pytest.mark.parametrize('damage', ['summary', 'appended'])
+def test_a_bad_summary_or_appended_bytes_are_read_from_the_chunks_with_a_warning(
+        tmp_path, recorded, damage):
+    path, expected, _, _ = recorded
+    change = _flip_in_summary if damage == 'summary' else (lambda d: d + b'\x00tail' * 9)
+    damaged = _damaged(tmp_path, recorded, change)
+    with BagReader(damaged) as reader:
+        assert reader.message_count == N_MESSAGES
+        assert [tuple(m) for m in reader.messages()] == expected
+        assert reader.start_time_ns == expected[0][2] and reader.end_time_ns == expected[-1][2]
+        assert reader.gaps(0.015) == []      # per-message times: the chunks' message indexes
+        warnings = list(reader.warnings)
+    assert len(warnings) == 1, warnings
+    assert f'{N_CHUNKS} of {N_CHUNKS} intact' in warnings[0]
+    assert f'recover_bag {damaged}` rebuilds its index' in warnings[0]
+    assert ('corrupt summary' if damage == 'summary' else 'no MCAP footer') in warnings[0]
+    recovery = recover_bag(damaged)
+    assert recovery.complete and _recovered(recovery.out) == expected
+
+
+def test_a_bad_summary_and_a_corrupt_chunk_skip_only_that_chunk(tmp_path, recorded):
+    path, expected, chunks, compressed = recorded
+    chunk = chunks[3]
+    damaged = _damaged(tmp_path, recorded, lambda d: _flip_in_summary(
+        _flip_inside_data(d, chunk, expected, compressed)))
+    with pytest.raises(BagError, match=rf'the chunk at byte {chunk.chunk_start_offset} .*'
+                                       r'/numbers, /words'):
+        with BagReader(damaged) as reader:
+            list(reader.messages())
+    skipped = []
+    with BagReader(damaged) as reader:
+        got = [tuple(m) for m in reader.messages(on_corrupt=skipped.append)]
+        assert f'{N_CHUNKS - 1} of {N_CHUNKS} intact' in reader.warnings[0]
+    lost = _in_chunk(expected, chunk)
+    assert got == [m for m in expected if m not in lost] and len(skipped) == 1
+
+
+def test_one_warning_for_a_bag_whose_chunks_carry_no_crc(tmp_path, recorded):
+    from helpers.bags import write_test_bag
+    foreign = write_test_bag(tmp_path / 'rosbags_bag', n_frames=3)     # rosbags' own writer
+    with BagReader(foreign.path) as reader:
+        n_chunks = len(reader._summary.chunk_indexes)
+        assert [w for w in reader.warnings if 'CRC' in w] == [
+            f'bag {foreign.path}: {n_chunks} of {n_chunks} chunks carry no CRC (their writer '
+            f'stored none, as rosbags\' own MCAP writer does): altered data in them cannot be '
+            f'detected']
+        assert len(list(reader.messages())) == len(foreign.messages)
+    with BagReader(recorded[0]) as reader:
+        assert reader.warnings == []
