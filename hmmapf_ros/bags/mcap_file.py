@@ -534,7 +534,7 @@ def _next_chunk(stream, start, size):
     return None
 
 
-def survey_file(stream, size):
+def survey_file(stream, size, start=None):
     """Walk an MCAP file record by record, resynchronising past damage.
 
     Every chunk is decompressed and checked against its CRC, one at a time (memory: about one
@@ -551,6 +551,8 @@ def survey_file(stream, size):
         Seekable.
     size : int
         The file's size in bytes.
+    start : int, optional
+        Where a record starts to walk from (default: after the magic, which is checked).
 
     Returns
     -------
@@ -563,11 +565,12 @@ def survey_file(stream, size):
     """
     from mcap.data_stream import ReadDataStream
     from mcap.records import Channel, Schema
-    stream.seek(0)
-    if stream.read(len(MAGIC)) != MAGIC:
-        raise McapFileError('not an MCAP file (no MCAP magic at its start)')
+    if start is None:
+        stream.seek(0)
+        if stream.read(len(MAGIC)) != MAGIC:
+            raise McapFileError('not an MCAP file (no MCAP magic at its start)')
     schemas, channels, chunks, loose, gaps = {}, {}, [], [], []
-    position = len(MAGIC)
+    position = len(MAGIC) if start is None else start
     in_data, footer = True, False
     tail, tail_offset = '', size
     while position < size:

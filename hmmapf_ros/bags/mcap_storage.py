@@ -24,6 +24,12 @@ import time
 from hmmapf_ros.errors import ConfigError
 
 
+# The library writer's own chunk limit, never reached: CheckedMcapStorage closes chunks itself.
+MAX_OPEN_CHUNK_BYTES = 1 << 62
+# A Message record's bytes besides its data: opcode, length, channel id, sequence, two times.
+_MESSAGE_RECORD_BYTES = 1 + 8 + 2 + 4 + 8 + 8
+
+
 @dataclass(frozen=True)
 class StorageSettings:
     """How a bag's MCAP file is written.
@@ -43,12 +49,17 @@ class StorageSettings:
     fsync : bool
         ``os.fsync`` the file after each closed chunk, so the bound also holds for a crash of
         the machine, not only of the process.
+    low_space_bytes : int
+        :class:`hmmapf_ros.bags.recording.BagRecorder` warns when the bag's file system has
+        less than this free (checked after each chunk), and again each time the free space
+        halves; 0 never warns.
     """
 
     chunk_bytes: int = 1 << 20
     flush_period_s: float = 1.0
     compress: bool = True
     fsync: bool = True
+    low_space_bytes: int = 1 << 30
 
     def __post_init__(self):
         if not (isinstance(self.chunk_bytes, int) and self.chunk_bytes >= 1024):
@@ -56,6 +67,9 @@ class StorageSettings:
         if not self.flush_period_s >= 0.0:
             raise ConfigError(f'flush_period_s must be >= 0 (0 = chunks closed by size only), '
                               f'got {self.flush_period_s}')
+        if not (isinstance(self.low_space_bytes, int) and self.low_space_bytes >= 0):
+            raise ConfigError(f'low_space_bytes must be an integer >= 0 (0 = no warning), got '
+                              f'{self.low_space_bytes!r}')
 
 
 class CheckedMcapStorage:
@@ -83,17 +97,23 @@ class CheckedMcapStorage:
         self.path = path / f'{file_stem or path.name}.mcap'
         self._clock = clock
         self._file = self.path.open('xb')
+        # Chunks are closed here (write, flush_due), never inside the library's writer: every
+        # chunk then goes through flush(), is synced, and messages_in_chunks stays exact.
         self._writer = Writer(
-            self._file, chunk_size=self.settings.chunk_bytes,
+            self._file, chunk_size=MAX_OPEN_CHUNK_BYTES,
             compression=CompressionType.ZSTD if self.settings.compress else CompressionType.NONE,
             enable_crcs=True)
         from hmmapf_ros import __version__
         self._writer.start(profile='ros2', library=f'hmmapf_ros-{__version__}')
         self._file.flush()     # a recording killed before its first chunk is still MCAP
+        self._synced_offset = self._file.tell()
         self._schemas = {}
         self._channels = {}
         self._pending_since = None
+        self._pending_messages = 0
+        self._pending_bytes = 0
         self.flushes = 0
+        self.messages_in_chunks = 0
 
     def add_msgtype(self, connection):
         """Store the message definition of ``connection``'s type (once per type)."""
@@ -112,13 +132,26 @@ class CheckedMcapStorage:
             metadata={'offered_qos_profiles': offered_qos_profiles})
 
     def write(self, connection, timestamp, data):
-        """Add one message (log and publish time ``timestamp``) and flush if one is due."""
+        """Add one message (log and publish time ``timestamp``); close the chunk once it holds
+        ``chunk_bytes`` of records or is due (:meth:`flush_due`).
+
+        Raises
+        ------
+        OSError
+            From writing a chunk out (ENOSPC on a full disk): the file holds the chunks
+            counted in :attr:`messages_in_chunks` and possibly part of the next.
+        """
         now = self._clock()
         if self._pending_since is None:
             self._pending_since = now
         self._writer.add_message(self._channels[connection.id], log_time=int(timestamp),
                                  data=bytes(data), publish_time=int(timestamp))
-        self.flush_due(now)
+        self._pending_messages += 1
+        self._pending_bytes += _MESSAGE_RECORD_BYTES + len(data)
+        if self._pending_bytes >= self.settings.chunk_bytes:
+            self.flush()
+        else:
+            self.flush_due(now)
 
     def flush_due(self, now=None):
         """Close and write the open chunk if its first message is ``flush_period_s`` old.
@@ -138,11 +171,17 @@ class CheckedMcapStorage:
         return True
 
     def flush(self):
-        """Close the open chunk (if it holds a message), write it and sync the file."""
+        """Close the open chunk (if it holds a message), write it and sync the file.
+
+        Once it returns, the chunk's messages count in :attr:`messages_in_chunks`.
+        """
         self._writer.flush()
         if self.settings.fsync:
             os.fsync(self._file.fileno())
         self._pending_since = None
+        self.messages_in_chunks += self._pending_messages
+        self._pending_messages = self._pending_bytes = 0
+        self._synced_offset = self._file.tell()
         self.flushes += 1
 
     def close(self, version, metadata):
@@ -157,11 +196,26 @@ class CheckedMcapStorage:
 
     def discard(self):
         """Close the file after a failed write, dropping what is still buffered (harmless if
-        closed). The complete chunks already written stay in the file."""
+        closed); return how many messages its complete chunks hold.
+
+        A write that failed part-way may still have put a whole chunk into the file (only its
+        message index failed): the bytes after the last successful :meth:`flush` are read
+        back to count it.
+        """
+        from hmmapf_ros.bags.mcap_file import survey_file
         try:
             self._file.close()
         except OSError:
             pass    # the buffered bytes could not be written either (ENOSPC): dropped
+        extra = 0
+        try:
+            with open(self.path, 'rb') as stream:
+                size = os.fstat(stream.fileno()).st_size
+                for chunk in survey_file(stream, size, start=self._synced_offset).intact:
+                    extra += sum(chunk.counts.values())
+        except OSError:
+            pass
+        return self.messages_in_chunks + extra
 
     def abort(self):
         """Close the file without a summary (what a crash leaves, minus the open chunk)."""

@@ -153,20 +153,39 @@ class BagRecorder:
     storage : hmmapf_ros.bags.mcap_storage.StorageSettings, optional
         Chunk size, flush period (the most a crash loses) and compression; default
         ``StorageSettings()``: 1 MiB, 1 s, zstd.
+    on_warning : callable, optional
+        Called with each line added to :attr:`warnings` (a node passes its logger).
 
     Raises
     ------
     BagError
-        From :meth:`open` if the bag cannot be created.
+        From :meth:`open` if the bag cannot be created; from :meth:`write` and
+        :meth:`flush_due` if a chunk cannot be written (a full disk): the recording is then
+        over, :attr:`failure` says why and how many messages its complete chunks hold.
+
+    Attributes
+    ----------
+    counts : dict of str to int
+        Messages written per topic.
+    warnings : list of str
+        Low free space on the bag's file system (below ``storage.low_space_bytes``, then each
+        time it halves).
+    failure : str or None
+        Why the recording stopped (its file could not be written), or None.
     """
 
-    def __init__(self, path, typestore=None, storage=None):
+    def __init__(self, path, typestore=None, storage=None, on_warning=None):
         self.path = Path(path)
         self._typestore = typestore
         self.storage_settings = storage or StorageSettings()
         self._writer = None
         self._connections = {}
+        self._on_warning = on_warning
+        self._warn_below = self.storage_settings.low_space_bytes
+        self._checked_flushes = -1
         self.counts = {}
+        self.warnings = []
+        self.failure = None
 
     def open(self):
         """Create the bag directory and its MCAP file.
@@ -189,6 +208,7 @@ class BagRecorder:
             text = str(error).strip() or type(error).__name__
             raise BagError(f'cannot create bag {self.path}: {text}') from None
         self._writer = writer
+        self._check_space()
         return self
 
     def knows_type(self, type_name):
@@ -252,9 +272,15 @@ class BagRecorder:
         """
         connection = self._connections.get(topic)
         if connection is None or self._writer is None:
-            raise BagError(f'bag {self.path}: write to {topic}, which is not being recorded')
-        self._writer.write(connection, int(log_time_ns), bytes(data))
+            why = f' ({self.failure})' if self.failure else ''
+            raise BagError(f'bag {self.path}: write to {topic}, which is not being '
+                           f'recorded{why}')
+        try:
+            self._writer.write(connection, int(log_time_ns), bytes(data))
+        except OSError as error:
+            raise self._failed(error) from None
         self.counts[topic] += 1
+        self._check_space()
 
     def flush_due(self):
         """Write the open chunk out if its first message is ``flush_period_s`` old.
@@ -264,7 +290,53 @@ class BagRecorder:
         """
         if self._writer is None:
             return False
-        return self._writer.storage.flush_due()
+        try:
+            written = self._writer.storage.flush_due()
+        except OSError as error:
+            raise self._failed(error) from None
+        self._check_space()
+        return written
+
+    def _failed(self, error):
+        """End the recording after a failed write; return the BagError that says so.
+
+        The file is closed as it is (what a crash leaves: complete chunks, no summary), so no
+        second attempt to write the summary fails again on the same full disk.
+        """
+        import errno
+        writer, self._writer = self._writer, None
+        storage = writer.storage
+        if storage is not None:
+            n = storage.discard()
+        else:       # the MCAP file was finished; writing metadata.yaml failed
+            n = sum(self.counts.values())
+        what = 'disk full' if error.errno in (errno.ENOSPC, errno.EDQUOT) else \
+            f'cannot write ({error.strerror or error})'
+        self.failure = (f'{what} at {self.path}; {n} messages in complete chunks; run '
+                        f'recover_bag {self.path} (python -m hmmapf_ros.cli.recover_bag) to '
+                        f'complete the bag')
+        return BagError(self.failure)
+
+    def _check_space(self):
+        """Warn when the bag's file system is low on space (after each chunk written)."""
+        import os
+        storage = self._writer.storage if self._writer is not None else None
+        if storage is None or storage.flushes == self._checked_flushes or not self._warn_below:
+            return
+        self._checked_flushes = storage.flushes
+        try:
+            stats = os.statvfs(self.path)
+        except OSError:
+            return
+        free = stats.f_bavail * stats.f_frsize
+        if free < self._warn_below:
+            self._warn_below = free // 2
+            left = f'{free / 2**20:.1f} MiB' if free >= 2**20 else f'{free / 1024:.0f} KiB'
+            line = (f'bag {self.path}: only {left} left on its file system; the recording '
+                    f'stops when it is full (its complete chunks are kept)')
+            self.warnings.append(line)
+            if self._on_warning is not None:
+                self._on_warning(line)
 
     @property
     def is_open(self):
@@ -272,10 +344,21 @@ class BagRecorder:
         return self._writer is not None
 
     def close(self):
-        """Finish the bag: the MCAP summary and ``metadata.yaml`` (harmless if not open)."""
+        """Finish the bag: the MCAP summary and ``metadata.yaml`` (harmless if not open).
+
+        Raises
+        ------
+        BagError
+            If they cannot be written (a full disk); the file then holds its complete chunks.
+        """
         writer, self._writer = self._writer, None
         if writer is not None:
-            writer.close()
+            self._writer = writer
+            try:
+                writer.close()
+            except OSError as error:
+                raise self._failed(error) from None
+            self._writer = None
 
     def __enter__(self):
         return self.open()

@@ -11,7 +11,10 @@ it is made (best effort if any publisher is, transient local if all are), or for
 no publisher yet the topic's QoS of docs/interfaces.md; depth 100.
 
 Exit status: 0 when the duration is over or on SIGINT/SIGTERM (the bag is closed properly and
-readable); 1 if the bag cannot be created; 2 for bad parameters.
+readable); 1 if the bag cannot be created, or cannot be written on (a full disk: one error line
+with the number of messages in its complete chunks and the ``recover_bag`` command that
+completes it; a warning comes first when the disk's free space falls below
+``StorageSettings.low_space_bytes``); 2 for bad parameters.
 """
 
 import importlib
@@ -29,8 +32,8 @@ Parameters:
   topics      topics to record, each "/topic" (type from the ROS graph) or
               "/topic:pkg/msg/Type" (required)
   duration_s  seconds to record, 0 = until Ctrl-C (default 0)
-Exit status: 0 at the end or on Ctrl-C (bag closed), 1 if the bag cannot be created,
-2 for bad parameters.
+Exit status: 0 at the end or on Ctrl-C (bag closed), 1 if the bag cannot be created
+or written (disk full: run recover_bag on it), 2 for bad parameters.
 """
 
 EXIT_OK = 0
@@ -155,8 +158,15 @@ class Recorder:
         bag = self.bag
 
         def on_message(data, info):
+            from hmmapf_ros.errors import BagError
+            if bag.failure is not None:
+                return          # the recording is over; the main loop reports why
             received = info.get('received_timestamp', 0) if isinstance(info, dict) else 0
-            bag.write(topic, received if received > 0 else time.time_ns(), data)
+            try:
+                bag.write(topic, received if received > 0 else time.time_ns(), data)
+            except BagError:
+                if bag.failure is None:
+                    raise
 
         self.subscriptions[topic] = self.node.create_subscription(
             _message_class(type_name), topic, on_message, qos, raw=True)
@@ -222,7 +232,8 @@ def main(argv=None):
         except (ParameterException, ConfigError, TypeError) as error:
             node.get_logger().error(f'bad parameter: {error}')
             return EXIT_BAD_PARAMETERS
-        bag = BagRecorder(settings.out, storage=settings.storage)
+        bag = BagRecorder(settings.out, storage=settings.storage,
+                          on_warning=node.get_logger().warning)
         recorder = Recorder(node, settings, bag)
         try:
             recorder.check_explicit_types()
@@ -251,7 +262,14 @@ def main(argv=None):
             else:
                 executor.spin_once(timeout_sec=0.1)
             # The bound of StorageSettings.flush_period_s also when no message arrives.
-            bag.flush_due()
+            try:
+                bag.flush_due()
+            except BagError:
+                pass            # bag.failure says why
+            if bag.failure is not None:
+                node.get_logger().error(bag.failure)
+                status = EXIT_BAD_BAG
+                break
     except (KeyboardInterrupt, ExternalShutdownException):
         status = EXIT_OK
     except Exception:  # noqa: BLE001
@@ -260,9 +278,13 @@ def main(argv=None):
         status = EXIT_OK  # the executor raced with the shutdown of the context by a signal
     finally:
         if bag is not None and bag.is_open:
-            bag.close()
             # After a signal the context is shut down: plain stderr rather than the logger.
-            print(f'[recorder] {recorder.summary()}', file=sys.stderr, flush=True)
+            try:
+                bag.close()
+                print(f'[recorder] {recorder.summary()}', file=sys.stderr, flush=True)
+            except BagError as error:       # the summary did not fit on a full disk
+                print(f'[recorder] {error}', file=sys.stderr, flush=True)
+                status = EXIT_BAD_BAG
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

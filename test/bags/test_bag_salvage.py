@@ -11,11 +11,11 @@ player's ``skip_corrupt`` reading where the bag is still readable.
 
 import os
 import shutil
-import subprocess
 
 import numpy as np
 import pytest
 
+from helpers.tmpfs import small_tmpfs
 from hmmapf_ros.bags.mcap_storage import StorageSettings
 from hmmapf_ros.bags.reader import BagReader
 from hmmapf_ros.bags.recording import BagRecorder
@@ -263,17 +263,8 @@ def test_a_stale_partial_output_is_replaced_and_a_foreign_one_refused(tmp_path, 
 
 @pytest.fixture
 def small_disk(tmp_path):
-    """A 256 KiB tmpfs (needs root, as in the CI container); skipped where it cannot mount."""
-    mount = tmp_path / 'small'
-    mount.mkdir()
-    result = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=256k', 'tmpfs', str(mount)],
-                            capture_output=True, text=True)
-    if result.returncode != 0:
-        pytest.skip(f'cannot mount a tmpfs here: {result.stderr.strip()}')
-    try:
+    with small_tmpfs(tmp_path / 'small', '256k') as mount:
         yield mount
-    finally:
-        subprocess.run(['umount', str(mount)], check=True)
 
 
 def test_a_full_disk_while_recovering_leaves_no_output_in_the_way(tmp_path, small_disk):

@@ -204,3 +204,53 @@ def test_recorder_duration_and_errors(tmp_path):
         assert pattern in result.stderr, result.stderr
         assert 'Traceback' not in result.stderr
     assert not (tmp_path / 'b').exists()
+
+
+@pytest.mark.ros
+def test_recorder_on_a_full_disk_says_so_in_one_line_and_exits_1(tmp_path):
+    """Real DDS input into a recorder whose bag is on a 64 KiB tmpfs (root only): a low-space
+    warning first, then one error line with the count of messages in complete chunks and the
+    recover_bag command, exit 1, no traceback; recover_bag gives back exactly those messages,
+    the first ones published."""
+    import re
+    from helpers.ros import isolated_ros_env, PYTHON, require_built_package
+    from helpers.tmpfs import small_tmpfs
+    from hmmapf_ros.bags.salvage import recover_bag
+    require_built_package()
+    sys.path.insert(0, str(BURST.parent))
+    from marker_burst import expected_message_fields
+    env = isolated_ros_env()
+    seed = 5
+    log = tmp_path / 'recorder.log'
+    with small_tmpfs(tmp_path / 'disk', '64k') as disk:
+        out = disk / 'bag'
+        with open(log, 'w') as handle:
+            recorder = subprocess.Popen(
+                [_recorder_exe(), '--ros-args', '-p', f'out:={out}', '-p',
+                 "topics:=['/hmmapf/markers:hmmapf_ros/msg/MarkerSet']", '-p',
+                 'chunk_bytes:=4096', '-p', 'flush_period_s:=0.2'],
+                env=env, stdout=handle, stderr=subprocess.STDOUT)
+        try:
+            # 600 messages of ~0.7 kB (~0.3 kB compressed): more than the disk holds.
+            subprocess.run([PYTHON, str(BURST), str(seed), '600', '30'], env=env,
+                           capture_output=True, text=True, timeout=90)
+            recorder.wait(timeout=30)
+        finally:
+            _stop(recorder)
+        text = log.read_text()
+        assert recorder.returncode == 1, text
+        assert 'Traceback' not in text and 'OSError' not in text
+        errors = [line for line in text.splitlines() if 'disk full at' in line]
+        assert len(errors) == 1, text
+        found = re.search(rf'disk full at {re.escape(str(out))}; (\d+) messages in complete '
+                          rf'chunks; run recover_bag {re.escape(str(out))} ', errors[0])
+        assert found, errors[0]
+        n = int(found.group(1))
+        warning = text.find('KiB left on its file system')
+        assert 0 <= warning < text.find('disk full at'), text
+        recovery = recover_bag(out, tmp_path / 'recovered')
+    assert 0 < n < 600
+    with BagReader(recovery.out) as reader:
+        stamps = [(m.header.stamp.sec, m.header.stamp.nanosec)
+                  for m in map(reader.deserialize, reader.messages())]
+    assert stamps == [expected_message_fields(seed, index)[2] for index in range(n)]
