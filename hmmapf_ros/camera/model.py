@@ -30,6 +30,10 @@ from hmmapf_ros.errors import CalibrationError, ConfigError
 MIN_DEPTH_M = 1e-6
 """Points closer to the image plane than this (metres, along z of the optical frame) are behind."""
 
+MAX_IMAGE_SIDE_PX = 16384
+"""The widest and tallest image a camera may have, pixels (a size beyond it is an error in the
+calibration, not a sensor: 16384 x 16384 rgb8 is already 768 MiB an image)."""
+
 _QUATERNION_NORM_TOL = 1e-3
 _ROTATION_TOL = 1e-6
 
@@ -57,8 +61,8 @@ def _as_size(value, what):
         else:
             raise CalibrationError(f'{what} must be an integer number of pixels, got {value!r}')
     value = int(value)
-    if value <= 0:
-        raise CalibrationError(f'{what} must be > 0 pixels, got {value}')
+    if not 0 < value <= MAX_IMAGE_SIDE_PX:
+        raise CalibrationError(f'{what} must be 1 .. {MAX_IMAGE_SIDE_PX} pixels, got {value}')
     return value
 
 
@@ -189,7 +193,7 @@ class Camera:
     ------
     CalibrationError
         On non-finite or singular K, non-positive focal lengths, a D of another length,
-        width/height <= 0, a non-orthonormal R or wrong array sizes.
+        width/height outside 1 .. MAX_IMAGE_SIDE_PX, a non-orthonormal R or wrong array sizes.
     """
 
     name: str

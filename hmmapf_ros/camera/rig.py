@@ -14,7 +14,7 @@ A rig file maps onto :class:`CameraRig` (one :class:`hmmapf_ros.camera.Camera` p
       cy: 239.5
       D: [-0.08, 0.02, 0.0, 0.0, 0.0]  # plumb_bob k1 k2 p1 p2 k3 (or [] for none)
     cameras:
-      - name: cam0                     # a valid ROS name; the optical frame is cam0_optical
+      - name: cam0                     # a ROS name token; the optical frame is cam0_optical
         position: [3.5, -3.5, 2.3]     # optical centre in world, metres (z up)
         look_at: [0.0, 0.0, 0.9]       # a point on the optical axis (image-up = world +z) ...
         # orientation_xyzw: [x, y, z, w]   # ... or the optical frame's orientation instead
@@ -25,12 +25,14 @@ The world frame is ``world`` (z up, floor at z = 0); the capture area is centred
 
 from dataclasses import dataclass
 from pathlib import Path
+import re
 import sys
 
 import numpy as np
 import yaml
 
 from hmmapf_ros.camera import Camera
+from hmmapf_ros.camera.model import MAX_IMAGE_SIDE_PX
 from hmmapf_ros.errors import CalibrationError, ConfigError
 
 RIG_FORMAT = 'hmmapf_ros/camera_rig'
@@ -38,6 +40,7 @@ RIG_VERSION = 1
 _CAMERA_KEYS = {'name', 'size', 'fx', 'fy', 'cx', 'cy', 'D', 'position', 'look_at',
                 'orientation_xyzw'}
 _INTRINSIC_KEYS = ('size', 'fx', 'fy', 'cx', 'cy', 'D')
+_NAME_TOKEN = re.compile(r'[A-Za-z][A-Za-z0-9_]*')
 
 
 def config_dir():
@@ -91,6 +94,12 @@ class CameraRig:
             if not isinstance(cam, Camera):
                 raise ConfigError(f'rig cameras must be Camera objects, got {type(cam).__name__}')
         names = [cam.name for cam in cameras]
+        for name in names:
+            # The name becomes topic names (/<name>/image_raw), a frame (<name>_optical) and
+            # file names: one ROS name token, nothing that climbs out of a namespace or folder.
+            if not _NAME_TOKEN.fullmatch(name) or '__' in name:
+                raise ConfigError(f'camera name {name!r} is not a ROS name token (a letter, '
+                                  f'then letters, digits and single underscores)')
         if len(set(names)) != len(names):
             raise ConfigError(f'camera names must be unique, got {names}')
         fps = float(self.fps)
@@ -144,6 +153,9 @@ def _camera_from_entry(entry, defaults, where):
     if missing:
         raise ConfigError(f'{where}: missing keys {missing}')
     size = _vector(merged['size'], 2, f'{where} size')
+    if not all(float(v).is_integer() and 0 < v <= MAX_IMAGE_SIDE_PX for v in size):
+        raise ConfigError(f'{where}: size must be two whole numbers of pixels in 1 .. '
+                          f'{MAX_IMAGE_SIDE_PX}, got {merged["size"]!r}')
     k = np.array([[float(merged['fx']), 0.0, float(merged['cx'])],
                   [0.0, float(merged['fy']), float(merged['cy'])],
                   [0.0, 0.0, 1.0]])

@@ -81,6 +81,17 @@ def check_parameter(name, value):
     return None
 
 
+def _valid_topic_name(name):
+    """Return True if rcl accepts ``name`` as a fully qualified topic name."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+    try:
+        validate_full_topic_name(name)
+    except InvalidTopicNameException:
+        return False
+    return True
+
+
 def _message_class(type_name):
     """Return the Python message class of ``'pkg/msg/Name'``, or None if not importable."""
     parts = type_name.split('/')
@@ -143,8 +154,11 @@ class Player:
         for topic in selected:
             info = bag_topics[topic]
             cls = _message_class(info.type_name)
+            out = settings.output_topic(topic)
             reason = None
-            if cls is None:
+            if not _valid_topic_name(out):
+                reason = f'{out!r} is not a valid ROS topic name'
+            elif cls is None:
                 reason = (f'its type {info.type_name} has no Python message class here '
                           f'(package not installed)')
             elif _definition_differs(reader, info.type_name):
@@ -155,7 +169,6 @@ class Player:
                 self.skipped[topic] = reason
                 self.log.warning(f'skipping {topic}: {reason}')
                 continue
-            out = settings.output_topic(topic)
             self.publishers[topic] = (self.node.create_publisher(
                 cls, out, qos_for_topic(out, info.transient_local)), out,
                 info.type_name in IMAGE_TYPES)

@@ -78,6 +78,32 @@ def test_bad_rigs_are_refused(mutate, error):
         rig_from_dict(data)
 
 
+@pytest.mark.parametrize('name', ['../../evil', 'cam/0', '0cam', 'cam 0', 'cam__0', '_cam'])
+def test_a_camera_name_that_is_not_a_ros_name_token_is_refused(name):
+    """The name becomes /<name>/image_raw, <name>_optical and file names."""
+    data = _minimal()
+    data['cameras'][0]['name'] = name
+    with pytest.raises(ConfigError, match='is not a ROS name token'):
+        rig_from_dict(data)
+
+
+@pytest.mark.parametrize('size', [[1_000_000, 480], [640, 16385], [640.5, 480], [0, 480]])
+def test_an_absurd_image_size_is_refused_before_anything_is_allocated(size):
+    data = _minimal()
+    data['cameras'][0]['size'] = size
+    with pytest.raises(ConfigError, match=r'size must be two whole numbers of pixels in 1 \.\. '
+                                          r'16384'):
+        rig_from_dict(data)
+    data['cameras'][0]['size'] = [16384, 16384]
+    assert rig_from_dict(data).cameras[0].width == 16384
+
+
+def test_scaling_a_rig_beyond_the_largest_image_is_refused():
+    rig = rig_from_dict(_minimal())
+    with pytest.raises(CalibrationError, match=r'width must be 1 \.\. 16384 pixels'):
+        rig.scaled(1000.0)
+
+
 def test_missing_rig_file_is_refused(tmp_path):
     with pytest.raises(ConfigError, match='does not exist'):
         load_rig(tmp_path / 'none.yaml')

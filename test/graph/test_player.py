@@ -351,3 +351,25 @@ def test_corrupt_chunks_metadata_and_gaps_are_reported_and_never_waited_on(tmp_p
     assert result.returncode == 0 and 'skipped (skip_gaps)' in result.stderr, result.stderr
     assert 'waiting' not in result.stderr
     assert 'done: 20 messages' in result.stderr
+
+
+def test_a_topic_whose_name_is_not_valid_is_skipped_and_the_rest_played(tmp_path):
+    """A bag of a camera named ../../evil (any writer accepts it) must not crash the player."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_typestore, Stores
+    require_built_package()
+    store = get_typestore(Stores.ROS2_JAZZY)
+    path = tmp_path / 'evil'
+    string = store.types['std_msgs/msg/String']
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        evil = writer.add_connection('/../../evil/image_raw', 'std_msgs/msg/String',
+                                     typestore=store)
+        chatter = writer.add_connection('/chatter', 'std_msgs/msg/String', typestore=store)
+        writer.write(evil, 10**9, store.serialize_cdr(string(data='x'), 'std_msgs/msg/String'))
+        writer.write(chatter, 10**9, store.serialize_cdr(string(data='hi'),
+                                                         'std_msgs/msg/String'))
+    result = _run_player(f'bag:={path}')
+    assert result.returncode == 0, result.stderr
+    assert ("skipping /../../evil/image_raw: '/../../evil/image_raw' is not a valid ROS topic "
+            "name") in result.stderr
+    assert '/chatter 1' in result.stderr and 'Traceback' not in result.stderr
