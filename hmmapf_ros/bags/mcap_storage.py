@@ -120,16 +120,44 @@ class CheckedMcapStorage:
         from rosbags.interfaces import MessageDefinitionFormat
         encoding = 'ros2idl' if connection.msgdef.format == MessageDefinitionFormat.IDL \
             else 'ros2msg'
-        self._schemas[connection.msgtype] = self._writer.register_schema(
-            name=connection.msgtype, encoding=encoding,
-            data=connection.msgdef.data.encode())
+        from mcap.records import Schema
+        data = connection.msgdef.data.encode()
+        schema_id = self._writer.register_schema(name=connection.msgtype, encoding=encoding,
+                                                 data=data)
+        self._schemas[connection.msgtype] = schema_id
+        self._write_outside_chunks(Schema(id=schema_id, name=connection.msgtype,
+                                          encoding=encoding, data=data))
 
     def add_connection(self, connection, offered_qos_profiles):
         """Add a channel for ``connection`` with rosbag2's ``offered_qos_profiles`` metadata."""
-        self._channels[connection.id] = self._writer.register_channel(
+        from mcap.records import Channel
+        metadata = {'offered_qos_profiles': offered_qos_profiles}
+        channel_id = self._writer.register_channel(
             topic=connection.topic, message_encoding=connection.ext.serialization_format,
-            schema_id=self._schemas[connection.msgtype],
-            metadata={'offered_qos_profiles': offered_qos_profiles})
+            schema_id=self._schemas[connection.msgtype], metadata=metadata)
+        self._channels[connection.id] = channel_id
+        self._write_outside_chunks(Channel(
+            id=channel_id, topic=connection.topic,
+            message_encoding=connection.ext.serialization_format,
+            schema_id=self._schemas[connection.msgtype], metadata=metadata))
+
+    def _write_outside_chunks(self, record):
+        """Write a Schema or Channel record into the data section, between chunks.
+
+        The library's writer puts definitions only into the next chunk, so without a summary
+        (a killed recording) a corrupt first chunk would take every topic's definition with
+        it; this copy (MCAP allows identical repeats) lets recover_bag read the other chunks.
+        An open chunk is closed first, so the record lands between two chunks.
+        """
+        from mcap.data_stream import RecordBuilder
+        if self._pending_messages:
+            self.flush()
+        else:
+            self._writer.flush()
+        builder = RecordBuilder()
+        record.write(builder)
+        self._file.write(builder.end())
+        self._file.flush()
 
     def write(self, connection, timestamp, data):
         """Add one message (log and publish time ``timestamp``); close the chunk once it holds

@@ -147,9 +147,12 @@ def _cut_summary(data):
     return data[:end]
 
 
-def test_an_unfinished_bag_with_a_corrupt_chunk_keeps_the_others(tmp_path, recorded):
+@pytest.mark.parametrize('bad', [0, 3])
+def test_an_unfinished_bag_with_a_corrupt_chunk_keeps_the_others(tmp_path, recorded, bad):
+    """What a killed recorder leaves, one chunk corrupt. The first chunk also holds every
+    topic's definition: the recorder writes a copy between chunks, so nothing else is lost."""
     path, expected, chunks, compressed = recorded
-    chunk = chunks[3]
+    chunk = chunks[bad]
     damaged = _damaged(tmp_path, recorded, lambda d: _cut_summary(
         _flip_inside_data(d, chunk, expected, compressed)))
     with pytest.raises(BagError, match='did not finish.*recover_bag'):
@@ -158,19 +161,38 @@ def test_an_unfinished_bag_with_a_corrupt_chunk_keeps_the_others(tmp_path, recor
     lost = _in_chunk(expected, chunk)
     assert _recovered(recovery.out) == [m for m in expected if m not in lost]
     assert len(recovery.skipped) == 1 and not recovery.tail
+    assert recovery.skipped[0].startswith(f'the chunk at byte {chunk.chunk_start_offset} ')
 
 
-def test_an_unfinished_bag_whose_first_chunk_is_corrupt_says_its_definitions_are_lost(
-        tmp_path, recorded, capsys):
-    """The recorder registers topics in the chunk of their first message: without a summary
-    the other chunks' messages have no channel; recover_bag says so and exits 3."""
-    path, expected, chunks, compressed = recorded
-    damaged = _damaged(tmp_path, recorded, lambda d: _cut_summary(
-        _flip_inside_data(d, chunks[0], expected, compressed)))
-    assert recover_cli.main([str(damaged)]) == 3
+def test_definitions_lost_with_a_corrupt_chunk_are_listed(tmp_path, capsys):
+    """A writer that keeps definitions only inside chunks (the mcap library's own), no
+    summary, first chunk corrupt: its messages cannot be typed; recover_bag says so, exit 3."""
+    from mcap.writer import CompressionType, Writer
+    from hmmapf_ros.bags.types import project_typestore
+    store = project_typestore()
+    path = tmp_path / 'plain.mcap'
+    with open(path, 'wb') as stream:
+        writer = Writer(stream, chunk_size=2048, compression=CompressionType.NONE)
+        writer.start(profile='ros2')
+        schema = writer.register_schema('std_msgs/msg/String', 'ros2msg', b'string data')
+        channel = writer.register_channel('/text', 'cdr', schema)
+        for k in range(200):
+            writer.add_message(channel, log_time=T0_NS + k, publish_time=T0_NS + k,
+                               data=bytes(_string_cdr(store, f'message {k:04d}')))
+        writer.finish()
+    chunks = _chunks(path)
+    data = bytearray(path.read_bytes())
+    data[data.index(b'message 0003', chunks[0].chunk_start_offset) + 9] ^= 0x01
+    path.write_bytes(bytes(_cut_summary(data)))
+    assert recover_cli.main([str(path), '--out', str(tmp_path / 'out')]) == 3
     out = capsys.readouterr().out
     assert 'recovered 0 messages' in out
-    assert out.count('whose definition was in a skipped chunk') == 2    # both channels
+    first = chunks[0]
+    n_other = sum(not first.message_start_time <= T0_NS + k <= first.message_end_time
+                  for k in range(200))
+    assert f'skipped: {n_other} messages of channel {channel}, whose definition was in a ' \
+           f'skipped chunk' in out
+    assert f'skipped: the chunk at byte {chunks[0].chunk_start_offset} ' in out
 
 
 @pytest.mark.parametrize('field', ['length', 'opcode'])
