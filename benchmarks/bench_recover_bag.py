@@ -27,7 +27,7 @@ _CHILD = '''
 import resource, sys, time
 from hmmapf_ros.bags.salvage import recover_bag
 from hmmapf_ros.bags.reader import BagReader
-import hmmapf_ros.bags.mcap_storage, mcap.records, zstandard, rosbags.rosbag2
+import hmmapf_ros.bags.mcap_storage, mcap.records, mcap.stream_reader, rosbags.rosbag2
 if sys.argv[1] == 'recover':
     start = time.monotonic()
     recovery = recover_bag(sys.argv[2], sys.argv[3])

@@ -323,21 +323,20 @@ def _decode_chunk(stream, header):
     raw = stream.read(header.data_length)
     if len(raw) != header.data_length:
         raise ValueError('the file ends inside it')
-    if header.compression == 'zstd':
-        import zstandard
+    if header.compression:
+        from mcap.records import Chunk
+        from mcap.stream_reader import get_chunk_data_stream
+        chunk = Chunk(compression=header.compression, data=raw,
+                      message_start_time=header.start_ns, message_end_time=header.end_ns,
+                      uncompressed_crc=header.crc, uncompressed_size=header.uncompressed_size)
         try:
-            data = zstandard.ZstdDecompressor().decompress(
-                raw, max_output_size=header.uncompressed_size)
-        except zstandard.ZstdError as error:
-            raise ValueError(f'its zstd data does not decompress ({_describe(error)})') from None
-    elif header.compression == 'lz4':
-        try:
-            import lz4.frame
-            data = lz4.frame.decompress(raw)
-        except ImportError:
-            raise ValueError('it is lz4-compressed and lz4 is not installed') from None
-        except Exception as error:  # noqa: BLE001 - lz4 raises RuntimeError and others
-            raise ValueError(f'its lz4 data does not decompress ({_describe(error)})') from None
+            # Decompression only: the CRC is compared below, here, not left to the library.
+            records, length = get_chunk_data_stream(chunk, validate_crc=False)
+            data = records.read(length)
+        except Exception as error:  # noqa: BLE001 - zstd/lz4 errors, a missing lz4
+            raise ValueError(f'its {header.compression} data does not decompress '
+                             f'({_describe(error)})') from None
+        del chunk, records
     else:
         data = raw
     if len(data) != header.uncompressed_size:
