@@ -14,7 +14,7 @@ A rig file maps onto :class:`CameraRig` (one :class:`hmmapf_ros.camera.Camera` p
       cy: 239.5
       D: [-0.08, 0.02, 0.0, 0.0, 0.0]  # plumb_bob k1 k2 p1 p2 k3 (or [] for none)
     cameras:
-      - name: cam0                     # a ROS name token; the optical frame is cam0_optical
+      - name: cam0                     # a relative ROS name; the optical frame is cam0_optical
         position: [3.5, -3.5, 2.3]     # optical centre in world, metres (z up)
         look_at: [0.0, 0.0, 0.9]       # a point on the optical axis (image-up = world +z) ...
         # orientation_xyzw: [x, y, z, w]   # ... or the optical frame's orientation instead
@@ -40,7 +40,7 @@ RIG_VERSION = 1
 _CAMERA_KEYS = {'name', 'size', 'fx', 'fy', 'cx', 'cy', 'D', 'position', 'look_at',
                 'orientation_xyzw'}
 _INTRINSIC_KEYS = ('size', 'fx', 'fy', 'cx', 'cy', 'D')
-_NAME_TOKEN = re.compile(r'[A-Za-z][A-Za-z0-9_]*')
+_RELATIVE_NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*')
 
 
 def config_dir():
@@ -95,11 +95,13 @@ class CameraRig:
                 raise ConfigError(f'rig cameras must be Camera objects, got {type(cam).__name__}')
         names = [cam.name for cam in cameras]
         for name in names:
-            # The name becomes topic names (/<name>/image_raw), a frame (<name>_optical) and
-            # file names: one ROS name token, nothing that climbs out of a namespace or folder.
-            if not _NAME_TOKEN.fullmatch(name) or '__' in name:
-                raise ConfigError(f'camera name {name!r} is not a ROS name token (a letter, '
-                                  f'then letters, digits and single underscores)')
+            # The name becomes topic names (<name>/image_raw), a frame (<name>_optical) and
+            # file names: a relative ROS name (tokens, '/' between them for a namespace),
+            # nothing that climbs out of a namespace or folder.
+            if not _RELATIVE_NAME.fullmatch(name) or '__' in name:
+                raise ConfigError(f'camera name {name!r} is not a relative ROS name (tokens of '
+                                  f'a letter, then letters, digits and single underscores, '
+                                  f'joined by "/")')
         if len(set(names)) != len(names):
             raise ConfigError(f'camera names must be unique, got {names}')
         fps = float(self.fps)

@@ -78,13 +78,16 @@ def test_bad_rigs_are_refused(mutate, error):
         rig_from_dict(data)
 
 
-@pytest.mark.parametrize('name', ['../../evil', 'cam/0', '0cam', 'cam 0', 'cam__0', '_cam'])
-def test_a_camera_name_that_is_not_a_ros_name_token_is_refused(name):
-    """The name becomes /<name>/image_raw, <name>_optical and file names."""
+@pytest.mark.parametrize('name', ['../../evil', '/cam0', 'cam/0', 'rig//left', 'rig/left/',
+                                  '0cam', 'cam 0', 'cam__0', '_cam'])
+def test_a_camera_name_that_is_not_a_relative_ros_name_is_refused(name):
+    """The name becomes <name>/image_raw, <name>_optical and file names."""
     data = _minimal()
     data['cameras'][0]['name'] = name
-    with pytest.raises(ConfigError, match='is not a ROS name token'):
+    with pytest.raises(ConfigError, match='is not a relative ROS name'):
         rig_from_dict(data)
+    data['cameras'][0]['name'] = 'rig/left_2'            # a namespace of its own is fine
+    assert rig_from_dict(data).names == ('rig/left_2',)
 
 
 @pytest.mark.parametrize('size', [[1_000_000, 480], [640, 16385], [640.5, 480], [0, 480]])
