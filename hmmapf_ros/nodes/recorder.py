@@ -153,12 +153,12 @@ class Recorder:
         self.log.warning(f'not recording {topic}: {reason}')
 
     def _subscribe(self, topic, type_name):
+        from hmmapf_ros.errors import BagError
         qos, latched = _subscription_qos(self.node, topic)
         self.bag.add_topic(topic, type_name, transient_local=latched)
         bag = self.bag
 
         def on_message(data, info):
-            from hmmapf_ros.errors import BagError
             if bag.failure is not None:
                 return          # the recording is over; the main loop reports why
             received = info.get('received_timestamp', 0) if isinstance(info, dict) else 0
