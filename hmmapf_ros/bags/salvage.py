@@ -222,7 +222,9 @@ def recover_bag(path, out=None):
     lost_bytes = sum(c.length for c in survey.chunks if c.reason) + sum(
         g.end - g.offset for g in survey.gaps) + (survey.size - survey.tail_offset)
 
-    writer = rosbag2_writer(partial, StorageSettings(flush_period_s=0.0), file_stem=out.name)
+    # One fsync of the whole file before the rename instead of one a chunk.
+    writer = rosbag2_writer(partial, StorageSettings(flush_period_s=0.0, fsync=False),
+                            file_stem=out.name)
     counts = {}
     first_ns = last_ns = 0
     try:
@@ -244,6 +246,9 @@ def recover_bag(path, out=None):
                 first_ns = first_ns or log_time
                 last_ns = log_time
         writer.close()
+        for path in (partial / f'{out.name}.mcap', partial / 'metadata.yaml'):
+            with open(path, 'rb') as written:
+                os.fsync(written.fileno())
         os.rename(partial, out)
     except BaseException as error:
         if getattr(writer, 'storage', None) is not None:
