@@ -32,7 +32,7 @@ from hmmapf_ros.body import N_CONES, N_DOF
 from hmmapf_ros.errors import ConfigError
 
 #: The ABI version this module speaks (``HMMAPF_NATIVE_ABI`` in the C file).
-ABI_VERSION = 6
+ABI_VERSION = 7
 #: Below this many particles per thread, splitting a call costs more than it saves.
 MIN_PARTICLES_PER_THREAD = 64
 _LIBRARY_GLOBS = ('libhmmapf_native.so', '_hmmapf_native*.so', 'libhmmapf_native.dylib',

@@ -31,9 +31,10 @@
 #define MAX_TRANSLATION_M 1.0e4
 #define TWO_PI 6.283185307179586
 #define N_AXIS_SAMPLES 11
+#define FISHEYE_MIN_R 1e-12         /* camera/model.py _FISHEYE_MIN_R */
 
 /* Keep in step with hmmapf_ros/native.py. */
-#define HMMAPF_NATIVE_ABI 6
+#define HMMAPF_NATIVE_ABI 7
 
 typedef struct {
     double lengths_m[N_LENGTHS];
@@ -47,7 +48,7 @@ typedef struct {
     double t_world_cam[3];
     double K[9];
     double D[8];
-    int32_t n_distortion;         /* 5 (plumb_bob) or 8 (rational_polynomial) */
+    int32_t n_distortion;         /* 5 plumb_bob, 8 rational_polynomial, 4 equidistant */
     int32_t width;
     int32_t height;
     int32_t reserved;
@@ -358,20 +359,32 @@ static void project_quads(const double R[N_CONES][9], const double t[N_CONES][3]
         z[3] = t_cam[2] + side_cam[2] * r_prox;
     }
     const double *dd = cam->D, *k = cam->K;
-    const int rational = cam->n_distortion == 8, skew = k[1] != 0.0;
+    const int rational = cam->n_distortion == 8, fisheye = cam->n_distortion == 4;
+    const int skew = k[1] != 0.0;
     double u_out[4 * N_CONES], v_out[4 * N_CONES];
     int ok[4 * N_CONES];
     for (int j = 0; j < 4 * N_CONES; ++j) {
         int front = pz[j] > MIN_DEPTH_M;
         double inv_z = 1.0 / (front ? pz[j] : 1.0);
         double x = px[j] * inv_z, y = py[j] * inv_z;
-        double xx = x * x, yy = y * y, r2 = xx + yy;
-        double radial = ((r2 * dd[4] + dd[1]) * r2 + dd[0]) * r2 + 1.0;
-        if (rational)
-            radial /= ((r2 * dd[7] + dd[6]) * r2 + dd[5]) * r2 + 1.0;
-        double xy2 = x * y * 2.0;
-        double xd = x * radial + dd[2] * xy2 + (xx * 2.0 + r2) * dd[3];
-        double yd = y * radial + dd[3] * xy2 + (yy * 2.0 + r2) * dd[2];
+        double xd, yd;
+        if (fisheye) {
+            /* Camera._fisheye_distort: theta_d = theta (1 + k1 theta^2 + ... + k4 theta^8). */
+            double r = hypot(x, y), theta = atan(r), t2 = theta * theta;
+            double theta_d = (((t2 * dd[3] + dd[2]) * t2 + dd[1]) * t2 + dd[0]) * t2 + 1.0;
+            theta_d *= theta;
+            double factor = r > FISHEYE_MIN_R ? theta_d / r : 1.0;
+            xd = x * factor;
+            yd = y * factor;
+        } else {
+            double xx = x * x, yy = y * y, r2 = xx + yy;
+            double radial = ((r2 * dd[4] + dd[1]) * r2 + dd[0]) * r2 + 1.0;
+            if (rational)
+                radial /= ((r2 * dd[7] + dd[6]) * r2 + dd[5]) * r2 + 1.0;
+            double xy2 = x * y * 2.0;
+            xd = x * radial + dd[2] * xy2 + (xx * 2.0 + r2) * dd[3];
+            yd = y * radial + dd[3] * xy2 + (yy * 2.0 + r2) * dd[2];
+        }
         double u = xd * k[0] + k[2];
         if (skew)
             u += k[1] * yd;

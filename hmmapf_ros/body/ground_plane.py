@@ -94,7 +94,7 @@ def move_camera(camera, yaw_rad, shift_xy_m=(0.0, 0.0)):
     rotation = _rotation_z(yaw)
     return Camera(camera.name, camera.K, camera.D, camera.width, camera.height,
                   rotation @ camera.R_world_cam,
-                  move_points(camera.t_world_cam, yaw, shift_xy_m))
+                  move_points(camera.t_world_cam, yaw, shift_xy_m), camera.distortion_model)
 
 
 def wrap_angle(angle_rad):

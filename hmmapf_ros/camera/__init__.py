@@ -1,4 +1,7 @@
-"""Cameras: the pinhole + plumb_bob model (:mod:`.model`) and rig calibration files (:mod:`.rig`).
+"""Cameras: the lens models (:mod:`.model`) and rig calibration files (:mod:`.rig`).
+
+``Camera`` is a pinhole camera with plumb_bob, rational_polynomial or equidistant (fisheye)
+distortion.
 
 ``Camera`` is what every camera-facing part of the library takes; a rig file (YAML,
 ``hmmapf_ros/camera_rig``) lists calibrated cameras, as the tracker node's
@@ -6,6 +9,7 @@
 """
 
 from hmmapf_ros.camera.model import (
-    Camera, matrix_to_quaternion, MIN_DEPTH_M, quaternion_to_matrix)
+    Camera, DISTORTION_MODELS, matrix_to_quaternion, MIN_DEPTH_M, quaternion_to_matrix)
 
-__all__ = ['Camera', 'matrix_to_quaternion', 'MIN_DEPTH_M', 'quaternion_to_matrix']
+__all__ = ['Camera', 'DISTORTION_MODELS', 'matrix_to_quaternion', 'MIN_DEPTH_M',
+           'quaternion_to_matrix']

@@ -32,13 +32,16 @@ pytestmark = pytest.mark.skipif(
 
 
 def _evidence(rng):
-    """Two cameras (one with rational distortion) whose maps are the model plus noise."""
+    """Three cameras (plumb_bob, rational, fisheye) whose maps are the model plus noise."""
     k = [[180.0, 0.0, 100.0], [0.0, 180.0, 75.0], [0.0, 0.0, 1.0]]
     cameras = [
         Camera.look_at('a', k, [0.05, -0.02, 0.001, -0.001, 0.003], WIDTH, HEIGHT,
                        eye=(3.0, 0.8, 1.3), target=(0.1, -0.05, 0.9)),
         Camera.look_at('b', k, [0.04, -0.01, 0.0, 0.0, 0.0, 0.01, 0.0, 0.002], WIDTH, HEIGHT,
                        eye=(-0.8, 3.0, 1.2), target=(0.1, -0.05, 0.9)),
+        Camera.look_at('c', [[120.0, 0.4, 101.0], [0.0, 121.0, 74.0], [0.0, 0.0, 1.0]],
+                       [0.03, -0.01, 0.004, -0.001], WIDTH, HEIGHT, eye=(-2.0, -1.8, 1.6),
+                       target=(0.1, -0.05, 0.9), distortion_model='equidistant'),
     ]
     evidence = []
     for cam in cameras:
@@ -106,7 +109,7 @@ def test_every_term_agrees_with_numpy(rng, settings):
     np.testing.assert_array_equal(fast.log_weights[~ok], ref.log_weights[~ok])
     for name in ('silhouette_error', 'edge_error', 'g_x', 'W'):
         a, b = getattr(fast, name), getattr(ref, name)
-        assert a.shape == b.shape == (len(poses), 2)
+        assert a.shape == b.shape == (len(poses), len(evidence))
         np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=name)
         np.testing.assert_allclose(a[~np.isnan(a)], b[~np.isnan(b)], rtol=0, atol=1e-9,
                                    err_msg=name)
