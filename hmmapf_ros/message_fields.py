@@ -212,14 +212,22 @@ def camera_info_to_fields(msg):
     -------
     dict
         ``width``, ``height`` (int), ``distortion_model`` (str), ``d`` (n,), ``k`` (9,),
-        ``r`` (9,), ``p`` (12,) float64 arrays (row-major).
+        ``r`` (9,), ``p`` (12,) float64 arrays (row-major), ``binning_x``, ``binning_y``
+        (int) and ``roi``: a dict of ``x_offset``, ``y_offset``, ``width``, ``height`` (int)
+        and ``do_rectify`` (bool).
     """
+    roi = getattr(msg, 'roi', None)
     return {'width': int(msg.width), 'height': int(msg.height),
             'distortion_model': str(msg.distortion_model),
             'd': np.asarray(msg.d, dtype=np.float64).copy(),
             'k': np.asarray(msg.k, dtype=np.float64).copy(),
             'r': np.asarray(msg.r, dtype=np.float64).copy(),
-            'p': np.asarray(msg.p, dtype=np.float64).copy()}
+            'p': np.asarray(msg.p, dtype=np.float64).copy(),
+            'binning_x': int(getattr(msg, 'binning_x', 0)),
+            'binning_y': int(getattr(msg, 'binning_y', 0)),
+            'roi': {key: int(getattr(roi, key, 0))
+                    for key in ('x_offset', 'y_offset', 'width', 'height')} |
+            {'do_rectify': bool(getattr(roi, 'do_rectify', False))}}
 
 
 def pose_to_fields(pose):
@@ -281,11 +289,21 @@ def calibration_key(camera_info, pose):
     position, orientation = pose_to_fields(pose)
     return (fields['width'], fields['height'], fields['distortion_model'],
             *(tuple(fields[k].tolist()) for k in ('d', 'k', 'r', 'p')),
+            fields['binning_x'], fields['binning_y'], tuple(fields['roi'].values()),
             tuple(position.tolist()), tuple(orientation.tolist()))
 
 
 def camera_from_messages(name, camera_info, pose):
     """Return a :class:`hmmapf_ros.camera.Camera` of a CameraInfo and its camera_pose.
+
+    The distortion model is ``plumb_bob`` (5 coefficients, or 4), ``rational_polynomial`` (8)
+    or ``equidistant`` (4, OpenCV's fisheye k1..k4); an empty one is taken from the number of
+    coefficients (plumb_bob, or rational_polynomial for 8). ``width``, ``height``, ``k`` and
+    ``d`` are the full-resolution calibration (REP 104); a ``roi`` and ``binning_x/y`` turn it
+    into the camera of the cropped, binned image the driver sends
+    (:meth:`hmmapf_ros.camera.Camera.binned_region`), which is the size the images must have.
+    ``roi.do_rectify`` only concerns rectified images (``image_rect``): the raw images read here
+    are the raw region, whatever it says.
 
     Parameters
     ----------
@@ -298,16 +316,26 @@ def camera_from_messages(name, camera_info, pose):
     Raises
     ------
     CalibrationError
-        From Camera's validation (e.g. an all-zero K of an uncalibrated camera).
+        For an unknown distortion model (the message names it), coefficients of the wrong
+        number, a roi outside the sensor, or from Camera's validation (e.g. an all-zero K of an
+        uncalibrated camera).
     """
-    from hmmapf_ros.camera import Camera
+    from hmmapf_ros.camera import Camera, DISTORTION_MODELS
     fields = camera_info_to_fields(camera_info)
-    if fields['distortion_model'] not in ('plumb_bob', ''):
-        raise CalibrationError(f'camera {name}: distortion model must be plumb_bob, got '
-                               f'{fields["distortion_model"]!r}')
+    model = fields['distortion_model']
+    if model not in DISTORTION_MODELS + ('',):
+        raise CalibrationError(
+            f'camera {name}: distortion model {model!r} is not supported; supported: '
+            f'{", ".join(DISTORTION_MODELS)}')
     position, orientation = pose_to_fields(pose)
-    return Camera.from_camera_info(name, fields['width'], fields['height'], fields['k'],
-                                   fields['d'], position, orientation)
+    try:
+        camera = Camera.from_camera_info(name, fields['width'], fields['height'], fields['k'],
+                                         fields['d'], position, orientation, model or None)
+    except CalibrationError as error:
+        raise CalibrationError(f'camera {name}: {error}') from None
+    roi = fields['roi']
+    return camera.binned_region(roi['x_offset'], roi['y_offset'], roi['width'], roi['height'],
+                                fields['binning_x'], fields['binning_y'])
 
 
 def _dof_names(names):

@@ -161,7 +161,10 @@ def fields_to_camera_info(fields, stamp_ns=0, frame_id=''):
     ----------
     fields : dict
         ``width``, ``height``, ``distortion_model``, ``d``, ``k`` (9), ``r`` (9), ``p`` (12),
-        as ``Camera.camera_info_fields()`` returns.
+        as ``Camera.camera_info_fields()`` returns; optionally ``binning_x``, ``binning_y``
+        and ``roi`` (a dict of ``x_offset``, ``y_offset``, ``width``, ``height``,
+        ``do_rectify``), as :func:`camera_info_to_fields` returns them (absent: 0, the full
+        unbinned image).
 
     Raises
     ------
@@ -185,6 +188,13 @@ def fields_to_camera_info(fields, stamp_ns=0, frame_id=''):
                      distortion_model=str(fields['distortion_model']))
     msg.d = array.array('d', arrays['d'].tolist())
     msg.k, msg.r, msg.p = arrays['k'], arrays['r'], arrays['p']
+    try:
+        msg.binning_x = int(fields.get('binning_x', 0))
+        msg.binning_y = int(fields.get('binning_y', 0))
+        for key, value in fields.get('roi', {}).items():
+            setattr(msg.roi, key, bool(value) if key == 'do_rectify' else int(value))
+    except (AttributeError, TypeError, ValueError, AssertionError) as error:
+        raise CalibrationError(f'camera_info binning or roi not valid: {error}') from None
     return msg
 
 

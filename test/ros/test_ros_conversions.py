@@ -1,8 +1,5 @@
 """hmmapf_ros.ros.conversions: round trips between messages and arrays."""
 
-import sys
-import types
-
 import cv2
 import numpy as np
 import pytest
@@ -138,13 +135,25 @@ def test_camera_info_fields_round_trip(conv, rng):
               'd': rng.normal(size=5) * 0.01,
               'k': np.array([500.0, 0, 320, 0, 510, 240, 0, 0, 1]),
               'r': np.eye(3).reshape(-1),
-              'p': np.array([500.0, 0, 320, 0, 0, 510, 240, 0, 0, 0, 1, 0])}
+              'p': np.array([500.0, 0, 320, 0, 0, 510, 240, 0, 0, 0, 1, 0]),
+              'binning_x': 2, 'binning_y': 4,
+              'roi': {'x_offset': 8, 'y_offset': 6, 'width': 320, 'height': 240,
+                      'do_rectify': True}}
     msg = conv.fields_to_camera_info(fields, stamp_ns=7 * 10**9, frame_id='cam2_optical')
     assert msg.header.frame_id == 'cam2_optical' and msg.header.stamp.sec == 7
+    assert (msg.binning_x, msg.binning_y, msg.roi.x_offset, msg.roi.do_rectify) == \
+        (2, 4, 8, True)
     back = conv.camera_info_to_fields(msg)
     assert back.keys() == fields.keys()
     for key, value in fields.items():
-        np.testing.assert_array_equal(back[key], value)
+        if key == 'roi':
+            assert back[key] == value
+        else:
+            np.testing.assert_array_equal(back[key], value)
+    plain = conv.camera_info_to_fields(conv.fields_to_camera_info(
+        {k: v for k, v in fields.items() if k not in ('binning_x', 'binning_y', 'roi')}))
+    assert (plain['binning_x'], plain['binning_y']) == (0, 0)
+    assert set(plain['roi'].values()) == {0, False}
     with pytest.raises(CalibrationError, match='k must have 9 values'):
         conv.fields_to_camera_info(dict(fields, k=np.zeros(8)))
     with pytest.raises(CalibrationError, match='lack p'):
@@ -163,40 +172,85 @@ def test_pose_round_trip(conv, rng):
     np.testing.assert_array_equal(conv.pose_to_fields(msg.pose)[0], position)
 
 
-def test_camera_adapter_uses_the_camera_interface(conv, monkeypatch):
-    """camera_from_messages / camera_to_messages call Camera's documented methods."""
-    calls = []
+LENSES = {'plumb_bob': [-0.21, 0.09, 0.0012, -0.0008, -0.018],
+          'rational_polynomial': [0.42, -0.05, 0.0007, -0.0004, -0.002, 0.78, 0.02, -0.01],
+          'equidistant': [-0.012, 0.031, -0.024, 0.006]}
 
-    class FakeCamera:
-        name = 'cam3'
 
-        @classmethod
-        def from_camera_info(cls, name, width, height, k, d, position, orientation_xyzw):
-            calls.append((name, width, height, k, d, position, orientation_xyzw))
-            return cls()
+def _lens_camera(model):
+    from hmmapf_ros.camera import Camera
+    return Camera.look_at('cam3', [[610.0, 0.0, 318.5], [0.0, 605.0, 243.0], [0.0, 0.0, 1.0]],
+                          LENSES[model], 640, 480, eye=(3.0, -2.0, 2.2), target=(0.0, 0.0, 1.0),
+                          distortion_model=model)
 
-        def camera_info_fields(self):
-            return {'width': 8, 'height': 6, 'distortion_model': 'plumb_bob', 'd': [0.1] * 5,
-                    'k': [1.0] * 9, 'r': [0.0] * 9, 'p': [2.0] * 12}
 
-        def pose_fields(self):
-            return np.array([1.0, 2.0, 3.0]), np.array([0.0, 0.0, 0.0, 1.0])
-
-    module = types.ModuleType('hmmapf_ros.camera')
-    module.Camera = FakeCamera
-    monkeypatch.setitem(sys.modules, 'hmmapf_ros.camera', module)
-    info, pose = conv.camera_to_messages(FakeCamera(), stamp_ns=3)
+@pytest.mark.parametrize('model', sorted(LENSES))
+def test_camera_messages_round_trip_every_lens_model(conv, rng, model):
+    camera = _lens_camera(model)
+    info, pose = conv.camera_to_messages(camera, stamp_ns=3)
     assert info.header.frame_id == 'cam3_optical' and pose.header.frame_id == 'world'
-    conv.camera_from_messages('cam3', info, pose)
-    name, width, height, k, d, position, orientation = calls[0]
-    assert (name, width, height) == ('cam3', 8, 6)
-    np.testing.assert_array_equal(k, [1.0] * 9)
-    np.testing.assert_array_equal(d, [0.1] * 5)
-    np.testing.assert_array_equal(position, [1, 2, 3])
-    np.testing.assert_array_equal(orientation, [0, 0, 0, 1])
-    info.distortion_model = 'equidistant'
-    with pytest.raises(CalibrationError, match='plumb_bob'):
+    assert info.distortion_model == model and len(info.d) == len(LENSES[model])
+    back = conv.camera_from_messages('cam3', info, pose)
+    assert back.distortion_model == model
+    np.testing.assert_array_equal(back.D, camera.D)
+    np.testing.assert_allclose(back.K, camera.K, rtol=0, atol=0)
+    # Known points project to the same pixels and come back along rays through them.
+    points = rng.uniform([-1.0, -1.0, 0.0], [1.0, 1.0, 2.0], size=(200, 3))
+    uv, in_front = back.project(points)
+    assert in_front.all()
+    np.testing.assert_allclose(uv, camera.project(points)[0], rtol=0, atol=1e-9)
+    origins, directions = back.pixel_rays(uv)
+    offsets = points - origins
+    miss = offsets - np.einsum('ij,ij->i', offsets, directions)[:, None] * directions
+    assert np.linalg.norm(miss, axis=1).max() < 1e-6
+
+
+def test_camera_messages_of_a_binned_region(conv, rng):
+    """roi and binning: the camera of the delivered (cropped, binned) image."""
+    full = _lens_camera('equidistant')
+    info, pose = conv.camera_to_messages(full)
+    info.binning_x, info.binning_y = 2, 2
+    info.roi.x_offset, info.roi.y_offset, info.roi.width, info.roi.height = 64, 32, 480, 400
+    info.roi.do_rectify = True          # concerns image_rect only: the raw region is read
+    camera = conv.camera_from_messages('cam3', info, pose)
+    assert (camera.width, camera.height) == (240, 200)
+    np.testing.assert_allclose(camera.K, full.binned_region(64, 32, 480, 400, 2, 2).K,
+                               rtol=0, atol=0)
+    points = rng.uniform([-0.5, -0.5, 0.5], [0.5, 0.5, 1.5], size=(100, 3))
+    uv_full, _ = full.project(points)
+    uv, _ = camera.project(points)
+    np.testing.assert_allclose(uv_full, [64.0, 32.0] + 2.0 * uv + 0.5, rtol=0, atol=1e-9)
+    # The evidence node republishes a camera of its maps' grid: no roi, no binning, the
+    # adjusted K, the same lens.
+    again = conv.camera_from_messages('cam3', conv.fields_to_camera_info(
+        camera.camera_info_fields()), pose)
+    np.testing.assert_allclose(again.project(points)[0], uv, rtol=0, atol=1e-9)
+    assert again.distortion_model == 'equidistant'
+    info.roi.x_offset = 200
+    with pytest.raises(CalibrationError, match='cam3: roi 480x400 at .200, 32. reaches beyond'):
         conv.camera_from_messages('cam3', info, pose)
+
+
+@pytest.mark.parametrize('model, d, match', [
+    ('fov', [0.9], "cam3: distortion model 'fov' is not supported; supported: plumb_bob, "
+                   'rational_polynomial, equidistant'),
+    ('equidistant', [0.0] * 5, 'cam3: D of the equidistant model must hold 0 or 4'),
+    ('rational_polynomial', [0.0] * 14, 'must hold 0 or 8 coefficients, got 14'),
+])
+def test_unknown_lens_models_are_refused_by_name(conv, model, d, match):
+    info, pose = conv.camera_to_messages(_lens_camera('plumb_bob'))
+    info.distortion_model, info.d = model, d
+    with pytest.raises(CalibrationError, match=match):
+        conv.camera_from_messages('cam3', info, pose)
+
+
+def test_an_empty_distortion_model_follows_the_coefficients(conv):
+    info, pose = conv.camera_to_messages(_lens_camera('rational_polynomial'))
+    info.distortion_model = ''
+    assert conv.camera_from_messages('cam3', info, pose).distortion_model == \
+        'rational_polynomial'
+    info.d = []
+    assert conv.camera_from_messages('cam3', info, pose).distortion_model == 'plumb_bob'
 
 
 def test_joint_state_round_trip_and_reordering(conv, rng):
@@ -267,6 +321,11 @@ def test_calibration_key_changes_with_every_field_a_camera_is_built_from(conv):
     assert changed(lambda i, p: i.r.__setitem__(0, 1.0))
     assert changed(lambda i, p: setattr(p.pose.position, 'x', 0.5))
     assert changed(lambda i, p: setattr(p.pose.orientation, 'z', 0.1))
+    assert changed(lambda i, p: setattr(i, 'binning_x', 2))
+    assert changed(lambda i, p: setattr(i, 'binning_y', 2))
+    for key, value in (('x_offset', 4), ('y_offset', 4), ('width', 32), ('height', 32),
+                       ('do_rectify', True)):
+        assert changed(lambda i, p: setattr(i.roi, key, value))
 
 
 def test_evidence_maps_travel_as_32fc1_unchanged_and_bad_ones_are_refused(conv, rng):
