@@ -12,13 +12,19 @@ A rig file maps onto :class:`CameraRig` (one :class:`hmmapf_ros.camera.Camera` p
       fy: 500.0
       cx: 319.5                        # principal point, pixels (pixel centres at integers)
       cy: 239.5
-      D: [-0.08, 0.02, 0.0, 0.0, 0.0]  # plumb_bob k1 k2 p1 p2 k3 (or [] for none)
+      distortion_model: plumb_bob      # plumb_bob, rational_polynomial or equidistant
+      D: [-0.08, 0.02, 0.0, 0.0, 0.0]  # its coefficients (or [] for none): plumb_bob k1 k2
+                                       # p1 p2 k3; rational_polynomial k1 k2 p1 p2 k3 k4 k5
+                                       # k6; equidistant (fisheye) k1 k2 k3 k4
     cameras:
       - name: cam0                     # a valid ROS name; the optical frame is cam0_optical
         position: [3.5, -3.5, 2.3]     # optical centre in world, metres (z up)
         look_at: [0.0, 0.0, 0.9]       # a point on the optical axis (image-up = world +z) ...
         # orientation_xyzw: [x, y, z, w]   # ... or the optical frame's orientation instead
-        # any of size, fx, fy, cx, cy, D here override the defaults for this camera
+        # any of size, fx, fy, cx, cy, distortion_model, D here override the defaults
+
+Without ``distortion_model`` the model follows the number of coefficients in D (8:
+rational_polynomial, else plumb_bob); an equidistant D must say so.
 
 The world frame is ``world`` (z up, floor at z = 0); the capture area is centred on the origin.
 """
@@ -34,10 +40,19 @@ from hmmapf_ros.camera import Camera
 from hmmapf_ros.errors import CalibrationError, ConfigError
 
 RIG_FORMAT = 'hmmapf_ros/camera_rig'
+TYPICAL_LENSES = {
+    'plumb_bob': (-0.08, 0.02, 0.0, 0.0, 0.0),
+    'rational_polynomial': (0.42, -0.05, 0.0007, -0.0004, -0.002, 0.78, 0.02, -0.01),
+    'equidistant': (-0.012, 0.031, -0.024, 0.006),
+}
+"""A representative lens of each distortion model (``CameraRig.with_lens``): the shipped rigs'
+mild barrel plumb_bob lens, a rational fit of the kind RGB-D colour cameras report (barrel,
+radial factor 0.83 at the corners of a 640x480, fx = 500 image) and an OpenCV fisheye
+calibration's k1..k4 (theta_d within 0.2 % of theta up to 60 degrees)."""
 RIG_VERSION = 1
-_CAMERA_KEYS = {'name', 'size', 'fx', 'fy', 'cx', 'cy', 'D', 'position', 'look_at',
-                'orientation_xyzw'}
-_INTRINSIC_KEYS = ('size', 'fx', 'fy', 'cx', 'cy', 'D')
+_CAMERA_KEYS = {'name', 'size', 'fx', 'fy', 'cx', 'cy', 'distortion_model', 'D', 'position',
+                'look_at', 'orientation_xyzw'}
+_INTRINSIC_KEYS = ('size', 'fx', 'fy', 'cx', 'cy', 'distortion_model', 'D')
 
 
 def config_dir():
@@ -108,6 +123,29 @@ class CameraRig:
         """Return the rig with every image resized by ``factor`` (``Camera.scaled``)."""
         return CameraRig(tuple(cam.scaled(factor) for cam in self.cameras), self.fps)
 
+    def with_lens(self, distortion_model, coefficients=None):
+        """Return the rig with every camera's lens replaced (same K, size and pose).
+
+        Parameters
+        ----------
+        distortion_model : str
+            ``plumb_bob``, ``rational_polynomial`` or ``equidistant``.
+        coefficients : sequence of float, optional
+            Its D; default :data:`TYPICAL_LENSES` of the model.
+
+        Returns
+        -------
+        CameraRig
+        """
+        if coefficients is None:
+            if distortion_model not in TYPICAL_LENSES:
+                raise ConfigError(f'lens must be one of {", ".join(TYPICAL_LENSES)}, got '
+                                  f'{distortion_model!r}')
+            coefficients = TYPICAL_LENSES[distortion_model]
+        return CameraRig(tuple(
+            Camera(cam.name, cam.K, coefficients, cam.width, cam.height, cam.R_world_cam,
+                   cam.t_world_cam, distortion_model) for cam in self.cameras), self.fps)
+
     def subset(self, names):
         """Return the rig restricted to the named cameras (in the given order)."""
         by_name = {cam.name: cam for cam in self.cameras}
@@ -148,6 +186,9 @@ def _camera_from_entry(entry, defaults, where):
                   [0.0, float(merged['fy']), float(merged['cy'])],
                   [0.0, 0.0, 1.0]])
     d = np.asarray(merged.get('D', []), dtype=np.float64)
+    model = merged.get('distortion_model')
+    if model is not None and not isinstance(model, str):
+        raise ConfigError(f'{where}: distortion_model must be a string, got {model!r}')
     position = _vector(merged['position'], 3, f'{where} position')
     has_look_at = 'look_at' in merged
     has_quaternion = 'orientation_xyzw' in merged
@@ -156,10 +197,11 @@ def _camera_from_entry(entry, defaults, where):
     try:
         if has_look_at:
             return Camera.look_at(name, k, d, int(size[0]), int(size[1]), position,
-                                  _vector(merged['look_at'], 3, f'{where} look_at'))
+                                  _vector(merged['look_at'], 3, f'{where} look_at'),
+                                  distortion_model=model)
         return Camera.from_camera_info(
             name, int(size[0]), int(size[1]), k.ravel(), d, position,
-            _vector(merged['orientation_xyzw'], 4, f'{where} orientation_xyzw'))
+            _vector(merged['orientation_xyzw'], 4, f'{where} orientation_xyzw'), model)
     except CalibrationError as exc:
         raise CalibrationError(f'{where}: {exc}') from None
 
@@ -219,7 +261,8 @@ def rig_to_dict(rig):
         position, quaternion = cam.pose_fields()
         cameras.append({
             'name': cam.name, 'size': [cam.width, cam.height], 'fx': cam.fx, 'fy': cam.fy,
-            'cx': cam.cx, 'cy': cam.cy, 'D': [float(v) for v in cam.D],
+            'cx': cam.cx, 'cy': cam.cy, 'distortion_model': cam.distortion_model,
+            'D': [float(v) for v in cam.D],
             'position': [float(v) for v in position],
             'orientation_xyzw': [float(v) for v in quaternion]})
     return {'format': RIG_FORMAT, 'version': RIG_VERSION, 'fps': rig.fps, 'cameras': cameras}

@@ -6,6 +6,10 @@ Example (the demo bag: 1 s of empty room, then the held-out trial 07_01, 4 camer
         --out demo_07_01 --contact-sheet demo_07_01.png
 
 ``--trial synthetic`` renders the built-in synthetic walker instead (no mocap data needed).
+``--lens equidistant`` (or ``rational_polynomial``, ``plumb_bob``) gives every camera of the rig
+a typical lens of that model (``hmmapf_ros.camera.rig.TYPICAL_LENSES``); a rig file can also
+set ``distortion_model`` and ``D`` per camera. The images are rendered through the lens, and
+the bag's camera_info carries its model and coefficients.
 
 A walk unlike the recording (turned towards +x, bent, 30 % faster, a taller and broader
 person in other clothes, three cameras laid out at random)::
@@ -44,6 +48,10 @@ def _parser():
     parser.add_argument('--compression', choices=('jpeg', 'png', 'none'), default='jpeg',
                         help='image storage: compressed jpeg (default), png, or raw rgb8')
     parser.add_argument('--jpeg-quality', type=int, default=85, help='JPEG quality (85)')
+    parser.add_argument('--lens', choices=('plumb_bob', 'rational_polynomial', 'equidistant'),
+                        default=None,
+                        help="give every camera a typical lens of this distortion model "
+                             "(default: the rig's own lenses)")
     parser.add_argument('--scale', type=float, default=1.0,
                         help='resize every camera of the rig by this factor (default 1)')
     parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
@@ -149,6 +157,9 @@ def main(argv=None):
         else:
             rig_path = default_rig_path() if args.rig is None else args.rig
             rig = load_rig(rig_path)
+        if args.lens is not None:
+            rig = rig.with_lens(args.lens)
+            rig_path = f'{rig_path} with {args.lens} lenses'
         if args.scale != 1.0:
             rig = rig.scaled(args.scale)
         settings = DatasetBagSettings(compression=args.compression,

@@ -84,3 +84,37 @@ def test_missing_rig_file_is_refused(tmp_path):
     (tmp_path / 'bad.yaml').write_text('cameras: [')
     with pytest.raises(ConfigError, match='YAML'):
         load_rig(tmp_path / 'bad.yaml')
+
+
+@pytest.mark.parametrize('model', ['plumb_bob', 'rational_polynomial', 'equidistant'])
+def test_rig_files_hold_every_lens_model(rng, model):
+    from hmmapf_ros.camera.rig import TYPICAL_LENSES
+    rig = load_rig().with_lens(model)
+    data = rig_to_dict(rig)
+    assert {cam['distortion_model'] for cam in data['cameras']} == {model}
+    again = rig_from_dict(data)
+    points = rng.uniform([-2, -2, 0], [2, 2, 2], size=(50, 3))
+    for a, b in zip(rig.cameras, again.cameras):
+        assert b.distortion_model == model
+        np.testing.assert_array_equal(b.D, TYPICAL_LENSES[model])
+        np.testing.assert_allclose(b.project(points)[0], a.project(points)[0], atol=1e-9)
+    # The same four coefficients written without the model are a plumb_bob lens.
+    data = _minimal()
+    data['cameras'][0]['D'] = list(TYPICAL_LENSES['equidistant'])
+    assert rig_from_dict(data).cameras[0].distortion_model == 'plumb_bob'
+    data['defaults'] = {'distortion_model': 'equidistant'}
+    assert rig_from_dict(data).cameras[0].distortion_model == 'equidistant'
+
+
+@pytest.mark.parametrize('model, d, match', [
+    ('fisheye', [0.0] * 4, "distortion model 'fisheye' is not supported"),
+    ('equidistant', [0.0] * 5, 'equidistant model must hold 0 or 4'),
+    (3, [0.0] * 4, 'distortion_model must be a string'),
+])
+def test_bad_lens_models_in_rig_files_are_refused(model, d, match):
+    data = _minimal()
+    data['cameras'][0].update(distortion_model=model, D=d)
+    with pytest.raises((CalibrationError, ConfigError), match=match):
+        rig_from_dict(data)
+    with pytest.raises(ConfigError, match='lens must be one of'):
+        load_rig().with_lens('fisheye')
