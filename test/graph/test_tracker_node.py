@@ -6,6 +6,7 @@ from pathlib import Path
 import signal
 import subprocess
 
+import numpy as np
 import pytest
 
 from helpers.ros import isolated_ros_env, PYTHON, require_built_package
@@ -198,6 +199,46 @@ def test_two_trackers_in_their_own_namespaces_run_side_by_side():
     assert {'left/pelvis', 'left/head', 'left/marker_right_ankle'} <= set(tf['tf_frames'])
     subscribers = lines['left'][-1]['summary']['image_subscriptions']
     assert subscribers == [{'node': 'hmmapf_tracker', 'reliability': 'best_effort'}]
+
+
+def test_every_lens_model_with_roi_and_binning_is_tracked_under_a_namespace(tmp_path):
+    """A rational_polynomial camera and a fisheye one whose driver crops and bins, under a
+    namespace; then a lens model the tracker does not know, named in a warning.
+
+    This checks the wiring (the calibrations are accepted, the binned image fits its camera):
+    with the person near the image centres, a tracker that dropped the lenses tracks about
+    as well; test/render/test_render_lenses.py shows the lens in the weights."""
+    require_built_package()
+    env = isolated_ros_env()
+    log = tmp_path / 'tracker.log'
+    args = [_tracker_exe(), '--ros-args', '-r', '__ns:=/lens_rig', '-p', 'background_frames:=5',
+            '-p', 'n_particles:=20', '-p', 'init_mode:=auto']
+    with open(log, 'w') as stream:
+        tracker = subprocess.Popen(args, env=env, stdout=stream, stderr=subprocess.STDOUT)
+        try:
+            feeder = subprocess.run([PYTHON, str(HELPERS / 'tracker_feeder.py'), 'lenses',
+                                     '/lens_rig'], env=env, capture_output=True, text=True,
+                                    timeout=180)
+            alive = tracker.poll() is None
+        finally:
+            code = _stop(tracker)
+    text = log.read_text()
+    print(text)
+    assert feeder.returncode == 0, feeder.stderr
+    assert alive and code == 0 and 'Traceback' not in text
+    estimates = [json.loads(line) for line in feeder.stdout.splitlines()][:-1]
+    # Both cameras' frames are used: the fisheye's 304x232 image matches the camera its
+    # full-resolution calibration, roi and binning make (no 'the camera expects' warning).
+    both = [e for e in estimates if e['status'] == 3 and e['n_cameras'] == 2]
+    assert len(both) >= 5
+    assert 'the camera expects' not in text
+    errors = [e['pelvis_error_m'] for e in both if 'pelvis_error_m' in e]
+    print('pelvis errors (m):', np.round(errors, 3).tolist())
+    assert errors and np.median(errors) < 0.1
+    # The unknown model is named; the sets go on with cam0 alone, then with both again.
+    assert "distortion model 'fov' is not supported" in text
+    assert any(e['n_cameras'] == 1 and e['has_pose'] for e in estimates)
+    assert estimates[-1]['n_cameras'] == 2 and estimates[-1]['status'] == 3
 
 
 def test_camera_extrinsics_come_from_tf_static_in_the_world_frame():

@@ -49,7 +49,20 @@ def main(script, namespace=''):
                    target=scene.poses[0, 3:6])}
     # other names (e.g. rig/left) take the scene's cameras in order
     cameras.update({n: scene.cameras[i] for i, n in enumerate(names) if n not in cameras})
+    # 'lenses': a camera with another lens, whose driver may bin and crop. The image is
+    # rendered through the full-resolution sensor, cut to the roi and binned (block mean); the
+    # camera_info is the full-resolution calibration with the roi and binning. Rendering uses
+    # `sensors`, the tracker is expected to find `cameras` (the delivered image's camera).
+    sensors = {}
+    for n, lens in spec.get('lenses', {}).items():
+        scene_camera, binning = cameras[n], lens.get('binning', 1)
+        full = scene_camera.scaled(binning)
+        sensors[n] = (full.__class__(n, full.K, lens['d'], full.width, full.height,
+                                     full.R_world_cam, full.t_world_cam, lens['model']),
+                      binning, lens.get('roi', (0, 0, 0, 0)))
+        cameras[n] = sensors[n][0].binned_region(*sensors[n][2], binning, binning)
     backgrounds = {n: textured_background(rng) for n in names}
+    truth = {}
 
     rclpy.init()
     node = rclpy.create_node('tracker_feeder')
@@ -66,9 +79,16 @@ def main(script, namespace=''):
     poses = {n: node.create_publisher(PoseStamped, f'{ns}/{n}/camera_pose', latched_qos())
              for n in names}
     received = []
-    node.create_subscription(PoseEstimate, f'{ns}/hmmapf/estimate', lambda m: received.append({
-        'stamp': conversions.time_to_ns(m.header.stamp), 'status': int(m.status),
-        'n_cameras': int(m.n_cameras), 'has_pose': len(m.joint_positions) == 31}), output_qos())
+    def on_estimate(m):
+        stamp = conversions.time_to_ns(m.header.stamp)
+        item = {'stamp': stamp, 'status': int(m.status), 'n_cameras': int(m.n_cameras),
+                'has_pose': len(m.joint_positions) == 31}
+        if item['has_pose'] and stamp in truth:     # the pelvis position's error, metres
+            item['pelvis_error_m'] = float(np.linalg.norm(
+                np.asarray(m.joint_positions)[3:6] - truth[stamp][3:6]))
+        received.append(item)
+
+    node.create_subscription(PoseEstimate, f'{ns}/hmmapf/estimate', on_estimate, output_qos())
 
     for n in spec['posed']:           # e.g. cam2 never gets a camera_pose
         _, pose = conversions.camera_to_messages(cameras[n])
@@ -162,15 +182,21 @@ def main(script, namespace=''):
             person = what not in ('background', 'empty')
             pose = scene.poses[min(frame, len(scene.poses) - 1)]
             frame += person
+            if person:
+                truth[stamp] = pose
             messages = []
             for n in names:
                 if what == 'cam1_stopped' and n == 'cam1':
                     continue
                 camera = cameras[n]
-                picture = backgrounds[n] if not person else render_cone_image(
-                    pose, scene.shape, camera, backgrounds[n])
-                picture = noisy(rng, picture)
-                info, _ = conversions.camera_to_messages(camera, stamp)
+                if n in sensors:
+                    picture, info = _through_sensor(sensors[n], backgrounds[n], person, pose,
+                                                    scene.shape, rng, stamp)
+                else:
+                    picture = backgrounds[n] if not person else render_cone_image(
+                        pose, scene.shape, camera, backgrounds[n])
+                    picture = noisy(rng, picture)
+                    info, _ = conversions.camera_to_messages(camera, stamp)
                 if n == 'cam1' and spec.get('info_offset_ns'):   # a driver stamping it apart
                     info.header.stamp = conversions.ns_to_time(stamp + spec['info_offset_ns'])
                 if spec.get('compressed_only'):
@@ -190,6 +216,8 @@ def main(script, namespace=''):
                         info.k = [0.0] * 9
                     elif what == 'nan_k':
                         info.k = [float('nan')] + list(info.k)[1:]
+                    elif what == 'unknown_lens':
+                        info.distortion_model = 'fov'
                     elif what == 'corrupt_compressed':
                         img = CompressedImage(format='jpeg', data=bytes(range(256)) * 20)
                         img.header = info.header
@@ -224,6 +252,24 @@ def main(script, namespace=''):
     node.destroy_node()
     rclpy.try_shutdown()
     return 0
+
+
+def _through_sensor(sensor, background, person, pose, shape, rng, stamp):
+    """(image, camera_info) of a camera whose driver crops to a roi and bins the sensor."""
+    import cv2
+    full, binning, (x0, y0, width, height) = sensor
+    backdrop = cv2.resize(background, (full.width, full.height),
+                          interpolation=cv2.INTER_LINEAR)
+    picture = backdrop if not person else render_cone_image(pose, shape, full, backdrop)
+    width, height = (width or full.width), (height or full.height)
+    crop = picture[y0:y0 + height, x0:x0 + width].astype(np.float32)
+    h, w = height // binning, width // binning
+    binned = crop[:h * binning, :w * binning].reshape(h, binning, w, binning, 3).mean(
+        axis=(1, 3))
+    info, _ = conversions.camera_to_messages(full, stamp)
+    info.binning_x = info.binning_y = binning
+    info.roi.x_offset, info.roi.y_offset, info.roi.width, info.roi.height = x0, y0, width, height
+    return noisy(rng, np.round(binned).astype(np.uint8)), info
 
 
 SCRIPTS = {
@@ -279,6 +325,17 @@ SCRIPTS = {
     'info_offset': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'info_offset_ns': 8_000_000,
         'steps': [('background', 6), ('person', 30)]},
+    # every lens model: cam0 a rational_polynomial lens, cam1 a fisheye (equidistant) whose
+    # driver crops a roi of the 640x480 sensor and bins it 2x2; then 3 sets in which cam1's
+    # camera_info names a model the tracker does not know
+    'lenses': {
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'],
+        'lenses': {
+            'cam0': {'model': 'rational_polynomial',
+                     'd': [0.42, -0.05, 0.0007, -0.0004, -0.002, 0.78, 0.02, -0.01]},
+            'cam1': {'model': 'equidistant', 'd': [-0.012, 0.031, -0.024, 0.006],
+                     'binning': 2, 'roi': (16, 8, 608, 464)}},
+        'steps': [('background', 6), ('person', 14), ('unknown_lens', 3), ('person', 6)]},
     # calibration from a rig file: no camera_pose topic at all
     'calibration_file': {
         'cameras': ['cam0', 'cam1'], 'posed': [],
