@@ -85,3 +85,54 @@ def test_evidence_nodes_give_the_all_in_one_trackers_estimates(tmp_path, bag):
     for stamp, estimate in tracked.items():
         assert tracked_spread[stamp]['n_cameras'] == estimate['n_cameras'] == 2
         np.testing.assert_array_equal(tracked_spread[stamp]['joints'], estimate['joints'])
+
+
+def test_evidence_nodes_republish_the_calibration_of_their_maps_for_every_lens(tmp_path):
+    """Evidence nodes for a rational_polynomial camera and a cropped, binned fisheye (the
+    tracker_feeder 'lenses' script, under a namespace): each republishes the calibration of its
+    maps' pixel grid (the delivered image's camera at evidence_scale 0.5, so no roi and no
+    binning, the lens unchanged), and a tracker filtering those maps tracks with both."""
+    from hmmapf_ros.camera import Camera
+    env = isolated_ros_env()
+    ns = '/lens_rig'
+    common = ['-r', f'__ns:={ns}', '-p', 'background_frames:=5']
+    processes = []
+    try:
+        for cam in ('cam0', 'cam1'):
+            processes.append(subprocess.Popen(
+                [executable('evidence'), '--ros-args', '-p', f'camera:={cam}', *common],
+                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        processes.append(subprocess.Popen(
+            [executable('tracker'), '--ros-args', '-p', 'input_mode:=evidence', '-p',
+             'n_particles:=20', '-p', 'init_mode:=auto', *common],
+            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        feeder = subprocess.run([PYTHON, str(HELPERS / 'tracker_feeder.py'), 'lenses', ns],
+                                env=env, capture_output=True, text=True, timeout=180)
+    finally:
+        for process in processes:
+            process.send_signal(signal.SIGINT)
+        for process in processes:
+            try:
+                process.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+    assert feeder.returncode == 0, feeder.stderr
+    lines = [json.loads(line) for line in feeder.stdout.splitlines()]
+    estimates, summary = lines[:-1], lines[-1]['summary']
+    assert [p.returncode for p in processes] == [0, 0, 0]
+    infos = summary['evidence_infos']
+    assert sorted(infos) == ['cam0', 'cam1']
+    for cam, model in (('cam0', 'rational_polynomial'), ('cam1', 'equidistant')):
+        delivered = summary['delivered_cameras'][cam]
+        expected = Camera(cam, np.reshape(delivered['k'], (3, 3)), delivered['d'],
+                          delivered['width'], delivered['height'], np.eye(3), np.zeros(3),
+                          delivered['distortion_model']).scaled(0.5)
+        info = infos[cam]
+        assert info['distortion_model'] == model
+        assert (info['width'], info['height']) == (expected.width, expected.height)
+        np.testing.assert_allclose(info['k'], expected.K.ravel(), rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(info['d'], expected.D)
+        assert info['binning'] == [0, 0] and info['roi'] == [0, 0, 0, 0]
+    assert (infos['cam1']['width'], infos['cam1']['height']) == (152, 116)  # 608x464 / 2 / 2
+    assert any(e['status'] == TRACKING and e['n_cameras'] == 2 for e in estimates)

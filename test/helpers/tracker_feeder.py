@@ -147,6 +147,21 @@ def main(script, namespace=''):
             if status.name not in summary['diagnostics']:
                 summary['diagnostics'].append(status.name)
 
+    # What evidence nodes (if any run) republish as their maps' calibration, and what the
+    # cameras of the delivered images are (for the lens scripts).
+    summary['evidence_infos'] = {}
+    summary['delivered_cameras'] = {n: cameras[n].camera_info_fields() for n in sensors}
+
+    def on_evidence_info(name, msg):
+        summary['evidence_infos'][name] = {
+            'distortion_model': msg.distortion_model, 'd': list(msg.d), 'k': list(msg.k),
+            'width': msg.width, 'height': msg.height,
+            'binning': [msg.binning_x, msg.binning_y],
+            'roi': [msg.roi.x_offset, msg.roi.y_offset, msg.roi.width, msg.roi.height]}
+
+    for n in names:
+        node.create_subscription(CameraInfo, f'{ns}/{n}/hmmapf/evidence_camera_info',
+                                 lambda msg, n=n: on_evidence_info(n, msg), output_qos())
     node.create_subscription(Image, f'{ns}/hmmapf/debug/cam0/image', on_debug, output_qos())
     node.create_subscription(MarkerArray, f'{ns}/hmmapf/visualization', on_visualization,
                              output_qos())
