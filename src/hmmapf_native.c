@@ -370,7 +370,7 @@ static void project_quads(const double R[N_CONES][9], const double t[N_CONES][3]
         double xd, yd;
         if (fisheye) {
             /* Camera._fisheye_distort: theta_d = theta (1 + k1 theta^2 + ... + k4 theta^8). */
-            double r = hypot(x, y), theta = atan(r), t2 = theta * theta;
+            double r = sqrt(x * x + y * y), theta = atan(r), t2 = theta * theta;
             double theta_d = (((t2 * dd[3] + dd[2]) * t2 + dd[1]) * t2 + dd[0]) * t2 + 1.0;
             theta_d *= theta;
             double factor = r > FISHEYE_MIN_R ? theta_d / r : 1.0;

@@ -236,7 +236,8 @@ def _polynomial_distort(x, y, d):
 
 def _fisheye_distort(x, y, d):
     """equidistant (fisheye, k1..k4) distortion of normalised x, y: returns (x', y')."""
-    r = np.hypot(x, y)
+    # sqrt(x^2 + y^2) rather than hypot: the same as the C weighting, and faster there.
+    r = np.sqrt(x * x + y * y)
     theta = np.arctan(r)
     theta2 = theta * theta
     # theta_d = theta (1 + theta^2 (k1 + theta^2 (k2 + theta^2 (k3 + theta^2 k4)))) (Horner).
