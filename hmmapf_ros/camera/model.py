@@ -235,7 +235,7 @@ def _polynomial_distort(x, y, d):
 
 
 def _fisheye_distort(x, y, d):
-    """equidistant (fisheye, k1..k4) distortion of normalised x, y: returns (x', y')."""
+    """Distort normalised x, y by the equidistant (fisheye, k1..k4) model: (x', y')."""
     # sqrt(x^2 + y^2) rather than hypot: the same as the C weighting, and faster there.
     r = np.sqrt(x * x + y * y)
     theta = np.arctan(r)

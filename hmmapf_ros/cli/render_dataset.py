@@ -50,7 +50,7 @@ def _parser():
     parser.add_argument('--jpeg-quality', type=int, default=85, help='JPEG quality (85)')
     parser.add_argument('--lens', choices=('plumb_bob', 'rational_polynomial', 'equidistant'),
                         default=None,
-                        help="give every camera a typical lens of this distortion model "
+                        help='give every camera a typical lens of this distortion model '
                              "(default: the rig's own lenses)")
     parser.add_argument('--scale', type=float, default=1.0,
                         help='resize every camera of the rig by this factor (default 1)')

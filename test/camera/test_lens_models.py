@@ -33,8 +33,9 @@ def _rotation(rng):
 
 def _camera(rng, model, skew=0.0):
     fx = rng.uniform(300, 600)
-    k = [[fx, skew * fx, rng.uniform(300, 340)], [0.0, fx * rng.uniform(0.97, 1.03),
-                                                 rng.uniform(220, 260)], [0.0, 0.0, 1.0]]
+    k = [[fx, skew * fx, rng.uniform(300, 340)],
+         [0.0, fx * rng.uniform(0.97, 1.03), rng.uniform(220, 260)],
+         [0.0, 0.0, 1.0]]
     d = np.array(LENSES[model]) * rng.uniform(0.7, 1.3, size=len(LENSES[model]))
     return Camera('cam', k, d, 640, 480, _rotation(rng), rng.uniform(-3, 3, size=3), model)
 
@@ -199,15 +200,13 @@ def test_rendered_image_cropped_and_binned_is_what_the_region_camera_renders(mod
                           LENSES[model], 640, 480, eye=(3.2, -1.0, 1.4), target=(0.2, 0.0, 0.9),
                           distortion_model=model)
     x0, y0, w, h, b = 150, 20, 360, 440, 2
-    part = full.binned_region(x0, y0, w, h, b, b)
     sensor = rasterise_silhouette(POSE, shape, full).astype(np.float64)
     crop = sensor[y0:y0 + h, x0:x0 + w]
     binned = crop.reshape(h // b, b, w // b, b).mean(axis=(1, 3))
     assert 0.02 < binned.mean() < 0.5        # the person is in view, not the whole view
 
     def difference(dx, dy):
-        """Pixels (binned) by which the region camera's silhouette differs from the binned one,
-        the region moved by (dx, dy) sensor pixels."""
+        """Binned pixels by which the region camera moved (dx, dy) sees another silhouette."""
         moved = full.binned_region(x0 + dx, y0 + dy, w, h, b, b)
         direct = rasterise_silhouette(POSE, shape, moved).astype(np.float64)
         assert direct.shape == binned.shape == (h // b, w // b)

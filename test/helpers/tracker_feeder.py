@@ -79,6 +79,7 @@ def main(script, namespace=''):
     poses = {n: node.create_publisher(PoseStamped, f'{ns}/{n}/camera_pose', latched_qos())
              for n in names}
     received = []
+
     def on_estimate(m):
         stamp = conversions.time_to_ns(m.header.stamp)
         item = {'stamp': stamp, 'status': int(m.status), 'n_cameras': int(m.n_cameras),

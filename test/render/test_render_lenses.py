@@ -51,9 +51,11 @@ STRONG_LENSES = {'plumb_bob': [-0.3, 0.1, 0.0, 0.0, -0.01],
 
 
 def _off_centre_rig(path, model):
-    """Write a 2-camera rig file (the shipped rig_2cam's positions, wider lenses of ``model``)
-    aimed 1.5 m to the side of the walk, so the person is seen 15-35 degrees off the optical
-    axis, where the lenses differ."""
+    """Write a 2-camera rig file of ``model`` lenses aimed to the side of the walk.
+
+    The shipped rig_2cam's positions with wider lenses, aimed 1.5 m to the side, so the person
+    is seen 15-35 degrees off the optical axis, where the lenses differ.
+    """
     cameras = []
     for name, eye in (('cam0', [3.5, -3.5, 2.3]), ('cam1', [3.5, 3.5, 2.2])):
         forward = -np.array(eye[:2]) / np.linalg.norm(eye[:2])
@@ -136,8 +138,8 @@ def test_the_true_pose_weighs_best_through_the_lens(lens_bag):
     rng = np.random.default_rng(29)
     for evidence, pose in zip(frames_evidence, poses):
         assert all(0.002 < ev.foreground_fraction < 0.3 for ev in evidence)   # in view
-        noise = rng.normal(size=(40, 31)) * np.where(np.isin(np.arange(31), [3, 4, 5]), 0.04,
-                                                      0.12)
+        spread = np.where(np.isin(np.arange(31), [3, 4, 5]), 0.04, 0.12)   # metres, radians
+        noise = rng.normal(size=(40, 31)) * spread
         lw = log_weights(np.vstack([pose, pose + noise]), shape, evidence)
         others = lw[1:][np.isfinite(lw[1:])]
         assert others.size > 20
