@@ -29,12 +29,14 @@ install(DIRECTORY ${PROJECT_NAME}/
   PATTERN "*.pyc" EXCLUDE
 )
 
-# The C port of the weighting function and the background model (hmmapf_ros/native.py loads it
-# with ctypes), installed next to the Python modules. Plain C with libm only: no Python headers, no extra dependency.
+# The C port of the weighting function, the background model and the filter's layers
+# (hmmapf_ros/native.py loads it with ctypes), installed next to the Python modules. Plain C
+# with libm only: no Python headers, no extra dependency.
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release)
 endif()
-add_library(hmmapf_native MODULE src/hmmapf_native.c src/hmmapf_background.c)
+add_library(hmmapf_native MODULE src/hmmapf_native.c src/hmmapf_background.c
+  src/hmmapf_filter.c)
 set_target_properties(hmmapf_native PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON PREFIX lib)
 target_compile_options(hmmapf_native PRIVATE -O3 -fno-math-errno -Wall -Wextra -Werror -fno-fast-math)
 target_link_libraries(hmmapf_native PRIVATE m)

@@ -50,11 +50,12 @@ setup(
         'test': ['pytest', 'hmmlearn'],
     },
     entry_points={'console_scripts': read_executables()},
-    # The C weighting function and background model, loaded with ctypes by hmmapf_ros/native.py
-    # (not a CPython extension: it needs no Python headers, and the library falls back to numpy
-    # and OpenCV without it).
+    # The C weighting function, background model and filter layers, loaded with ctypes by
+    # hmmapf_ros/native.py (not a CPython extension: it needs no Python headers, and the library
+    # falls back to numpy and OpenCV without it).
     ext_modules=[Extension(f'{PACKAGE}._hmmapf_native',
-                           ['src/hmmapf_native.c', 'src/hmmapf_background.c'],
+                           ['src/hmmapf_native.c', 'src/hmmapf_background.c',
+                            'src/hmmapf_filter.c'],
                            libraries=['m'],
                            extra_compile_args=['-O3', '-fno-math-errno', '-fno-fast-math',
                                                '-std=c99'])],

@@ -32,7 +32,7 @@ from hmmapf_ros.body import N_CONES, N_DOF
 from hmmapf_ros.errors import ConfigError
 
 #: The ABI version this module speaks (``HMMAPF_NATIVE_ABI`` in the C file).
-ABI_VERSION = 6
+ABI_VERSION = 7
 #: Below this many particles per thread, splitting a call costs more than it saves.
 MIN_PARTICLES_PER_THREAD = 64
 _LIBRARY_GLOBS = ('libhmmapf_native.so', '_hmmapf_native*.so', 'libhmmapf_native.dylib',
@@ -72,6 +72,21 @@ class _Settings(ctypes.Structure):
         ('cost_of_level', ctypes.c_void_p),
         ('lower', ctypes.c_double * N_DOF),
         ('upper', ctypes.c_double * N_DOF)]
+
+
+class _FilterModel(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_int32) for name in (
+        'hmm', 'dim', 'n_free', 'n_states', 'eta', 'n_learned')] + [
+        (name, ctypes.c_void_p) for name in (
+            'free_noise_std', 'emission_w', 'emission_mu_w', 'emission_log_norm', 'walk_cdf',
+            'means', 'chol', 'components', 'epsilon_mean', 'mean_pose', 'free_index',
+            'learned_index')]
+
+
+class _LayerDraws(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_void_p) for name in (
+        'u_resample', 'indices', 'order', 'u_swap', 'group', 'u_walk', 'z_features',
+        'z_free')]
 
 
 class _BackgroundParams(ctypes.Structure):
@@ -138,6 +153,19 @@ def _load_once():
         lib.hmmapf_cone_quads.restype = None
         lib.hmmapf_cone_quads.argtypes = [ctypes.c_int64, pointer, ctypes.POINTER(_Body),
                                           ctypes.POINTER(_Camera), pointer, pointer]
+        lib.hmmapf_filter_layer.restype = ctypes.c_int
+        lib.hmmapf_filter_layer.argtypes = [
+            ctypes.c_int64, ctypes.POINTER(_FilterModel), pointer, pointer,
+            ctypes.POINTER(_LayerDraws), ctypes.c_int32, pointer, ctypes.c_double,
+            ctypes.c_double, pointer, pointer, pointer, pointer, pointer]
+        lib.hmmapf_filter_anneal.restype = ctypes.c_double
+        lib.hmmapf_filter_anneal.argtypes = [
+            ctypes.c_int64, pointer, ctypes.c_double, ctypes.c_double, ctypes.c_double,
+            ctypes.c_int32, ctypes.c_int32, pointer, pointer]
+        lib.hmmapf_filter_mean.restype = None
+        lib.hmmapf_filter_mean.argtypes = [ctypes.c_int64, ctypes.POINTER(_FilterModel),
+                                           pointer, pointer, pointer, pointer, pointer,
+                                           pointer, pointer]
         model = [pointer] * 4                # weights, variances, means, n_modes
         lib.hmmapf_background_update.restype = ctypes.c_int
         lib.hmmapf_background_update.argtypes = [

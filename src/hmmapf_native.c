@@ -33,7 +33,7 @@
 #define N_AXIS_SAMPLES 11
 
 /* Keep in step with hmmapf_ros/native.py. */
-#define HMMAPF_NATIVE_ABI 6
+#define HMMAPF_NATIVE_ABI 7
 
 typedef struct {
     double lengths_m[N_LENGTHS];

@@ -30,6 +30,8 @@ from hmmapf_ros.body import forward_kinematics, FREE_DOF_INDICES, N_DOF
 from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.filters.annealing import (
     crossover, effective_sample_size, find_beta, normalised_log_weights, resample_indices)
+from hmmapf_ros.filters.native_step import FILTER_BACKENDS, NativeLayer, \
+    resolve_filter_backend, supports
 from hmmapf_ros.filters.propagation import (
     DiffusionPropagator, HmmPropagator, horizontal_noise, layer_scale, TRANSLATION_NOISE_MODES,
     translation_noise_mode)
@@ -69,6 +71,12 @@ class FilterSettings:
         horizontal spread in every direction of the ground plane), or 'auto' (the default:
         isotropic with two or more cameras, heading frame with one;
         :func:`hmmapf_ros.filters.propagation.translation_noise_mode`).
+    backend : {'auto', 'native', 'numpy'}
+        Who runs each layer's resampling, crossover, propagation, reconstruction and
+        annealing, and the estimate's mean: 'native' the C library
+        (:mod:`hmmapf_ros.filters.native_step`), 'numpy' the numpy functions (the reference),
+        'auto' (the default) C when it is built. Both make the same particles from the same
+        seed, up to rounding.
     """
 
     kind: str = 'hmm_apf'
@@ -80,6 +88,7 @@ class FilterSettings:
     noise_scale: float = 1.0
     beta_max: float = 1000.0
     translation_noise: str = 'auto'
+    backend: str = 'auto'
 
     def __post_init__(self):
         if self.kind not in FILTER_KINDS:
@@ -103,6 +112,8 @@ class FilterSettings:
         if self.translation_noise not in TRANSLATION_NOISE_MODES:
             raise ConfigError(f'translation_noise must be one of {TRANSLATION_NOISE_MODES}, '
                               f'got {self.translation_noise!r}')
+        if self.backend not in FILTER_BACKENDS:
+            raise ConfigError(f'backend must be one of {FILTER_BACKENDS}, got {self.backend!r}')
 
 
 @dataclass(frozen=True)
@@ -181,6 +192,20 @@ class AnnealedParticleFilter:
         self.hmm = hmm
         self._states = None
         self._log_weights = None
+        backend = resolve_filter_backend(settings.backend)
+        if backend == 'native' and not supports(space, propagator):
+            if settings.backend == 'native':
+                raise ConfigError(f'backend native runs PoseStateSpace with DiffusionPropagator '
+                                  f'or FeatureStateSpace with HmmPropagator, got '
+                                  f'{type(space).__name__} with {type(propagator).__name__}')
+            backend = 'numpy'
+        #: The C layers (:mod:`hmmapf_ros.filters.native_step`), or None for numpy.
+        self._native = NativeLayer(space, propagator, settings) if backend == 'native' else None
+
+    @property
+    def backend(self):
+        """str: 'native' or 'numpy', what runs the layers (``FilterSettings.backend``)."""
+        return 'numpy' if self._native is None else 'native'
 
     @property
     def initialised(self):
@@ -248,20 +273,31 @@ class AnnealedParticleFilter:
         for index, layer in enumerate(range(s.n_layers, 0, -1)):
             scale = layer_scale(layer, s.n_layers, s.survival_rate)
             t0 = time.perf_counter()
-            states = states[resample_indices(log_weights, s.n_particles, self.rng)]
-            states = crossover(states, self.space.crossover_groups, s.crossover_rate, self.rng)
-            t1 = time.perf_counter()
-            states, _ = self.propagator.propagate(states, scale, self.rng)
-            poses = self.space.to_poses(states)
+            if self._native is not None:
+                # Resampling and crossover in C count as resampling, the rest as propagation.
+                states, poses, (resampling_s, _) = self._native.layer(
+                    states, log_weights, scale, self.rng)
+                t1 = t0 + resampling_s
+            else:
+                states = states[resample_indices(log_weights, s.n_particles, self.rng)]
+                states = crossover(states, self.space.crossover_groups, s.crossover_rate,
+                                   self.rng)
+                t1 = time.perf_counter()
+                states, _ = self.propagator.propagate(states, scale, self.rng)
+                poses = self.space.to_poses(states)
             t2 = time.perf_counter()
             log_w = np.asarray(log_likelihood(poses), dtype=np.float64)
             if log_w.shape != (s.n_particles,):
                 raise ConfigError(f'log_likelihood returned shape {log_w.shape}, '
                                   f'expected ({s.n_particles},)')
-            log_w = np.where(np.isnan(log_w), -np.inf, log_w)
-            t3 = time.perf_counter()
-            betas[index] = find_beta(log_w, s.survival_rate, s.beta_max)
-            log_weights = normalised_log_weights(log_w, betas[index])
+            if self._native is not None:
+                t3 = time.perf_counter()
+                betas[index], log_w, log_weights = self._native.anneal(log_w)
+            else:
+                log_w = np.where(np.isnan(log_w), -np.inf, log_w)
+                t3 = time.perf_counter()
+                betas[index] = find_beta(log_w, s.survival_rate, s.beta_max)
+                log_weights = normalised_log_weights(log_w, betas[index])
             t4 = time.perf_counter()
             timing['resampling'] += (t1 - t0) + (t4 - t3)
             timing['propagation'] += t2 - t1
@@ -273,10 +309,13 @@ class AnnealedParticleFilter:
         return Estimate(**{**estimate, 'timing_s': timing})
 
     def _estimate(self, states, poses, log_weights, log_w, betas):
-        weights = np.exp(log_weights)
-        weights /= weights.sum()
-        mean_state = circular_weighted_mean(states, weights, self.space.angle_mask)
-        mean_pose = self.space.to_poses(mean_state[None, :])[0]
+        if self._native is not None:
+            weights, mean_state, mean_pose = self._native.mean(states, log_weights)
+        else:
+            weights = np.exp(log_weights)
+            weights /= weights.sum()
+            mean_state = circular_weighted_mean(states, weights, self.space.angle_mask)
+            mean_pose = self.space.to_poses(mean_state[None, :])[0]
         best = int(np.argmax(log_weights))
         geometry = forward_kinematics(np.stack([mean_pose, poses[best]]), self.shape)
         finite = np.isfinite(log_w)
