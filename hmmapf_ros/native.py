@@ -28,7 +28,7 @@ import threading
 
 import numpy as np
 
-from hmmapf_ros.body import N_CONES, N_DOF
+from hmmapf_ros.body import N_CONES, N_DOF, N_MARKERS
 from hmmapf_ros.errors import ConfigError
 
 #: The ABI version this module speaks (``HMMAPF_NATIVE_ABI`` in the C file).
@@ -146,6 +146,8 @@ def _load_once():
         lib.hmmapf_cone_frames.restype = None
         lib.hmmapf_cone_frames.argtypes = [ctypes.c_int64, pointer, ctypes.POINTER(_Body),
                                            pointer, pointer]
+        lib.hmmapf_markers.restype = None
+        lib.hmmapf_markers.argtypes = [ctypes.c_int64, pointer, ctypes.POINTER(_Body), pointer]
         lib.hmmapf_find_beta.restype = ctypes.c_double
         lib.hmmapf_find_beta.argtypes = [ctypes.c_int64, pointer, ctypes.c_int64,
                                          ctypes.c_double, ctypes.c_double, ctypes.c_double,
@@ -309,6 +311,34 @@ def cone_frames(poses, shape):
     body = _body(shape)
     _library().hmmapf_cone_frames(n, _address(q), ctypes.byref(body), _address(R), _address(t))
     return R, t
+
+
+def markers(poses, shape, body=None):
+    """The 15 virtual markers of the forward kinematics, computed in C.
+
+    Parameters
+    ----------
+    poses : numpy.ndarray, (n, 31) float64
+    shape : BodyShape
+    body : optional
+        ``body_struct(shape)``, made once by a caller that asks often.
+
+    Returns
+    -------
+    numpy.ndarray, (n, 15, 3)
+        As ``forward_kinematics(poses, shape).markers``, metres.
+    """
+    q = np.ascontiguousarray(poses, dtype=np.float64)
+    n = q.shape[0]
+    out = np.empty((n, N_MARKERS, 3))
+    body = _body(shape) if body is None else body
+    _library().hmmapf_markers(n, _address(q), ctypes.byref(body), _address(out))
+    return out
+
+
+def body_struct(shape):
+    """The C description of a body shape (for :func:`markers`)."""
+    return _body(shape)
 
 
 def find_beta(shifted, n, target, beta_max, tolerance, max_rounds, grid_points):

@@ -216,6 +216,35 @@ void hmmapf_cone_frames(int64_t n, const double *q, const hm_body *body, double 
                     (double (*)[3])(t_out + i * N_CONES * 3));
 }
 
+/* The 15 virtual markers of n poses (kinematics.forward_kinematics, MARKER_NAMES order):
+ * markers_out (n, 15, 3). */
+void hmmapf_markers(int64_t n, const double *q, const hm_body *body, double *markers_out)
+{
+    const double *L = body->lengths_m;
+    for (int64_t i = 0; i < n; ++i) {
+        double R[N_CONES][9], t[N_CONES][3], torso_top[3];
+        double (*m)[3] = (double (*)[3])(markers_out + i * 15 * 3);
+        cone_frames(q + i * N_DOF, L, R, t);
+        along(t[0], L[0], R[0], 2, torso_top);
+        for (int k = 0; k < 3; ++k)
+            m[0][k] = 0.5 * (torso_top[k] + t[9][k]);
+        memcpy(m[1], t[0], sizeof m[1]);
+        memcpy(m[2], t[5], sizeof m[2]);                  /* left shoulder, elbow, wrist */
+        memcpy(m[3], t[6], sizeof m[3]);
+        along(t[6], -L[11], R[6], 2, m[4]);
+        memcpy(m[5], t[7], sizeof m[5]);                  /* right shoulder, elbow, wrist */
+        memcpy(m[6], t[8], sizeof m[6]);
+        along(t[8], -L[15], R[8], 2, m[7]);
+        memcpy(m[8], t[1], sizeof m[8]);                  /* left hip, knee, ankle */
+        memcpy(m[9], t[2], sizeof m[9]);
+        along(t[2], L[3], R[2], 2, m[10]);
+        memcpy(m[11], t[3], sizeof m[11]);                /* right hip, knee, ankle */
+        memcpy(m[12], t[4], sizeof m[12]);
+        along(t[4], L[7], R[4], 2, m[13]);
+        along(t[9], L[17], R[9], 2, m[14]);               /* head top */
+    }
+}
+
 /* ------------------------------------------------------------------ rejection tests */
 
 /* numpy.mod for a positive divisor: the result has the divisor's sign. */

@@ -317,14 +317,16 @@ class AnnealedParticleFilter:
             mean_state = circular_weighted_mean(states, weights, self.space.angle_mask)
             mean_pose = self.space.to_poses(mean_state[None, :])[0]
         best = int(np.argmax(log_weights))
-        geometry = forward_kinematics(np.stack([mean_pose, poses[best]]), self.shape)
+        pair = np.stack([mean_pose, poses[best]])
+        markers = (forward_kinematics(pair, self.shape).markers if self._native is None
+                   else self._native.markers(pair, self.shape))
         finite = np.isfinite(log_w)
         hmm_state = -1
         if self.hmm is not None:
             hmm_state = int(self.hmm.most_likely_state(mean_state[None, 9:])[0])
         return dict(
             mean_pose=mean_pose, best_pose=poses[best].copy(),
-            mean_markers=geometry.markers[0], best_markers=geometry.markers[1],
+            mean_markers=markers[0], best_markers=markers[1],
             particle_poses=poses.copy(), weights=weights, log_likelihoods=log_w,
             effective_sample_size=effective_sample_size(log_weights),
             best_log_weight=float(log_w.max()),

@@ -94,6 +94,7 @@ class NativeLayer:
         self._groups = _as_key(space.crossover_groups)
         self._models = {}
         self._buffers = None
+        self._body = (None, None)
 
     def _sources(self, temperature):
         """The model's arrays as the propagator and the state space hold them now."""
@@ -286,3 +287,9 @@ class NativeLayer:
                                      scratch.ctypes.data, weights.ctypes.data,
                                      mean_state.ctypes.data, mean_pose.ctypes.data)
         return weights, mean_state, mean_pose
+
+    def markers(self, poses, shape):
+        """The 15 virtual markers of poses (n, 31) -> (n, 15, 3) (the C forward kinematics)."""
+        if self._body[0] is not shape:
+            self._body = (shape, native.body_struct(shape))
+        return native.markers(poses, shape, self._body[1])

@@ -154,3 +154,16 @@ def test_the_backend_setting():
         AnnealedParticleFilter(PoseStateSpace(), Drift(noise), SHAPE,
                                FilterSettings(kind='apf', backend='native'),
                                np.random.default_rng(0))
+
+
+def test_native_markers_are_the_forward_kinematics_markers(rng):
+    poses = rng.normal(scale=0.8, size=(50, 31))
+    poses[:, 3:6] += (1.0, -2.0, 0.9)
+    shape = SHAPE.scaled(1.1)
+    expected = forward_kinematics(poses, shape).markers
+    np.testing.assert_allclose(native.markers(poses, shape), expected, rtol=0, atol=1e-12)
+    # Each marker is where it belongs: a pose with a bent left knee moves only the left ankle.
+    bent = poses[:1].copy()
+    bent[0, 9] += 0.5
+    moved = np.abs(native.markers(bent, shape) - native.markers(poses[:1], shape)).max(axis=2)
+    assert np.flatnonzero(moved[0] > 1e-9).tolist() == [10]
