@@ -160,13 +160,20 @@ static int resample(int64_t n, const double *log_weights, const double *u, doubl
 static double log_emission(const hm_filter_model *m, const double *f, int32_t k)
 {
     const int32_t N = m->n_states, eta = m->eta;
+    double z[64];
+    /* z_j = sum_i f_i W_k[i, j], summed over i in order for every j at once (independent
+     * sums: no chain of dependent additions), then minus (mu_k W_k)_j. */
+    for (int32_t j = 0; j < eta; ++j)
+        z[j] = 0.0;
+    for (int32_t i = 0; i < eta; ++i) {
+        const double *w = m->emission_w + (int64_t)i * N * eta + (int64_t)k * eta;
+        for (int32_t j = 0; j < eta; ++j)
+            z[j] += f[i] * w[j];
+    }
     double sq = 0.0;
     for (int32_t j = 0; j < eta; ++j) {
-        double z = 0.0;
-        for (int32_t i = 0; i < eta; ++i)
-            z += f[i] * m->emission_w[(int64_t)i * N * eta + (int64_t)k * eta + j];
-        z -= m->emission_mu_w[(int64_t)k * eta + j];
-        sq += z * z;
+        double v = z[j] - m->emission_mu_w[(int64_t)k * eta + j];
+        sq += v * v;
     }
     return m->emission_log_norm[k] - 0.5 * sq;
 }
