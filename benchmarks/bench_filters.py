@@ -1,6 +1,7 @@
 """Per-frame time of one filter step, split by stage.
 
     python benchmarks/bench_filters.py [--frames 30] [--repeats 3] [--backend both]
+                                       [--filter-backend both]
 
 Setting: 2 cameras with 640x480 evidence of a cone-model rendering of held-out trial 07_01,
 the shipped unknown-subject model, HMM-APF and standard APF at 40 x 5, 200 x 5 and 1000 x 5
@@ -10,7 +11,9 @@ cones' image quads, measured on the same poses), weighting (the rest of Eq. 8: s
 limits, self-intersection), resampling (resampling, crossover, the beta bisection), estimate.
 Each weighting backend is measured: 'native' (the C port, the default) and 'numpy'; the
 kinematics/projection figure comes from the same backend (hmmapf_ros.native.cone_quads or
-forward_kinematics + likelihood.cone_quads). Single-threaded numpy (OPENBLAS/OMP threads
+forward_kinematics + likelihood.cone_quads). Each filter backend (FilterSettings.backend: the
+layers in C, 'native', or in numpy) is measured too, the two one after the other for every
+setting, so their ratio is measured back to back. Single-threaded numpy (OPENBLAS/OMP threads
 pinned to 1 by this script), one process.
 """
 
@@ -70,9 +73,10 @@ def scene(n_frames):
     return poses, shape, cameras, frames
 
 
-def run(kind, n_particles, model, poses, shape, frames, repeats, backend):
+def run(kind, n_particles, model, poses, shape, frames, repeats, backend, filter_backend='auto'):
     """Median ms per step and per stage (hmmapf_ros.evaluation.benchmark.time_filter_steps)."""
-    settings = FilterSettings(kind=kind, n_particles=n_particles, n_layers=5)
+    settings = FilterSettings(kind=kind, n_particles=n_particles, n_layers=5,
+                              backend=filter_backend)
     return time_filter_steps(model, shape, poses, frames, settings, backend, repeats)
 
 
@@ -82,31 +86,39 @@ def main(argv=None):
     parser.add_argument('--repeats', type=int, default=3)
     parser.add_argument('--backend', choices=('both', 'native', 'numpy'), default='both',
                         help='weighting implementation(s) to measure')
+    parser.add_argument('--filter-backend', choices=('both', 'native', 'numpy'),
+                        default='both', help="the filter layers' implementation(s) to measure")
     args = parser.parse_args(argv)
     backends = ('native', 'numpy') if args.backend == 'both' else (args.backend,)
-    if 'native' in backends and not native.available():
+    filter_backends = (('native', 'numpy') if args.filter_backend == 'both'
+                       else (args.filter_backend,))
+    if not native.available():
         print(f'native backend unavailable: {native.unavailable_reason()}')
         backends = tuple(b for b in backends if b != 'native')
+        filter_backends = tuple(b for b in filter_backends if b != 'native')
     model = ActivityModel.load(DATA / 'walk_unknown.npz')
     poses, shape, cameras, frames = scene(args.frames)
     print(f'CPU: {cpu_model()}, {os.cpu_count()} cores; single-threaded numpy')
     print(f'{args.frames} frames x {args.repeats} runs, 2 cameras of 640x480 evidence; '
           'median ms per frame (evidence extraction excluded)')
-    print(f'{"backend":>7} {"filter":>8} {"B x R":>9} {"step":>7} {"propag.":>8} '
-          f'{"kin/proj":>9} {"weight":>7} {"resamp.":>8} {"estim.":>7}')
+    print(f'{"backend":>7} {"layers":>7} {"filter":>8} {"B x R":>9} {"step":>7} '
+          f'{"propag.":>8} {"kin/proj":>9} {"weight":>7} {"resamp.":>8} {"estim.":>7}')
     # Warm-up, untimed: the first configuration measured in a fresh process was ~30 % slower
     # in every stage, resampling included (page faults, caches, the CPU clock ramping up).
     for backend in backends:
-        run('hmm_apf', 40, model, poses, shape, frames[:10], 1, backend)
+        for layers in filter_backends:
+            run('hmm_apf', 40, model, poses, shape, frames[:10], 1, backend, layers)
     for backend in backends:
         for kind in ('hmm_apf', 'apf'):
             for n in (40, 200, 1000):
-                m = run(kind, n, model, poses, shape, frames, args.repeats, backend)
-                print(f'{backend:>7} {kind:>8} {f"{n} x 5":>9} {m["step"]:7.2f} '
-                      f'{m["propagation"]:8.2f} {m["kinematics/projection"]:9.2f} '
-                      f'{m["weighting (rest)"]:7.2f} {m["resampling"]:8.2f} '
-                      f'{m["estimate"]:7.2f}')
-                sys.stdout.flush()
+                for layers in filter_backends:
+                    m = run(kind, n, model, poses, shape, frames, args.repeats, backend,
+                            layers)
+                    print(f'{backend:>7} {layers:>7} {kind:>8} {f"{n} x 5":>9} '
+                          f'{m["step"]:7.2f} {m["propagation"]:8.2f} '
+                          f'{m["kinematics/projection"]:9.2f} {m["weighting (rest)"]:7.2f} '
+                          f'{m["resampling"]:8.2f} {m["estimate"]:7.2f}')
+                    sys.stdout.flush()
     return 0
 
 

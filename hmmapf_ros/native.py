@@ -14,7 +14,10 @@ module. Without it everything still works on numpy: :func:`available` says which
 :func:`unavailable_reason` why. ``HMMAPF_NATIVE=0`` in the environment disables the C port;
 ``HMMAPF_NATIVE_LIBRARY`` names a library file to load instead of the installed one.
 
-The same library holds the per-pixel Gaussian mixture background model
+The same library holds the filter's annealing layers (``src/hmmapf_filter.c``: resampling,
+crossover, propagation, reconstruction and the beta search of each layer, and the estimate's
+mean), which :mod:`hmmapf_ros.filters.native_step` calls with random numbers drawn by numpy, the
+forward kinematics' markers (:func:`markers`), and the per-pixel Gaussian mixture background model
 (``src/hmmapf_background.c``: :func:`background_update`, :func:`background_classify`), which
 :mod:`hmmapf_ros.evidence.background` runs in place of OpenCV's MOG2 when it is built.
 """
