@@ -10,6 +10,7 @@ import os
 import numpy as np
 import pytest
 
+from helpers.cone_scenes import ConeScene, marker_error_mm
 from hmmapf_ros import native
 from hmmapf_ros.activity.model_file import ActivityModel
 from hmmapf_ros.body import default_body_shape, forward_kinematics
@@ -18,6 +19,8 @@ from hmmapf_ros.evaluation.offline import DATA_DIR
 from hmmapf_ros.filters import AnnealedParticleFilter, FilterSettings, make_filter
 from hmmapf_ros.filters.propagation import DiffusionPropagator
 from hmmapf_ros.filters.state_space import PoseStateSpace
+from hmmapf_ros.likelihood import WeightingSettings
+from hmmapf_ros.tracking import FrameLikelihood
 
 pytestmark = pytest.mark.skipif(
     not native.available() and os.environ.get('HMMAPF_NATIVE', '1') == '0',
@@ -167,3 +170,25 @@ def test_native_markers_are_the_forward_kinematics_markers(rng):
     bent[0, 9] += 0.5
     moved = np.abs(native.markers(bent, shape) - native.markers(poses[:1], shape)).max(axis=2)
     assert np.flatnonzero(moved[0] > 1e-9).tolist() == [10]
+
+
+@pytest.mark.parametrize('kind', ['hmm_apf', 'apf'])
+def test_both_backends_track_a_rendered_walk_alike(kind):
+    # The real weighting function on rendered evidence, 40 frames: rounding differences must
+    # not grow into different tracks (the evaluation's figures are the numpy path's).
+    scene = ConeScene('07_01', n_frames=40, n_cameras=2)
+    model = ActivityModel.load(DATA_DIR / 'walk_unknown.npz')
+    tracks = {}
+    for backend in ('numpy', 'native'):
+        tracker = make_filter(model, scene.shape, FilterSettings(kind=kind, backend=backend),
+                              np.random.default_rng(21), n_cameras=2)
+        tracker.initialise(scene.poses[0])
+        tracks[backend] = [tracker.step(FrameLikelihood(scene.shape, evidence,
+                                                        WeightingSettings()))
+                           for evidence in scene.evidence[1:]]
+    for a, b in zip(tracks['numpy'], tracks['native']):
+        np.testing.assert_allclose(a.mean_markers, b.mean_markers, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(a.particle_poses, b.particle_poses, rtol=0, atol=1e-9)
+    errors = [marker_error_mm(e.mean_markers, truth)
+              for e, truth in zip(tracks['native'], scene.true_markers[1:])]
+    assert np.mean(errors) < 100.0            # it tracked (42 and 66 mm): a lost track drifts far
