@@ -30,8 +30,8 @@ from hmmapf_ros.body import forward_kinematics, FREE_DOF_INDICES, N_DOF
 from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.filters.annealing import (
     crossover, effective_sample_size, find_beta, normalised_log_weights, resample_indices)
-from hmmapf_ros.filters.native_step import FILTER_BACKENDS, NativeLayer, \
-    resolve_filter_backend, supports
+from hmmapf_ros.filters.native_step import (
+    FILTER_BACKENDS, NativeLayer, resolve_filter_backend, supports)
 from hmmapf_ros.filters.propagation import (
     DiffusionPropagator, HmmPropagator, horizontal_noise, layer_scale, TRANSLATION_NOISE_MODES,
     translation_noise_mode)
