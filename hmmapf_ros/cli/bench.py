@@ -62,6 +62,7 @@ def main(argv=None):
             BenchmarkSettings, markdown_report, run_benchmark)
         from hmmapf_ros.evaluation.experiments import machine_metadata
         from hmmapf_ros.evidence.background import resolve_background_backend
+        from hmmapf_ros.filters.native_step import resolve_filter_backend
         from hmmapf_ros.likelihood import resolve_backend
         try:
             sizes = tuple(tuple(int(v) for v in r.lower().split('x')) for r in args.resolutions)
@@ -82,6 +83,7 @@ def main(argv=None):
         metadata['openblas_coretype'] = os.environ.get('OPENBLAS_CORETYPE', 'unset')
         metadata['weighting_backend'] = resolve_backend('auto')
         metadata['background_backend'] = resolve_background_backend('auto')
+        metadata['filter_backend'] = resolve_filter_backend('auto')
         metadata['command'] = 'python -m hmmapf_ros.cli.bench ' + ' '.join(
             shlex.quote(a) for a in argv)
         print(f'CPU: {metadata["cpu"]}, {metadata["cores"]} cores; numpy/BLAS and OpenCV on 1 '

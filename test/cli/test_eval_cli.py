@@ -76,4 +76,5 @@ def test_bench_quick_writes_its_report(tmp_path, capsys):
                     'Scaling with resolution', 'Memory'):
         assert heading in text
     assert 'cores' in text and 'median' in text and '1 thread' in text
+    assert 'filter layers native' in text or 'filter layers numpy' in text
     assert bench.main(['--resolutions', 'big', '--quiet', '--out', str(out)]) == 2
