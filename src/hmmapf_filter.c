@@ -178,16 +178,50 @@ static double log_emission(const hm_filter_model *m, const double *f, int32_t k)
     return m->emission_log_norm[k] - 0.5 * sq;
 }
 
+#define MAX_EMISSION_COLUMNS 2048
+
 static int32_t most_likely_state(const hm_filter_model *m, const double *f)
 {
+    const int64_t columns = (int64_t)m->n_states * m->eta;
     int32_t best = 0;
-    double best_value = log_emission(m, f, 0);
-    for (int32_t k = 1; k < m->n_states && !isnan(best_value); ++k) {
-        double value = log_emission(m, f, k);
-        if (value > best_value || isnan(value)) {   /* numpy's argmax: the first NaN wins */
+    double best_value;
+    if (columns > MAX_EMISSION_COLUMNS) {     /* one state at a time: same sums, less memory */
+        best_value = log_emission(m, f, 0);
+        for (int32_t k = 1; k < m->n_states && !isnan(best_value); ++k) {
+            double value = log_emission(m, f, k);
+            if (value > best_value || isnan(value)) {   /* numpy's argmax: the first NaN wins */
+                best = k;
+                best_value = value;
+            }
+        }
+        return best;
+    }
+    /* f W_all for every state at once, as numpy computes it in one (n, d) @ (d, N d) product: row
+     * i of W_all scaled by f_i and added to the running sums, i in order, so each column sums
+     * as in log_emission. */
+    double z[MAX_EMISSION_COLUMNS];
+    for (int64_t c = 0; c < columns; ++c)
+        z[c] = 0.0;
+    for (int32_t i = 0; i < m->eta; ++i) {
+        const double *w = m->emission_w + (int64_t)i * columns;
+        const double fi = f[i];
+        for (int64_t c = 0; c < columns; ++c)
+            z[c] += fi * w[c];
+    }
+    for (int64_t c = 0; c < columns; ++c)
+        z[c] -= m->emission_mu_w[c];
+    best_value = NAN;
+    for (int32_t k = 0; k < m->n_states; ++k) {
+        double sq = 0.0;
+        for (int32_t j = 0; j < m->eta; ++j)
+            sq += z[(int64_t)k * m->eta + j] * z[(int64_t)k * m->eta + j];
+        double value = m->emission_log_norm[k] - 0.5 * sq;
+        if (k == 0 || value > best_value || (isnan(value) && !isnan(best_value))) {
             best = k;
             best_value = value;
         }
+        if (isnan(best_value))
+            break;                                      /* numpy's argmax: the first NaN wins */
     }
     return best;
 }
