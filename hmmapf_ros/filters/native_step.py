@@ -74,7 +74,8 @@ class NativeLayer:
     The random numbers are drawn into buffers made once (``out=`` of the Generator's methods,
     which draws the same numbers as a fresh array), and the C structs that point at the model's
     arrays are remade whenever the propagator or the state space holds a different array
-    object than at the previous call: the numbers in them are read by C at every call.
+    object than at the previous call: the numbers in them are read by C at every call (an
+    array that is not C-contiguous float64 is copied for C at every call).
 
     Parameters
     ----------
@@ -139,7 +140,12 @@ class NativeLayer:
             if arrays[0].shape != (m.dim,):
                 raise ConfigError(f'noise_std must have {m.dim} values, got {arrays[0].shape}')
         # The sources are kept so that their ids stay theirs; the arrays so that C can read them.
-        self._models[scale] = (sources, (m, arrays))
+        # A source that had to be copied (not C-contiguous float64) is copied again at every
+        # call, so that a change made to it in place is seen.
+        if all(a is b for a, b in zip(arrays, sources)):
+            self._models[scale] = (sources, (m, arrays))
+        else:
+            self._models.pop(scale, None)
         return m, arrays
 
     def _draw_buffers(self):

@@ -125,13 +125,17 @@ def test_the_model_is_read_at_every_step():
         if step == 4:
             hmm = tracker.propagator.hmm
             hmm.means_ = hmm.means_ + 0.2
+        if step == 5:                          # a strided view (copied for C) ...
+            tracker.space.mean_pose = np.repeat(tracker.space.mean_pose, 2)[::2]
+        if step == 6:                          # ... then changed in place
+            tracker.space.mean_pose[12] += 0.05
 
-    reference = _run('hmm_apf', 40, 'numpy', seed=5, change=adapt)
-    ported = _run('hmm_apf', 40, 'native', seed=5, change=adapt)
+    reference = _run('hmm_apf', 40, 'numpy', seed=5, n_steps=8, change=adapt)
+    ported = _run('hmm_apf', 40, 'native', seed=5, n_steps=8, change=adapt)
     _assert_same(reference, ported)
-    unchanged = _run('hmm_apf', 40, 'native', seed=5)
+    unchanged = _run('hmm_apf', 40, 'native', seed=5, n_steps=8)
     _assert_same(reference[:2], unchanged[:2])
-    for late in (2, 3, 5):
+    for late in (2, 3, 5, 7):
         assert not np.allclose(reference[late].particle_poses, unchanged[late].particle_poses)
 
 
