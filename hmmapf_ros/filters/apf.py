@@ -274,7 +274,8 @@ class AnnealedParticleFilter:
             scale = layer_scale(layer, s.n_layers, s.survival_rate)
             t0 = time.perf_counter()
             if self._native is not None:
-                # Resampling and crossover in C count as resampling, the rest as propagation.
+                # Resampling and crossover (their draws and C) count as resampling, the rest of
+                # the call as propagation, as on the numpy path.
                 states, poses, (resampling_s, _) = self._native.layer(
                     states, log_weights, scale, self.rng)
                 t1 = t0 + resampling_s

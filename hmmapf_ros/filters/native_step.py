@@ -24,6 +24,7 @@ space at every layer, so a model that changes while tracking is used as it is at
 
 import ctypes
 import inspect
+import time
 
 import numpy as np
 
@@ -178,12 +179,15 @@ class NativeLayer:
 
         Returns
         -------
-        dict of str to numpy.ndarray
-            The buffers: 'u_resample' (or 'indices' when no weight is finite), then 'order',
-            'u_swap' and 'group' of the crossover, 'u_walk' and 'z_features' (HMM-APF) and
-            'z_free'. Valid until the next draw.
+        buffers : dict of str to numpy.ndarray
+            'u_resample' (or 'indices' when no weight is finite), then 'order', 'u_swap' and
+            'group' of the crossover, 'u_walk' and 'z_features' (HMM-APF) and 'z_free'. Valid
+            until the next draw.
+        resampling_s : float
+            Seconds of it spent on the resampling's and the crossover's numbers.
         """
         n, s = self.settings.n_particles, self.settings
+        t0 = time.perf_counter()
         b, draws, address = self._draw_buffers()
         if np.isfinite(log_weights).any():                           # resample_indices
             rng.random(out=b['u_resample'])
@@ -198,11 +202,12 @@ class NativeLayer:
             draws.order = address['order']
         else:
             draws.order = None
+        resampling_s = time.perf_counter() - t0
         if self.hmm:
             rng.random(out=b['u_walk'])                               # draw_states
             rng.standard_normal(out=b['z_features'])
         rng.standard_normal(out=b['z_free'])                          # diffuse
-        return b
+        return b, resampling_s
 
     def layer(self, states, log_weights, scale, rng):
         """Resample, crossover, propagate at ``scale`` = tau ** (R - r) and rebuild the poses.
@@ -219,15 +224,18 @@ class NativeLayer:
         states : numpy.ndarray, shape (B, d)
         poses : numpy.ndarray, shape (B, 31)
         seconds : (float, float)
-            Time spent resampling (with crossover) and propagating (with the reconstruction).
+            Time spent resampling (with crossover: their random numbers and the C part) and
+            in the rest of the call (propagation and reconstruction, with their random
+            numbers).
         """
+        t0 = time.perf_counter()
         n, dim = self.settings.n_particles, self.space.dim
         states, log_weights = _c(states), _c(log_weights)
         if states.shape != (n, dim) or log_weights.shape != (n,):
             raise ConfigError(f'states {states.shape} and log-weights {log_weights.shape} do '
                               f'not match {n} particles of {dim} columns')
         model, _ = self._model(scale)
-        b = self.draw(log_weights, rng)
+        b, resampling_s = self.draw(log_weights, rng)
         _, draws, address = self._buffers
         out_states, out_poses = np.empty((n, dim)), np.empty((n, N_DOF))
         hmm_states = np.empty(n, dtype=np.int64)
@@ -239,7 +247,8 @@ class NativeLayer:
             address['seconds'])
         if status != 0:
             raise ConfigError(f'hmmapf_filter_layer refused its input (status {status})')
-        return out_states, out_poses, (float(b['seconds'][0]), float(b['seconds'][1]))
+        resampling_s += float(b['seconds'][0])
+        return out_states, out_poses, (resampling_s, time.perf_counter() - t0 - resampling_s)
 
     def anneal(self, log_w):
         """Eqs. 6-7: beta for the survival rate tau and the normalised log-weights w ** beta.
