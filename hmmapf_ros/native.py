@@ -14,7 +14,10 @@ module. Without it everything still works on numpy: :func:`available` says which
 :func:`unavailable_reason` why. ``HMMAPF_NATIVE=0`` in the environment disables the C port;
 ``HMMAPF_NATIVE_LIBRARY`` names a library file to load instead of the installed one.
 
-The same library holds the per-pixel Gaussian mixture background model
+The same library holds the filter's annealing layers (``src/hmmapf_filter.c``: resampling,
+crossover, propagation, reconstruction and the beta search of each layer, and the estimate's
+mean), which :mod:`hmmapf_ros.filters.native_step` calls with random numbers drawn by numpy, the
+forward kinematics' markers (:func:`markers`), and the per-pixel Gaussian mixture background model
 (``src/hmmapf_background.c``: :func:`background_update`, :func:`background_classify`), which
 :mod:`hmmapf_ros.evidence.background` runs in place of OpenCV's MOG2 when it is built.
 """
@@ -28,7 +31,7 @@ import threading
 
 import numpy as np
 
-from hmmapf_ros.body import N_CONES, N_DOF
+from hmmapf_ros.body import N_CONES, N_DOF, N_MARKERS
 from hmmapf_ros.errors import ConfigError
 
 #: The ABI version this module speaks (``HMMAPF_NATIVE_ABI`` in the C file).
@@ -72,6 +75,21 @@ class _Settings(ctypes.Structure):
         ('cost_of_level', ctypes.c_void_p),
         ('lower', ctypes.c_double * N_DOF),
         ('upper', ctypes.c_double * N_DOF)]
+
+
+class _FilterModel(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_int32) for name in (
+        'hmm', 'dim', 'n_free', 'n_states', 'eta', 'n_learned')] + [
+        (name, ctypes.c_void_p) for name in (
+            'free_noise_std', 'emission_w', 'emission_mu_w', 'emission_log_norm', 'walk_cdf',
+            'means', 'chol', 'components', 'epsilon_mean', 'mean_pose', 'free_index',
+            'learned_index')]
+
+
+class _LayerDraws(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_void_p) for name in (
+        'u_resample', 'indices', 'order', 'u_swap', 'group', 'u_walk', 'z_features',
+        'z_free')]
 
 
 class _BackgroundParams(ctypes.Structure):
@@ -131,6 +149,8 @@ def _load_once():
         lib.hmmapf_cone_frames.restype = None
         lib.hmmapf_cone_frames.argtypes = [ctypes.c_int64, pointer, ctypes.POINTER(_Body),
                                            pointer, pointer]
+        lib.hmmapf_markers.restype = None
+        lib.hmmapf_markers.argtypes = [ctypes.c_int64, pointer, ctypes.POINTER(_Body), pointer]
         lib.hmmapf_find_beta.restype = ctypes.c_double
         lib.hmmapf_find_beta.argtypes = [ctypes.c_int64, pointer, ctypes.c_int64,
                                          ctypes.c_double, ctypes.c_double, ctypes.c_double,
@@ -138,6 +158,19 @@ def _load_once():
         lib.hmmapf_cone_quads.restype = None
         lib.hmmapf_cone_quads.argtypes = [ctypes.c_int64, pointer, ctypes.POINTER(_Body),
                                           ctypes.POINTER(_Camera), pointer, pointer]
+        lib.hmmapf_filter_layer.restype = ctypes.c_int
+        lib.hmmapf_filter_layer.argtypes = [
+            ctypes.c_int64, ctypes.POINTER(_FilterModel), pointer, pointer,
+            ctypes.POINTER(_LayerDraws), ctypes.c_int32, pointer, ctypes.c_double,
+            ctypes.c_double, pointer, pointer, pointer, pointer, pointer]
+        lib.hmmapf_filter_anneal.restype = ctypes.c_double
+        lib.hmmapf_filter_anneal.argtypes = [
+            ctypes.c_int64, pointer, ctypes.c_double, ctypes.c_double, ctypes.c_double,
+            ctypes.c_int32, ctypes.c_int32, pointer, pointer]
+        lib.hmmapf_filter_mean.restype = None
+        lib.hmmapf_filter_mean.argtypes = [ctypes.c_int64, ctypes.POINTER(_FilterModel),
+                                           pointer, pointer, pointer, pointer, pointer,
+                                           pointer, pointer]
         model = [pointer] * 4                # weights, variances, means, n_modes
         lib.hmmapf_background_update.restype = ctypes.c_int
         lib.hmmapf_background_update.argtypes = [
@@ -281,6 +314,34 @@ def cone_frames(poses, shape):
     body = _body(shape)
     _library().hmmapf_cone_frames(n, _address(q), ctypes.byref(body), _address(R), _address(t))
     return R, t
+
+
+def markers(poses, shape, body=None):
+    """The 15 virtual markers of the forward kinematics, computed in C.
+
+    Parameters
+    ----------
+    poses : numpy.ndarray, (n, 31) float64
+    shape : BodyShape
+    body : optional
+        ``body_struct(shape)``, made once by a caller that asks often.
+
+    Returns
+    -------
+    numpy.ndarray, (n, 15, 3)
+        As ``forward_kinematics(poses, shape).markers``, metres.
+    """
+    q = np.ascontiguousarray(poses, dtype=np.float64)
+    n = q.shape[0]
+    out = np.empty((n, N_MARKERS, 3))
+    body = _body(shape) if body is None else body
+    _library().hmmapf_markers(n, _address(q), ctypes.byref(body), _address(out))
+    return out
+
+
+def body_struct(shape):
+    """The C description of a body shape (for :func:`markers`)."""
+    return _body(shape)
 
 
 def find_beta(shifted, n, target, beta_max, tolerance, max_rounds, grid_points):
