@@ -263,6 +263,8 @@ class AnnealedParticleFilter:
         if np.array_equal(np.asarray(hmm.transmat_), np.asarray(old.hmm.transmat_)):
             new._walk_cdfs.update(old._walk_cdfs)
         self.propagator, self.hmm = new, hmm
+        if self._native is not None:
+            self._native.propagator = new
 
     def particle_poses(self):
         """numpy.ndarray, shape (B, 31): the poses of the current particle set."""
