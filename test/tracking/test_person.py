@@ -204,3 +204,51 @@ def test_bad_adaptation_settings_are_refused(bad):
 def test_bad_tracker_settings_are_refused(bad):
     with pytest.raises(ConfigError):
         TrackerSettings(**bad)
+
+
+def test_the_state_means_move_toward_the_person_and_the_filter_walks_them(known_model,
+                                                                          offset_scene):
+    """adapt_state_means: MAP means (Gauvain & Lee), the filter's propagator uses them."""
+    settings = TrackerSettings(adaptation=AdaptationSettings(mode='on', adapt_state_means=True))
+    tracker = Tracker(known_model, offset_scene.shape, settings, np.random.default_rng(0))
+    for i, evidence in enumerate(offset_scene.evidence[:80]):
+        tracker.process(evidence, initial_pose=offset_scene.poses[0] if i == 0 else None)
+    adapted = tracker.adaptation.hmm
+    assert adapted is not known_model.hmm
+    assert tracker.filter.hmm is adapted and tracker.filter.propagator.hmm is adapted
+    moved = np.linalg.norm(adapted.means_ - known_model.hmm.means_, axis=1)
+    assert moved.max() > 0.01
+    np.testing.assert_array_equal(adapted.covars_, known_model.hmm.covars_)
+    np.testing.assert_array_equal(adapted.transmat_, known_model.hmm.transmat_)
+    # Delta keeps only its part outside the PCA subspace: the state means carry the rest.
+    phi = known_model.subspace.components
+    np.testing.assert_allclose(phi.T @ tracker.adaptation.offset, 0.0, atol=1e-12)
+
+
+def test_the_state_means_are_the_map_estimate_of_the_frames_features(known_model):
+    """Known answer: frames emitted at mu_k + c pull state k's mean to (tau mu_k + n (mu_k + c))
+    / (tau + n), n the frames' posterior mass on k."""
+    from types import SimpleNamespace
+    from hmmapf_ros.tracking.adaptation import MeanPoseAdaptation
+    hmm, subspace = known_model.hmm, known_model.subspace
+    base = subspace.mean_pose
+    settings = AdaptationSettings(mode='on', adapt_state_means=True, state_prior_frames=10.0,
+                                  every_n_frames=5, min_buffer_frames=1, frame_spacing=1,
+                                  n_iterations=1)
+    adaptation = MeanPoseAdaptation(settings, np.random.default_rng(0), subspace, hmm, base)
+    shift = np.array([0.02, -0.01, 0.015, 0.0])[:hmm.means_.shape[1]]
+    k = 7
+    pose = subspace.reconstruct(base[[0, 1, 2, 3, 4, 5, 28, 29, 30]], hmm.means_[k] + shift,
+                                base)[0]
+    estimate = SimpleNamespace(best_log_weight=-0.2, mean_pose=pose)
+    for _ in range(5):
+        changed = adaptation.observe(estimate, lambda poses: np.zeros(len(poses)))
+    assert changed
+    log_b = hmm.log_emission(hmm.means_[k] + shift)[0]
+    gamma = np.exp(log_b - log_b.max())
+    gamma /= gamma.sum()
+    n = 5 * gamma
+    expected = (10.0 * hmm.means_ + n[:, None] * (hmm.means_[k] + shift)) / (10.0 + n)[:, None]
+    np.testing.assert_allclose(adaptation.hmm.means_, expected, atol=1e-9)
+    adaptation.reset()
+    assert adaptation.hmm is hmm and not np.any(adaptation.offset)
