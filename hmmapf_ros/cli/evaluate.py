@@ -31,6 +31,7 @@ from hmmapf_ros.filters import FilterSettings  # noqa: E402
 from hmmapf_ros.filters.propagation import TRANSLATION_NOISE_MODES  # noqa: E402
 from hmmapf_ros.likelihood import G_X_METHODS, RATIO_MODES, WeightingSettings  # noqa: E402
 from hmmapf_ros.tracking import TrackerSettings  # noqa: E402
+from hmmapf_ros.tracking.adaptation import ADAPTATION_MODES, AdaptationSettings  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -52,6 +53,16 @@ def _parser():
     parser.add_argument('--translation-noise', choices=TRANSLATION_NOISE_MODES,
                         default=f.translation_noise,
                         help="the global translation's noise (auto: isotropic with 2+ cameras)")
+    parser.add_argument('--adaptation', choices=ADAPTATION_MODES, default=t.adaptation.mode,
+                        help="the person's mean pose estimated while tracking (auto: for "
+                             'unknown-subject models)')
+    parser.add_argument('--adapt-state-means', action='store_true',
+                        help="also re-estimate the HMM's state means while tracking")
+    parser.add_argument('--reorient-after-deg', type=float, default=t.reorient_after_deg,
+                        help='seed the particles facing the walk when the heading is this far '
+                             'off (180: never)')
+    parser.add_argument('--mirror-fraction', type=float, default=t.mirror_fraction,
+                        help='particles replaced by their left-right mirror per step')
     parser.add_argument('--travel-weight', type=float, default=t.travel_heading_weight,
                         help='kappa of the walking-direction prior (0: off)')
     parser.add_argument('--gamma', type=float, default=None,
@@ -117,7 +128,10 @@ def _one(args, progress):
             gamma=WeightingSettings.gamma if args.gamma is None else args.gamma,
             follow_camera_count=args.gamma is None and not args.no_edges,
             ratio_mode=args.ratio_mode, g_x_method=args.g_x_method),
-        travel_heading_weight=args.travel_weight)
+        travel_heading_weight=args.travel_weight,
+        reorient_after_deg=args.reorient_after_deg, mirror_fraction=args.mirror_fraction,
+        adaptation=AdaptationSettings(mode=args.adaptation,
+                                      adapt_state_means=args.adapt_state_means))
     name = args.name or \
         f'{"HMM-APF" if args.filter == "hmm_apf" else "APF"} {args.particles}x{args.layers}'
     retrain = TrainingSettings(min_walking_speed_m_s=args.min_walking_speed) \
