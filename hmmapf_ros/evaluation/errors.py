@@ -7,6 +7,9 @@
 * Weighted relative error: per particle, both marker sets are translated so that their pelvis
   markers coincide, the mean distance is taken over the other 14 markers (HumanEva's
   ``error_rel.m`` joint set), and the particles' errors are averaged with their weights pi.
+
+Beyond the paper, :func:`legs_swapped` tells a frame whose estimate has the legs the wrong
+way round (left and right traded), the failure that silhouettes seen from the side invite.
 """
 
 import numpy as np
@@ -63,6 +66,36 @@ def relative_error_mm(markers, truth):
     reference = truth - truth[PELVIS]
     distance = np.linalg.norm(aligned[..., _NOT_PELVIS, :] - reference[_NOT_PELVIS], axis=-1)
     return distance.mean(axis=-1) * 1000.0
+
+
+_LEFT_LEG = [MARKER_NAMES.index(n) for n in ('left_hip', 'left_knee', 'left_ankle')]
+_RIGHT_LEG = [MARKER_NAMES.index(n) for n in ('right_hip', 'right_knee', 'right_ankle')]
+#: How much closer (metres, mean over the 6 leg markers) the swapped truth must be.
+SWAP_MARGIN_M = 0.03
+
+
+def legs_swapped(markers, truth, margin_m=SWAP_MARGIN_M):
+    """Whether the estimate's legs are the truth's the other way round.
+
+    True when the 6 leg markers (hips, knees, ankles) are on average more than ``margin_m``
+    closer to the truth's with left and right traded than to the truth's own. With the legs
+    together (double support) neither is closer, so such frames never count.
+
+    Parameters
+    ----------
+    markers : array_like, shape (..., 15, 3)
+    truth : array_like, shape (15, 3)
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (...)
+    """
+    markers, truth = _check(markers, truth)
+    legs = _LEFT_LEG + _RIGHT_LEG
+    same = np.linalg.norm(markers[..., legs, :] - truth[legs], axis=-1).mean(axis=-1)
+    traded = np.linalg.norm(markers[..., legs, :] - truth[_RIGHT_LEG + _LEFT_LEG],
+                            axis=-1).mean(axis=-1)
+    return traded < same - margin_m
 
 
 def weighted_relative_error_mm(particle_markers, weights, truth):

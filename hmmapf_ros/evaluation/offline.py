@@ -32,7 +32,7 @@ from hmmapf_ros.activity.training import TrainingSettings
 from hmmapf_ros.body import BodyShape, default_body_shape, forward_kinematics
 from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.evaluation.errors import (
-    absolute_error_mm, relative_error_mm)
+    absolute_error_mm, legs_swapped, relative_error_mm)
 from hmmapf_ros.evidence import CameraEvidence, EvidenceSettings
 from hmmapf_ros.tracking import Tracker, TrackerSettings
 
@@ -351,6 +351,11 @@ class RunResult:
     particles : list of (numpy.ndarray, numpy.ndarray) or None
         Per frame the final layer's (poses (B, 31), weights (B,)), when asked for (tests);
         None in a frame without an estimate.
+    legs_swapped : numpy.ndarray of bool, (F,)
+        Frames whose estimate has the legs the other way round
+        (:func:`hmmapf_ros.evaluation.errors.legs_swapped`; False without an estimate).
+    reorientations : int
+        Times the tracker seeded the particles facing the walk again.
     """
 
     config: str
@@ -366,12 +371,21 @@ class RunResult:
     body_scale: float = 1.0
     height_error_mm: float = float('nan')
     particles: list = None
+    legs_swapped: np.ndarray = None
+    reorientations: int = 0
+
+    def __post_init__(self):
+        if self.legs_swapped is None:
+            self.legs_swapped = np.zeros(len(self.absolute_mm), dtype=bool)
+        self.legs_swapped = np.asarray(self.legs_swapped, dtype=bool)
 
     def to_dict(self, markers=False):
         """dict of plain Python values (JSON)."""
         data = {'config': self.config, 'bag': self.bag, 'seed': int(self.seed),
                 'reinitialisations': int(self.reinitialisations), 'status': list(self.status),
                 'body_scale': float(self.body_scale),
+                'legs_swapped': [bool(v) for v in self.legs_swapped],
+                'reorientations': int(self.reorientations),
                 'height_error_mm': None if not np.isfinite(self.height_error_mm)
                 else float(self.height_error_mm)}
         for name in ('absolute_mm', 'optimistic_mm', 'weighted_relative_mm', 'processing_s'):
@@ -393,6 +407,8 @@ class RunResult:
         return cls(config=data['config'], bag=data['bag'], seed=int(data['seed']),
                    status=list(data['status']), mean_markers=markers,
                    reinitialisations=int(data.get('reinitialisations', 0)),
+                   legs_swapped=np.array(data.get('legs_swapped', [False] * n), dtype=bool),
+                   reorientations=int(data.get('reorientations', 0)),
                    body_scale=float(data.get('body_scale', 1.0)),
                    height_error_mm=float('nan') if data.get('height_error_mm') is None
                    else float(data['height_error_mm']), **arrays)
@@ -450,6 +466,7 @@ def run_tracker(sequence, config, seed, keep_particles=False, model_cache_dir=No
     errors = np.full((3, n), np.nan)
     markers = np.full((n, 15, 3), np.nan)
     processing = np.zeros(n)
+    swapped = np.zeros(n, dtype=bool)
     status, particles = [], []
     for k in range(n):
         initial = sequence.truth_poses[0] if (k == 0 and config.init_mode == 'ground_truth') \
@@ -462,6 +479,7 @@ def run_tracker(sequence, config, seed, keep_particles=False, model_cache_dir=No
             errors[:, k] = frame_errors(estimate, result.shape or shape,
                                         sequence.truth_markers[k])
             markers[k] = estimate.mean_markers
+            swapped[k] = bool(legs_swapped(estimate.mean_markers, sequence.truth_markers[k]))
         if keep_particles:
             particles.append(None if estimate is None else
                              (estimate.particle_poses.copy(), estimate.weights.copy()))
@@ -477,4 +495,5 @@ def run_tracker(sequence, config, seed, keep_particles=False, model_cache_dir=No
                      weighted_relative_mm=errors[2], status=status, processing_s=processing,
                      mean_markers=markers, reinitialisations=tracker.reinitialisations,
                      body_scale=tracker.body_scale, height_error_mm=height_error,
-                     particles=particles if keep_particles else None)
+                     particles=particles if keep_particles else None, legs_swapped=swapped,
+                     reorientations=tracker.reorientations)

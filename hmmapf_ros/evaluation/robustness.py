@@ -44,6 +44,8 @@ RANDOM_RIG_SEEDS = {'rig_a': 11, 'rig_b': 12}
 CAMERA_COUNTS = (2, 3)
 LOST_MM = 250.0
 LOST_FRAMES = 30
+#: The first second of a track at the datasets' 60 fps (the initialisation's frames).
+FIRST_SECOND_FRAMES = 60
 BACKGROUND_FRAMES = 60
 #: Targets of the 2-camera, automatic-initialisation runs (and the 3-camera mean).
 TARGET_MEAN_MM = 60.0
@@ -182,6 +184,13 @@ def _parse_bag(bag):
     return f'{subject}_{take}', variant, int(cams.replace('cam', ''))
 
 
+def _finite_mean(values):
+    """float: the mean of the finite values, NaN when there are none."""
+    values = np.asarray(values, dtype=np.float64)
+    values = values[np.isfinite(values)]
+    return float(values.mean()) if values.size else float('nan')
+
+
 def robustness_rows(runs):
     """One row per (variant, cameras, configuration) over the trials and seeds.
 
@@ -189,7 +198,9 @@ def robustness_rows(runs):
     -------
     list of dict
         Keys: variant, cameras, config, runs, mean_mm, std_mm (of the per-run means), worst_run_mm,
-        worst_frame_mm, lost, per_trial_mm (trial -> mean), ms_per_frame.
+        worst_frame_mm, lost, per_trial_mm (trial -> mean), ms_per_frame, first_second_mm and
+        later_mm (the mean over runs of the first :data:`FIRST_SECOND_FRAMES` frames and of the
+        rest), swapped_pct (the frames with the legs the other way round, %).
     """
     cells = {}
     for run in runs:
@@ -211,6 +222,12 @@ def robustness_rows(runs):
             'worst_frame_mm': float(max(np.nanmax(r.absolute_mm) for _, r in items)),
             'lost': int(sum(lost_for_good(r.absolute_mm) for _, r in items)),
             'per_trial_mm': {t: float(np.mean(v)) for t, v in sorted(per_trial.items())},
+            'first_second_mm': _finite_mean(np.concatenate(
+                [r.absolute_mm[:FIRST_SECOND_FRAMES] for _, r in items])),
+            'later_mm': _finite_mean(np.concatenate(
+                [r.absolute_mm[FIRST_SECOND_FRAMES:] for _, r in items])),
+            'swapped_pct': 100.0 * float(np.mean([np.mean(r.legs_swapped)
+                                                  for _, r in items])),
             'ms_per_frame': 1e3 * float(np.median(np.concatenate(
                 [r.processing_s for _, r in items])))})
     return rows
@@ -252,15 +269,16 @@ def robustness_table(rows):
     """str: the Markdown table of :func:`robustness_rows`."""
     trials = sorted({t for r in rows for t in r['per_trial_mm']})
     head = ('| cameras | variant | start | mean ± std (mm) | worst run | worst frame | lost | '
-            + ' | '.join(trials) + ' | ms / frame |')
-    out = [head, '|' + '---|' * (8 + len(trials))]
+            + ' | '.join(trials) + ' | first 1 s | after 1 s | legs swapped | ms / frame |')
+    out = [head, '|' + '---|' * (11 + len(trials))]
     for r in rows:
         start = 'auto' if r['config'].endswith('auto init') else 'truth'
         out.append(f'| {r["cameras"]} | {r["variant"]} | {start} | '
                    f'{format_mean_std(r["mean_mm"], r["std_mm"])} | {r["worst_run_mm"]:.0f} | '
                    f'{r["worst_frame_mm"]:.0f} | {r["lost"]}/{r["runs"]} | '
                    + ' | '.join(f'{r["per_trial_mm"].get(t, float("nan")):.0f}' for t in trials)
-                   + f' | {r["ms_per_frame"]:.1f} |')
+                   + f' | {r["first_second_mm"]:.0f} | {r["later_mm"]:.0f} | '
+                   f'{r["swapped_pct"]:.0f} % | {r["ms_per_frame"]:.1f} |')
     return '\n'.join(out) + '\n'
 
 

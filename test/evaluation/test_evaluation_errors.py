@@ -43,3 +43,28 @@ def test_weighted_relative_error_weights_the_particles(rng):
     assert weighted_relative_error_mm(particles, [2.0, 1.0, 1.0], truth) == pytest.approx(50.0)
     with pytest.raises(ConfigError):
         weighted_relative_error_mm(particles, [1.0, 1.0], truth)
+
+
+def test_legs_the_other_way_round_are_told_and_legs_together_are_not():
+    from hmmapf_ros.body import default_body_shape, forward_kinematics, MARKER_NAMES
+    from hmmapf_ros.body.symmetry import mirror_pose
+    from hmmapf_ros.evaluation.errors import legs_swapped
+    pose = np.zeros(31)
+    pose[5] = 0.95
+    pose[7], pose[11] = 0.5, -0.4             # one thigh forward, the other back (hip ry)
+    shape = default_body_shape()
+    truth = forward_kinematics(pose[None], shape).markers[0]
+    mirrored = forward_kinematics(mirror_pose(pose)[None], shape).markers[0]
+    assert not legs_swapped(truth, truth)
+    assert legs_swapped(mirrored, truth)
+    traded = truth.copy()
+    left = [MARKER_NAMES.index(n) for n in ('left_hip', 'left_knee', 'left_ankle')]
+    right = [MARKER_NAMES.index(n) for n in ('right_hip', 'right_knee', 'right_ankle')]
+    traded[left + right] = truth[right + left]
+    np.testing.assert_array_equal(legs_swapped(np.stack([truth, traded]), truth),
+                                  [False, True])
+    standing = np.zeros(31)
+    standing[5] = 0.95
+    still = forward_kinematics(standing[None], shape).markers[0]
+    assert not legs_swapped(forward_kinematics(mirror_pose(standing)[None], shape).markers[0],
+                            still)
