@@ -198,9 +198,34 @@ def part_frames(geometry, prefix=''):
         (same names, same poses) and ``<prefix>marker_<name>`` at each of the 15 markers,
         aligned with the world.
     """
+    rotations, translations = part_frame_arrays(geometry)
+    return list(zip(part_frame_names(prefix), rotations, translations))
+
+
+def part_frame_names(prefix=''):
+    """tuple of str: the names of :func:`part_frames`' frames, in its order."""
     from hmmapf_ros.body.kinematics import MARKER_NAMES
-    frames = [(f'{prefix}{CONE_LINKS[c]}', geometry.R_world_part[0, i],
-               geometry.t_world_part[0, i]) for i, c in enumerate(CONE_NAMES)]
-    frames += [(f'{prefix}marker_{m}', np.eye(3), geometry.markers[0, k])
-               for k, m in enumerate(MARKER_NAMES)]
-    return frames
+    return tuple(f'{prefix}{CONE_LINKS[c]}' for c in CONE_NAMES) + tuple(
+        f'{prefix}marker_{m}' for m in MARKER_NAMES)
+
+
+def part_frame_arrays(geometry):
+    """The poses of :func:`part_frames`' frames as arrays.
+
+    Parameters
+    ----------
+    geometry : hmmapf_ros.body.BodyGeometry
+        The posed body of one pose.
+
+    Returns
+    -------
+    R_world_frame : numpy.ndarray, shape (25, 3, 3), float64
+        The 10 parts' rotations, then the identity for each of the 15 markers.
+    t_world_frame : numpy.ndarray, shape (25, 3), float64
+        The parts' origins, then the markers, in the world (the geometry's units).
+    """
+    markers = geometry.markers[0]
+    rotations = np.concatenate([geometry.R_world_part[0],
+                                np.broadcast_to(np.eye(3), (len(markers), 3, 3))])
+    translations = np.concatenate([geometry.t_world_part[0], markers])
+    return rotations, translations

@@ -6,6 +6,7 @@
 """
 
 from hmmapf_ros.camera.model import (
-    Camera, matrix_to_quaternion, MIN_DEPTH_M, quaternion_to_matrix)
+    Camera, matrices_to_quaternions, matrix_to_quaternion, MIN_DEPTH_M, quaternion_to_matrix)
 
-__all__ = ['Camera', 'matrix_to_quaternion', 'MIN_DEPTH_M', 'quaternion_to_matrix']
+__all__ = ['Camera', 'matrices_to_quaternions', 'matrix_to_quaternion', 'MIN_DEPTH_M',
+           'quaternion_to_matrix']

@@ -164,6 +164,42 @@ def matrix_to_quaternion(rotation):
     return -q if q[3] < 0.0 else q
 
 
+
+def matrices_to_quaternions(rotations):
+    """Unit quaternions (x, y, z, w), w >= 0, of many rotation matrices at once.
+
+    Shepperd's method, as :func:`matrix_to_quaternion`, vectorised: one numpy pass instead of
+    a Python call per matrix. With ``P = 4 q q^T`` written from the matrix's entries (its
+    diagonal from the trace and the diagonal entries, the rest from sums and differences of
+    symmetric entries), each quaternion is the row of ``P`` of its largest component, divided
+    by ``4 |q_k|``: the best-conditioned of the four formulas.
+
+    Parameters
+    ----------
+    rotations : array_like, shape (n, 3, 3)
+        Rotation matrices.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, 4), float64
+        The quaternions in geometry_msgs order (x, y, z, w).
+    """
+    r = np.asarray(rotations, dtype=np.float64).reshape(-1, 9)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r.T
+    xy, xz, yz = r01 + r10, r02 + r20, r12 + r21           # 4xy, 4xz, 4yz
+    wx, wy, wz = r21 - r12, r02 - r20, r10 - r01           # 4wx, 4wy, 4wz
+    P = np.stack([1.0 + r00 - r11 - r22, xy, xz, wx,
+                  xy, 1.0 - r00 + r11 - r22, yz, wy,
+                  xz, yz, 1.0 - r00 - r11 + r22, wz,
+                  wx, wy, wz, 1.0 + r00 + r11 + r22], axis=1).reshape(-1, 4, 4)
+    rows = np.arange(len(r))
+    k = np.argmax(P[:, [0, 1, 2, 3], [0, 1, 2, 3]], axis=1)
+    q = P[rows, k] / (2.0 * np.sqrt(P[rows, k, k]))[:, None]
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q[q[:, 3] < 0.0] *= -1.0
+    return q
+
+
 @dataclass(frozen=True, eq=False)
 class Camera:
     """A calibrated camera: intrinsics, distortion, image size and pose in the world.

@@ -6,6 +6,12 @@ removes them), :func:`transforms` (``tf2_msgs/TFMessage``), :func:`debug_overlay
 camera image with the model's outline) and :func:`diagnostic_array`
 (``diagnostic_msgs/DiagnosticArray``). Message packages are imported here, so this module is on
 the ROS side of the house (docs/architecture.md).
+
+The two outputs of many elements that the node sends per set, the body's 25 TF frames and the
+MarkerArray, are built by :class:`BodyFrames` and :class:`BodyMarkerArray` as serialised bytes
+from arrays (:class:`hmmapf_ros.ros.serialized.SerializedTemplate`), without a Python loop over
+frames, markers or points; :func:`transforms` and :func:`body_markers` build the same messages
+element by element and are the reference they are tested against.
 """
 
 from dataclasses import dataclass
@@ -17,16 +23,22 @@ from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import Marker, MarkerArray
 
 from hmmapf_ros.body import CONE_NAMES, DOF_NAMES, forward_kinematics, MARKER_NAMES
-from hmmapf_ros.camera import matrix_to_quaternion
+from hmmapf_ros.body.urdf import part_frame_names
+from hmmapf_ros.camera import matrices_to_quaternions, matrix_to_quaternion
 from hmmapf_ros.msg import PoseEstimate
 from hmmapf_ros.render.cone_raster import draw_cone_outlines
 from hmmapf_ros.ros import conversions
+from hmmapf_ros.ros.serialized import SerializedTemplate
 from hmmapf_ros.tracking import TrackStatus
 
 WORLD_FRAME = 'world'
 # marker index pairs of the stick figure (hmmapf_ros.body.MARKER_NAMES order)
 STICK_EDGES = ((0, 1), (0, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (1, 8), (8, 9),
                (9, 10), (1, 11), (11, 12), (12, 13), (0, 14))
+_STICK_INDEX = np.array(STICK_EDGES, dtype=np.intp).reshape(-1)
+CONE_COLOUR = (0.2, 0.6, 1.0, 0.6)
+STICK_COLOUR = (1.0, 0.8, 0.1, 1.0)
+STICK_WIDTH_M = 0.02
 
 
 def pose_estimate(result, stamp_ns, filter_settings, world_frame=WORLD_FRAME):
@@ -110,12 +122,12 @@ def body_markers(estimate, shape, stamp_ns, frame=WORLD_FRAME, geometry=None):
         m.scale.x = 2 * radius * float(shape.scales[i, 0])
         m.scale.y = 2 * radius * float(shape.scales[i, 1])
         m.scale.z = abs(float(lengths[i]))
-        m.color.r, m.color.g, m.color.b, m.color.a = 0.2, 0.6, 1.0, 0.6
+        m.color.r, m.color.g, m.color.b, m.color.a = CONE_COLOUR
         out.markers.append(m)
     stick = Marker(header=header, ns='hmmapf_skeleton', id=0, type=Marker.LINE_LIST,
                    action=Marker.ADD)
-    stick.scale.x = 0.02
-    stick.color.r, stick.color.g, stick.color.b, stick.color.a = 1.0, 0.8, 0.1, 1.0
+    stick.scale.x = STICK_WIDTH_M
+    stick.color.r, stick.color.g, stick.color.b, stick.color.a = STICK_COLOUR
     for a, b in STICK_EDGES:
         for index in (a, b):
             x, y, z = map(float, estimate.mean_markers[index])
@@ -150,6 +162,147 @@ def transforms(frames, stamp_ns, parent=WORLD_FRAME):
     return out
 
 
+def _stamps(stamp_ns, count):
+    """(sec, nanosec) arrays of ``count`` headers stamped ``stamp_ns`` (validated)."""
+    stamp = conversions.ns_to_time(stamp_ns)
+    return np.full(count, stamp.sec, dtype=np.int64), np.full(count, stamp.nanosec,
+                                                               dtype=np.int64)
+
+
+def _header(sec, nanosec, frame):
+    from builtin_interfaces.msg import Time
+    from std_msgs.msg import Header
+    return Header(stamp=Time(sec=int(sec), nanosec=int(nanosec)), frame_id=frame)
+
+
+class BodyFrames:
+    """The body's 25 frames (:func:`hmmapf_ros.body.urdf.part_frames`) as a serialised TFMessage.
+
+    Equal to :func:`transforms` of the same frames; built from arrays, with no Python loop
+    over the frames.
+
+    Parameters
+    ----------
+    prefix : str
+        The frame_prefix of every child frame.
+    parent : str
+        The world frame, every transform's header.frame_id.
+    """
+
+    def __init__(self, prefix='', parent=WORLD_FRAME):
+        self.names = part_frame_names(prefix)
+        self.parent = parent
+        n = len(self.names)
+        self._template = SerializedTemplate(self._build, {
+            'sec': ((n,), 'i4'), 'nanosec': ((n,), 'u4'), 'transform': ((n, 7), 'f8')})
+        self._sec, self._nanosec = np.zeros(n, np.int32), np.zeros(n, np.uint32)
+        # (x, y, z, qx, qy, qz, qw) per frame; the marker frames are aligned with the world.
+        self._transform = np.zeros((n, 7))
+        self._transform[len(CONE_NAMES):, 6] = 1.0
+
+    def _build(self, sec, nanosec, transform):
+        out = TFMessage()
+        for name, s, ns, (x, y, z, qx, qy, qz, qw) in zip(self.names, sec, nanosec,
+                                                          transform.tolist()):
+            item = TransformStamped(header=_header(s, ns, self.parent), child_frame_id=name)
+            t, q = item.transform.translation, item.transform.rotation
+            t.x, t.y, t.z = x, y, z
+            q.x, q.y, q.z, q.w = qx, qy, qz, qw
+            out.transforms.append(item)
+        return out
+
+    def serialize(self, geometry, stamp_ns):
+        """The TFMessage of a posed body, serialised (for ``Publisher.publish``).
+
+        Parameters
+        ----------
+        geometry : hmmapf_ros.body.BodyGeometry
+            The posed mean pose (:func:`hmmapf_ros.body.forward_kinematics`).
+        stamp_ns : int
+
+        Returns
+        -------
+        bytes
+        """
+        stamp = conversions.ns_to_time(stamp_ns)
+        self._sec[:], self._nanosec[:] = stamp.sec, stamp.nanosec
+        parts = len(CONE_NAMES)           # part_frame_arrays' order: the parts, the markers
+        values = self._transform
+        values[:parts, :3] = geometry.t_world_part[0]
+        values[:parts, 3:] = matrices_to_quaternions(geometry.R_world_part[0])
+        values[parts:, :3] = geometry.markers[0]
+        return self._template.fill(sec=self._sec, nanosec=self._nanosec, transform=values)
+
+
+class BodyMarkerArray:
+    """:func:`body_markers` as a serialised MarkerArray, built from arrays.
+
+    The 10 cones (their poses and sizes) and the 28 points of the stick figure are written
+    into the bytes with one numpy assignment each; no Python loop over cones or points.
+
+    Parameters
+    ----------
+    frame : str
+        Every marker's header.frame_id.
+    """
+
+    def __init__(self, frame=WORLD_FRAME):
+        self.frame = frame
+        n = len(CONE_NAMES)
+        self._template = SerializedTemplate(self._build, {
+            'sec': ((n + 1,), 'i4'), 'nanosec': ((n + 1,), 'u4'), 'pose': ((n, 7), 'f8'),
+            'scale': ((n, 3), 'f8'), 'points': ((len(_STICK_INDEX), 3), 'f8')})
+
+    def _build(self, sec, nanosec, pose, scale, points):
+        out = MarkerArray()
+        for i, (s, ns, (x, y, z, qx, qy, qz, qw), (sx, sy, sz)) in enumerate(zip(
+                sec[:-1], nanosec[:-1], pose.tolist(), scale.tolist())):
+            m = Marker(header=_header(s, ns, self.frame), ns='hmmapf_cones', id=i,
+                       type=Marker.CYLINDER, action=Marker.ADD)
+            m.pose.position.x, m.pose.position.y, m.pose.position.z = x, y, z
+            (m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z,
+             m.pose.orientation.w) = qx, qy, qz, qw
+            m.scale.x, m.scale.y, m.scale.z = sx, sy, sz
+            m.color.r, m.color.g, m.color.b, m.color.a = CONE_COLOUR
+            out.markers.append(m)
+        stick = Marker(header=_header(sec[-1], nanosec[-1], self.frame), ns='hmmapf_skeleton',
+                       id=0, type=Marker.LINE_LIST, action=Marker.ADD)
+        stick.scale.x = STICK_WIDTH_M
+        stick.color.r, stick.color.g, stick.color.b, stick.color.a = STICK_COLOUR
+        stick.points = [Point(x=x, y=y, z=z) for x, y, z in points.tolist()]
+        out.markers.append(stick)
+        return out
+
+    def serialize(self, geometry, markers, shape, stamp_ns):
+        """The MarkerArray of a posed body, serialised (for ``Publisher.publish``).
+
+        Parameters
+        ----------
+        geometry : hmmapf_ros.body.BodyGeometry
+            The posed mean pose.
+        markers : numpy.ndarray, shape (15, 3)
+            The estimate's mean markers (``Estimate.mean_markers``).
+        shape : hmmapf_ros.body.BodyShape
+        stamp_ns : int
+
+        Returns
+        -------
+        bytes
+        """
+        rotations = geometry.R_world_part[0]
+        lengths = np.asarray(shape.cone_axis_lengths_m, dtype=np.float64)
+        # Each cylinder is centred halfway along its cone's axis (local z).
+        centres = geometry.t_world_part[0] + rotations[:, :, 2] * (0.5 * lengths)[:, None]
+        diameters = 2.0 * np.mean(shape.radii_m, axis=1)
+        scale = np.stack([diameters * shape.scales[:, 0], diameters * shape.scales[:, 1],
+                          np.abs(lengths)], axis=1)
+        sec, nanosec = _stamps(stamp_ns, len(CONE_NAMES) + 1)
+        return self._template.fill(
+            sec=sec, nanosec=nanosec, scale=scale,
+            pose=np.concatenate([centres, matrices_to_quaternions(rotations)], axis=1),
+            points=np.asarray(markers, dtype=np.float64)[_STICK_INDEX])
+
+
 def clear_markers(stamp_ns, frame=WORLD_FRAME):
     """A MarkerArray that deletes every marker shown (DELETEALL): the track is gone."""
     out = MarkerArray()
@@ -176,10 +329,11 @@ def debug_overlay(image, encoding, camera, estimate, shape, stamp_ns):
     -------
     sensor_msgs.msg.Image
     """
-    rgb = image if image.ndim == 3 else np.repeat(image[:, :, None], 3, axis=2)
-    if encoding == 'bgr8':
-        rgb = rgb[:, :, ::-1]
-    rgb = np.ascontiguousarray(rgb)
+    # A copy to draw on: a decoded raw frame is a view of its message's data.
+    if image.ndim == 2:
+        rgb = np.repeat(image[:, :, None], 3, axis=2)
+    else:
+        rgb = np.array(image[:, :, ::-1] if encoding == 'bgr8' else image, order='C')
     draw_cone_outlines(rgb, estimate.mean_pose, shape, camera, colour=(0, 255, 0), thickness=2)
     return conversions.image_to_msg(rgb, 'rgb8', stamp_ns, f'{camera.name}_optical')
 
@@ -205,6 +359,11 @@ class TrackerHealth:
     images_recent_s : float
         Seconds since the last image of any camera (inf if none).
     last_problem : str
+    publish_s : float
+        Median time of a set's publish path (every output built and sent; NaN before any).
+    visualizations, debug_images : int
+        MarkerArrays and debug images published (they are only for someone, and at most at
+        ``visualization_rate_hz``).
     """
 
     status: str
@@ -223,6 +382,9 @@ class TrackerHealth:
     images_received: bool
     images_recent_s: float
     last_problem: str
+    publish_s: float = float('nan')
+    visualizations: int = 0
+    debug_images: int = 0
 
 
 def diagnostic_array(health, stamp, node_name='/hmmapf_tracker'):
@@ -253,6 +415,9 @@ def diagnostic_array(health, stamp, node_name='/hmmapf_tracker'):
               'processing_rate_hz': f'{health.processing_rate_hz:.2f}',
               'latency_ms': f'{health.latency_s * 1000:.1f}',
               'processing_latency_ms': f'{health.processing_latency_s * 1000:.1f}',
+              'publish_ms': f'{health.publish_s * 1000:.2f}',
+              'visualizations_published': str(health.visualizations),
+              'debug_images_published': str(health.debug_images),
               'sets': str(health.sets), 'processed': str(health.processed),
               'dropped_sets': str(health.dropped), 'errors': str(health.errors),
               'time_jumps': str(health.time_jumps),
