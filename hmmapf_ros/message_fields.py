@@ -85,7 +85,9 @@ def decode_image_msg(msg):
     Returns
     -------
     (numpy.ndarray, str)
-        (H, W, 3) or (H, W) uint8 (a C-contiguous copy), and 'rgb8', 'bgr8' or 'mono8'.
+        (H, W, 3) or (H, W) uint8, C-contiguous, and 'rgb8', 'bgr8' or 'mono8'. An rgb8,
+        bgr8 or mono8 image with unpadded rows is a view of the message's data (no copy);
+        padded rows and converted encodings are copied.
 
     Raises
     ------
@@ -123,7 +125,8 @@ def msg_to_image(msg, desired_encoding=None):
     Returns
     -------
     numpy.ndarray
-        (H, W, 3) or (H, W) uint8, a copy (C-contiguous) independent of the message.
+        (H, W, 3) or (H, W) uint8, C-contiguous: a view of the message's data when neither a
+        conversion nor padded rows need a copy (:func:`decode_image_msg`), else a copy.
 
     Raises
     ------
@@ -247,7 +250,8 @@ def msg_to_evidence_map(msg):
     Returns
     -------
     numpy.ndarray, shape (height, width), float32
-        A copy, C-contiguous.
+        C-contiguous; a view of the message's data where it can be (unpadded little-endian
+        rows), else a copy.
 
     Raises
     ------
@@ -262,12 +266,14 @@ def msg_to_evidence_map(msg):
         raise EvidenceError(f'an evidence map of {width}x{height} with step {step} cannot '
                             f'hold {len(msg.data)} bytes')
     dtype = np.dtype('>f4' if msg.is_bigendian else '<f4')
-    rows = np.frombuffer(bytes(msg.data), dtype=np.uint8).reshape(height, step)
-    values = rows[:, :4 * width].copy().view(dtype).reshape(height, width)
-    values = values.astype(np.float32)
+    rows = np.frombuffer(msg.data, dtype=np.uint8).reshape(height, step)
+    if step != 4 * width:
+        rows = np.ascontiguousarray(rows[:, :4 * width])     # padded rows: one copy
+    # Unpadded little-endian rows (the evidence node's) are read in place, without a copy.
+    values = rows.view(dtype).reshape(height, width).astype(np.float32, copy=False)
     if not np.all(np.isfinite(values)) or values.min() < 0.0 or values.max() > 1.0:
         raise EvidenceError('an evidence map must hold values in [0, 1]')
-    return np.ascontiguousarray(values)
+    return values
 
 
 def calibration_key(camera_info, pose):

@@ -115,7 +115,9 @@ def image_to_msg(image, encoding=None, stamp_ns=0, frame_id=''):
     height, width = image.shape[:2]
     msg = Image(header=make_header(stamp_ns, frame_id), height=height, width=width,
                 encoding=encoding, is_bigendian=0, step=width * channels)
-    msg.data = array.array('B', np.ascontiguousarray(image).tobytes())
+    data = array.array('B')
+    data.frombytes(np.ascontiguousarray(image).data)     # one copy, into the message
+    msg.data = data
     return msg
 
 

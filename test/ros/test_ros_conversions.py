@@ -288,3 +288,23 @@ def test_evidence_maps_travel_as_32fc1_unchanged_and_bad_ones_are_refused(conv, 
         conv.msg_to_evidence_map(outside)
     with pytest.raises(EvidenceError, match='float32'):
         conv.evidence_map_to_msg(values.astype(np.float64))
+
+
+def test_images_and_evidence_maps_are_read_in_place_when_their_rows_are_unpadded(conv, rng):
+    image = rng.integers(0, 256, size=(6, 5, 3), dtype=np.uint8)
+    msg = conv.image_to_msg(image, 'rgb8')
+    decoded, encoding = conv.decode_image_msg(msg)
+    assert encoding == 'rgb8' and np.shares_memory(decoded, np.frombuffer(msg.data, np.uint8))
+    np.testing.assert_array_equal(decoded, image)
+    values = rng.random((4, 3)).astype(np.float32)
+    msg = conv.evidence_map_to_msg(values)
+    back = conv.msg_to_evidence_map(msg)
+    assert np.shares_memory(back, np.frombuffer(msg.data, np.uint8))
+    np.testing.assert_array_equal(back, values)
+    # padded rows and big-endian maps are copied, and read right
+    padded = np.zeros((4, 16), np.uint8)
+    padded[:, :12] = values.view(np.uint8).reshape(4, 12)
+    msg.step, msg.data = 16, padded.tobytes()
+    np.testing.assert_array_equal(conv.msg_to_evidence_map(msg), values)
+    msg.step, msg.is_bigendian, msg.data = 12, 1, values.astype('>f4').tobytes()
+    np.testing.assert_array_equal(conv.msg_to_evidence_map(msg), values)
