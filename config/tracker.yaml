@@ -18,7 +18,8 @@
     # camera's pose from TF (world_frame -> its camera_info frame_id), else from its
     # camera_pose topic. (read-only)
     calibration_file: ''
-    # The world frame: cameras' poses are looked up in it on /tf_static and /tf. (read-only)
+    # The world frame: cameras' poses are looked up in it on /tf_static (and /tf with
+    # moving_cameras). (read-only)
     world_frame: 'world'
     # Activity model (.npz); empty: the shipped unknown-subject walking model. (read-only)
     model_file: ''
@@ -95,6 +96,13 @@
     publish_visualization: true
     # Publish hmmapf/debug/<cam>/image with the model overlaid while it has a subscriber.
     publish_debug_images: false
+    # The visual outputs (hmmapf/visualization, hmmapf/debug/<cam>/image) of at most this many
+    # sets per second of their stamps; 0: of every set. Range [0.0, 1000.0].
+    visualization_rate_hz: 15.0
+    # The cameras move (e.g. on a robot): also take their extrinsics from /tf (only the
+    # transforms between their optical frames and world_frame). Off: from /tf_static only, and
+    # /tf is not subscribed to. (read-only)
+    moving_cameras: false
     # Period of /diagnostics (s). Range [0.1, 60.0]. (read-only)
     diagnostics_period_s: 1.0
     # Seed of the filter's random generator. Range [0, 2147483647]. (read-only)

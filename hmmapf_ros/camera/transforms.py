@@ -1,11 +1,13 @@
 """A tree of rigid transforms between named frames, as TF holds them (pure Python, no tf2).
 
-The tracker reads the cameras' extrinsics from ``/tf_static`` and ``/tf``: it keeps the latest
+The tracker reads the cameras' extrinsics from ``/tf_static``: it keeps the latest
 transform of every parent -> child edge (:meth:`TransformTree.set`) and asks for the pose of a
 camera's optical frame in the world frame (:meth:`TransformTree.lookup`), composing the edges
 along the path between the two frames, in either direction. Like tf2's buffer for static
 transforms, it keeps no history: a lookup gives the latest pose (camera rigs are fixed, and
-tf2 itself treats ``/tf_static`` as valid at all times).
+tf2 itself treats ``/tf_static`` as valid at all times). For cameras that move, the tracker
+also reads ``/tf``, and takes in only the transforms :meth:`TransformTree.wanted` says can
+move a camera.
 """
 
 import numpy as np
@@ -83,3 +85,31 @@ class TransformTree:
         edges = list(self._edges.items())
         return {child for child, _ in edges} | {parent for _, (parent, _, _) in edges}
 
+
+    def wanted(self, targets):
+        """A test of which new transforms can change a lookup of the frames ``targets``.
+
+        For a stream of transforms (``/tf``) of which only the cameras' matter: a transform
+        of a frame on the way from a target up to the root of its tree can move the target; so
+        can one of a frame not yet known (it may link a target to the world). A frame already
+        known and on no target's way up cannot, and is not taken in again.
+
+        Parameters
+        ----------
+        targets : iterable of str
+            The frames looked up (the cameras' optical frames).
+
+        Returns
+        -------
+        callable
+            ``wanted(child_frame) -> bool``, for the tree as it is now.
+        """
+        on_the_way = set()
+        for frame in list(targets):
+            try:
+                on_the_way.update(self._path_to_root(str(frame).lstrip('/')))
+            except CalibrationError:        # a loop: let everything through to mend it
+                return lambda child: True
+        known = set(self._edges)
+        return lambda child: (str(child).lstrip('/') in on_the_way
+                              or str(child).lstrip('/') not in known)

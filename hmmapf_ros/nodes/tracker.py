@@ -44,14 +44,15 @@ from hmmapf_ros.errors import HmmapfError
 from hmmapf_ros.msg import MarkerSet, PoseEstimate
 from hmmapf_ros.nodes._startup import spin_node, StartupError, wants_help
 from hmmapf_ros.ros import conversions, outputs
+from hmmapf_ros.ros.outputs import BodyFrames, BodyMarkerArray
 from hmmapf_ros.ros.node_parameters import (
     EDGES_TOPIC as EDGES, EVIDENCE_INFO_TOPIC as EVIDENCE_INFO, SILHOUETTE_TOPIC as SILHOUETTE,
     TRACKER_PARAMETERS, TrackerNodeSettings)
 from hmmapf_ros.ros.parameters import apply_values, declare, refusal, with_value
 from hmmapf_ros.ros.qos import (
     camera_input_qos, latched_qos, output_qos, sensor_qos, tf_qos, tf_static_qos)
-from hmmapf_ros.ros.sync import ApproximateTimeSynchronizer, StampOffsets, SyncSettings, \
-    Throttle
+from hmmapf_ros.ros.sync import ApproximateTimeSynchronizer, StampOffsets, StampRate, \
+    SyncSettings, Throttle
 from hmmapf_ros.tracking import TrackStatus
 from hmmapf_ros.evidence import CameraEvidence
 from hmmapf_ros.tracking.live import CameraFrame, evidence_of_maps, LiveSettings, LiveTracker
@@ -119,6 +120,8 @@ class TrackerNode(Node):
             self._pipeline.set_max_wait(float(value))
         if spec.name == 'sync_slop_s':
             self._sync_dirty = True
+        if spec.name == 'visualization_rate_hz':
+            self._visual_rate = StampRate(float(value))
         return None
 
     def _setup(self, p):
@@ -167,6 +170,9 @@ class TrackerNode(Node):
         self.out_times = deque(maxlen=300)
         self.latency_s = deque(maxlen=300)
         self.processing_s = deque(maxlen=300)
+        self.publish_s = deque(maxlen=300)      # the publish path's time per set
+        self.published = {'visualizations': 0, 'debug_images': 0}
+        self._visual_rate = StampRate(node.visualization_rate_hz)
         self.last_status = TrackStatus.WAITING_FOR_BACKGROUND
         self._markers_shown = False       # the MarkerArray figure is on screen
         self.last_ess = 0.0
@@ -195,10 +201,16 @@ class TrackerNode(Node):
                                          qos_overriding_options=overrides)
             self.create_subscription(PoseStamped, f'{cam}/camera_pose',
                                      self._pose_callback(cam), latched_qos())
-        # Camera extrinsics may come from TF: the optical frames' poses in world_frame.
+        # Camera extrinsics may come from TF: the optical frames' poses in world_frame. /tf
+        # only for moving cameras: it carries this node's own 25 body frames of every set.
         self.tf_tree = TransformTree()
-        self.create_subscription(TFMessage, '/tf_static', self._on_tf, tf_static_qos())
-        self.create_subscription(TFMessage, '/tf', self._on_tf, tf_qos())
+        self._camera_frames = set()     # the optical frames looked up on TF
+        self._body_frames = BodyFrames(node.frame_prefix, node.world_frame)
+        self._own_frames = frozenset(self._body_frames.names)
+        self._body_markers = BodyMarkerArray(node.world_frame)
+        self.create_subscription(TFMessage, '/tf_static', self._on_tf_static, tf_static_qos())
+        if node.moving_cameras:
+            self.create_subscription(TFMessage, '/tf', self._on_tf, tf_qos())
         if p['init_mode'] == 'ground_truth':
             self.create_subscription(JointState, 'ground_truth/joint_states',
                                      self._on_ground_truth, sensor_qos())
@@ -435,6 +447,8 @@ class TrackerNode(Node):
 
     def _tf_pose(self, frame_id):
         """PoseStamped of ``frame_id`` in world_frame from the TF tree, or None if unknown."""
+        if frame_id:
+            self._camera_frames.add(frame_id.lstrip('/'))
         if not frame_id or frame_id.lstrip('/') not in self.tf_tree.frames():
             return None
         try:
@@ -444,15 +458,25 @@ class TrackerNode(Node):
         return conversions.fields_to_pose_stamped(translation, matrix_to_quaternion(rotation),
                                                   0, self.p['world_frame'])
 
-    def _on_tf(self, msg):
+    def _on_tf_static(self, msg):
         for item in msg.transforms:
-            t, q = item.transform.translation, item.transform.rotation
-            try:
-                self.tf_tree.set(item.header.frame_id, item.child_frame_id,
-                                 [t.x, t.y, t.z], [q.x, q.y, q.z, q.w])
-            except HmmapfError as error:
-                self._warn(('tf', item.child_frame_id), f'transform {item.header.frame_id} -> '
-                           f'{item.child_frame_id} ignored: {error}')
+            self._set_transform(item)
+
+    def _on_tf(self, msg):
+        # moving_cameras: only what can move a camera (the library's rule), never our own frames
+        wanted = self.tf_tree.wanted(self._camera_frames)
+        for item in msg.transforms:
+            if item.child_frame_id not in self._own_frames and wanted(item.child_frame_id):
+                self._set_transform(item)
+
+    def _set_transform(self, item):
+        t, q = item.transform.translation, item.transform.rotation
+        try:
+            self.tf_tree.set(item.header.frame_id, item.child_frame_id,
+                             [t.x, t.y, t.z], [q.x, q.y, q.z, q.w])
+        except HmmapfError as error:
+            self._warn(('tf', item.child_frame_id), f'transform {item.header.frame_id} -> '
+                       f'{item.child_frame_id} ignored: {error}')
 
     def _prepare_maps(self, synced):
         """input_mode evidence: the set's evidence of the maps the evidence nodes sent."""
@@ -517,7 +541,9 @@ class TrackerNode(Node):
         for cam, problem in result.problems:
             self._warn(('input', cam), f'{cam}: frame at {synced.stamp_ns} ns skipped: '
                        f'{problem}')
+        began = time.perf_counter()
         self._publish(result, synced.stamp_ns, work.messages)
+        self.publish_s.append(time.perf_counter() - began)
         now = time.monotonic()
         self.stats['processed'] += 1
         self.out_times.append(now)
@@ -561,26 +587,30 @@ class TrackerNode(Node):
         self.pub_markers.publish(msg.markers)
         shape = frame.shape or self.shape        # scaled when the body's size is estimated
         self._describe(shape)
-        # The body posed once for both TF and RViz; the visual outputs are built only for
-        # someone: they cost more than the others.
-        show = not gone and self.p['publish_visualization'] and \
+        # The body posed once for both TF and RViz. The visual outputs cost more than the
+        # others: they are built only for someone, and at most at visualization_rate_hz.
+        visual = not gone and self._visual_rate.due(stamp_ns)
+        show = visual and self.p['publish_visualization'] and \
             self.pub_vis.get_subscription_count() > 0
         send_tf = not gone and self.p['publish_tf']
         geometry = forward_kinematics(estimate.mean_pose, shape) if show or send_tf else None
         if send_tf:
-            self.pub_tf.publish(outputs.transforms(
-                part_frames(geometry, self.p['frame_prefix']), stamp_ns, world))
+            self.pub_tf.publish(self._body_frames.serialize(geometry, stamp_ns))
         if show:
-            self.pub_vis.publish(outputs.body_markers(estimate, shape, stamp_ns, world, geometry))
+            self.pub_vis.publish(self._body_markers.serialize(geometry, estimate.mean_markers,
+                                                              shape, stamp_ns))
             self._markers_shown = True
-        if self.p['publish_debug_images']:
-            for cam, (message, camera) in images.items():
-                if cam not in result.cameras_used or \
-                        self.pub_debug[cam].get_subscription_count() == 0:
-                    continue
-                image, encoding, _ = conversions.frame_decoder(message)(1)    # full size
-                self.pub_debug[cam].publish(outputs.debug_overlay(
-                    image, encoding, camera, estimate, shape, stamp_ns))
+            self.published['visualizations'] += 1
+        debug = [cam for cam in images if visual and self.p['publish_debug_images'] and
+                 cam in result.cameras_used and self.pub_debug[cam].get_subscription_count()]
+        for cam in debug:
+            message, camera = images[cam]
+            image, encoding, _ = conversions.frame_decoder(message)(1)    # full size
+            self.pub_debug[cam].publish(outputs.debug_overlay(
+                image, encoding, camera, estimate, shape, stamp_ns))
+            self.published['debug_images'] += 1
+        if show or debug:
+            self._visual_rate.passed(stamp_ns)
 
     def _publish_diagnostics(self):
         try:
@@ -600,14 +630,18 @@ class TrackerNode(Node):
         # The worker thread appends to these while this timer runs: iterate copies (list() of
         # a deque copies it in one step under the GIL; iterating the deque itself in Python
         # raised "deque mutated during iteration" after 16 minutes of soak).
-        out_times, latency_s, processing_s = (list(self.out_times), list(self.latency_s),
-                                              list(self.processing_s))
+        out_times, latency_s, processing_s, publish_s = (
+            list(self.out_times), list(self.latency_s), list(self.processing_s),
+            list(self.publish_s))
         health = outputs.TrackerHealth(
             status=self.last_status, input_rate_hz=rate(list(self.in_times)),
             processing_rate_hz=rate(out_times),
             latency_s=float(np.median(latency_s)) if latency_s else float('nan'),
             processing_latency_s=(float(np.median(processing_s)) if processing_s
                                   else float('nan')),
+            publish_s=float(np.median(publish_s)) if publish_s else float('nan'),
+            visualizations=self.published['visualizations'],
+            debug_images=self.published['debug_images'],
             sets=self.stats['sets'], processed=self.stats['processed'],
             dropped=self._pipeline.dropped, errors=self.stats['errors'],
             time_jumps=self.stats['time_jumps'],

@@ -75,6 +75,16 @@ class TrackerNodeSettings:
     initial_pose : tuple of 31 float
     camera_timeout_s : float
     publish_visualization, publish_debug_images : bool
+    visualization_rate_hz : float
+        The visual outputs (the MarkerArray and the debug images) of at most this many sets
+        per second of the sets' stamps (:class:`hmmapf_ros.ros.sync.StampRate`); 0: of every
+        set. Each costs more than the other outputs, and a viewer needs far fewer than the
+        cameras' 30-60 per second.
+    moving_cameras : bool
+        The cameras move (e.g. on a robot): their extrinsics also come from /tf, of which the
+        node keeps only the transforms on the way from each camera's optical frame to the
+        world. Off, the node reads /tf_static only and does not take in the /tf stream (the
+        body's own 25 frames of every set among it).
     diagnostics_period_s : float
     seed : int
     frame_prefix : str
@@ -111,6 +121,8 @@ class TrackerNodeSettings:
     camera_timeout_s: float = 1.0
     publish_visualization: bool = True
     publish_debug_images: bool = False
+    visualization_rate_hz: float = 15.0
+    moving_cameras: bool = False
     diagnostics_period_s: float = 1.0
     seed: int = 0
     frame_prefix: str = ''
@@ -148,6 +160,11 @@ class TrackerNodeSettings:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or \
                     not math.isfinite(value) or value <= 0:
                 raise ConfigError(f'{name} must be a finite number > 0, got {value!r}')
+        rate = self.visualization_rate_hz
+        if isinstance(rate, bool) or not isinstance(rate, (int, float)) or \
+                not math.isfinite(rate) or rate < 0:
+            raise ConfigError(f'visualization_rate_hz must be a finite number >= 0, got '
+                              f'{rate!r}')
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError(f'seed must be an integer >= 0, got {self.seed!r}')
         if not isinstance(self.world_frame, str) or not self.world_frame.strip('/') or \
@@ -202,7 +219,7 @@ TRACKER_PARAMETERS = (
              "every camera's pose and intrinsics; empty: each camera's pose from TF (world_frame "
              '-> its camera_info frame_id), else from its camera_pose topic'),
     _tracker('world_frame', 'world_frame', "The world frame: cameras' poses are looked up in "
-             'it on /tf_static and /tf'),
+             'it on /tf_static (and /tf with moving_cameras)'),
     _tracker('model_file', 'model_file', 'Activity model (.npz); empty: the shipped '
              'unknown-subject walking model'),
     _tracker('body_shape_file', 'body_shape_file', "Body shape YAML; empty: the shipped default "
@@ -272,6 +289,12 @@ TRACKER_PARAMETERS = (
     _tracker('publish_debug_images', 'publish_debug_images', 'Publish '
              'hmmapf/debug/<cam>/image with the model overlaid while it has a subscriber',
              read_only=False),
+    _tracker('visualization_rate_hz', 'visualization_rate_hz', 'The visual outputs '
+             '(hmmapf/visualization, hmmapf/debug/<cam>/image) of at most this many sets per '
+             'second of their stamps; 0: of every set', range=(0.0, 1000.0), read_only=False),
+    _tracker('moving_cameras', 'moving_cameras', 'The cameras move (e.g. on a robot): also '
+             'take their extrinsics from /tf (only the transforms between their optical frames '
+             'and world_frame). Off: from /tf_static only, and /tf is not subscribed to'),
     _tracker('diagnostics_period_s', 'diagnostics_period_s', 'Period of /diagnostics (s)',
              range=(0.1, 60.0)),
     _tracker('seed', 'seed', "Seed of the filter's random generator", range=(0, 2**31 - 1)),

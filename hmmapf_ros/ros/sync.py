@@ -15,7 +15,8 @@ every stream, all stamps within ``slop_s`` of each other (max - min <= slop). Th
 :meth:`ApproximateTimeSynchronizer.diagnostics` says what is missing or late (streams never
 heard from, streams whose newest stamp lags the newest of all by more than ``stall_after_s``,
 the last stamps seen, the drop counts), so a node can warn with :class:`Throttle`, e.g.
-"no camera_info from cam1 yet".
+"no camera_info from cam1 yet". :class:`StampRate` lets sets through at a rate of their stamps
+(the tracker's visual outputs, ``visualization_rate_hz``).
 """
 
 from collections import deque
@@ -413,3 +414,39 @@ class Throttle:
             self._last[key] = now_s
             return True
         return False
+
+
+class StampRate:
+    """Lets a set through at most ``rate_hz`` times a second of its stamps (the visual outputs).
+
+    A set passes when its stamp is at least the period, less 5 % (so that sets stamped at a
+    camera's rate, which divides the period only to within a nanosecond, are not held back
+    by one more set), after the last set that passed; a stamp behind that one (a bag looped,
+    a clock reset) passes and starts again from there. Stamps, not arrival, so that a bag
+    played at any speed shows the same sets.
+
+    Parameters
+    ----------
+    rate_hz : float
+        >= 0; 0 lets every set through.
+    """
+
+    TOLERANCE = 0.05
+
+    def __init__(self, rate_hz):
+        if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float)) or \
+                not rate_hz >= 0 or rate_hz == float('inf'):
+            raise ConfigError(f'rate_hz must be a finite number >= 0, got {rate_hz!r}')
+        self.rate_hz = float(rate_hz)
+        self._min_gap_ns = (0 if rate_hz == 0 else
+                            int(1e9 / self.rate_hz * (1.0 - self.TOLERANCE)))
+        self._last_ns = None
+
+    def due(self, stamp_ns):
+        """Whether a set stamped ``stamp_ns`` may pass now (it does not yet count as passed)."""
+        last = self._last_ns
+        return last is None or stamp_ns < last or stamp_ns - last >= self._min_gap_ns
+
+    def passed(self, stamp_ns):
+        """Record that the set stamped ``stamp_ns`` passed (its outputs were sent)."""
+        self._last_ns = int(stamp_ns)

@@ -60,3 +60,24 @@ def test_the_latest_transform_wins_and_bad_ones_are_refused(rng):
     tree.set('world_again', 'world', [0, 0, 0], [0, 0, 0, 1])     # a loop
     with pytest.raises(CalibrationError, match='loop'):
         tree.lookup('world', 'cam')
+
+
+def test_only_transforms_that_can_move_a_camera_are_wanted(rng):
+    tree = TransformTree()
+    unit = [0.0, 0.0, 0.0, 1.0]
+    wanted = tree.wanted({'cam0_optical'})
+    # nothing known yet: every frame may link the camera to the world
+    assert wanted('odom') and wanted('cam0_optical') and wanted('left/head')
+    for parent, child in (('world', 'odom'), ('odom', 'base'), ('base', 'cam0_optical'),
+                          ('world', 'left/head'), ('base', 'wheel')):
+        tree.set(parent, child, rng.normal(size=3), unit)
+    wanted = tree.wanted({'cam0_optical'})
+    assert all(wanted(f) for f in ('cam0_optical', 'base', 'odom', '/odom'))
+    assert not wanted('left/head') and not wanted('wheel')      # known, moves no camera
+    assert wanted('cam1_optical')                                # new: may be a camera's
+    tree.set('world', 'wheel', rng.normal(size=3), unit)        # base re-hung under wheel
+    tree.set('wheel', 'base', rng.normal(size=3), unit)
+    wanted = tree.wanted({'cam0_optical'})
+    assert wanted('wheel') and not wanted('odom')
+    tree.set('base', 'wheel', rng.normal(size=3), unit)         # a loop: all let through
+    assert tree.wanted({'cam0_optical'})('odom')

@@ -212,6 +212,25 @@ def test_camera_extrinsics_come_from_tf_static_in_the_world_frame():
     assert summary['tf_parents'] == ['map']          # the body's frames in that world frame
 
 
+@pytest.mark.parametrize('moving', [True, False])
+def test_moving_cameras_take_their_extrinsics_from_tf_only_when_asked(tmp_path, moving):
+    """The rig's frame in the world on /tf only (as a robot's odometry), the optical frames
+    on the rig on /tf_static: tracked with moving_cameras; without it /tf is not read, so no
+    camera has a pose (and the node says so)."""
+    require_built_package()
+    log = tmp_path / 'tracker.log'
+    args = [_tracker_exe(), '--ros-args', '-p', 'world_frame:=map', '-p', 'background_frames:=5',
+            '-p', 'n_particles:=20', '-p', 'init_mode:=auto', '-p', f'moving_cameras:={moving}']
+    estimates = _feed(args, 'tf_moving', log)[:-1]
+    text = log.read_text()
+    tracked = [e for e in estimates if e['status'] == 3]
+    if moving:
+        assert len(tracked) >= 5 and all(e['n_cameras'] == 2 for e in tracked)
+    else:
+        assert estimates == [] and 'no transform map -> cam0_optical' in text, text
+    assert 'Traceback' not in text
+
+
 def test_a_replayed_input_whose_stamps_jump_back_is_tracked_again(tmp_path):
     require_built_package()
     log = tmp_path / 'tracker.log'
@@ -275,7 +294,7 @@ def test_camera_names_may_hold_a_namespace():
     assert len(tracked) >= 5 and all(e['n_cameras'] == 2 for e in tracked)
 
 
-def test_calibration_from_a_rig_file_and_the_visual_outputs(tmp_path):
+def test_calibration_from_a_rig_file_and_the_visual_outputs_at_their_rate(tmp_path):
     require_built_package()
     import yaml
     from helpers.cone_scenes import ConeScene
@@ -284,14 +303,26 @@ def test_calibration_from_a_rig_file_and_the_visual_outputs(tmp_path):
     rig.write_text(yaml.safe_dump(rig_to_dict(CameraRig(ConeScene('07_01', n_frames=30).cameras))))
     args = [_tracker_exe(), '--ros-args', '-p', f'calibration_file:={rig}',
             '-p', 'background_frames:=5', '-p', 'n_particles:=20', '-p', 'evidence_scale:=1.0',
-            '-p', 'publish_debug_images:=true', '-p', 'init_mode:=auto']
+            '-p', 'publish_debug_images:=true', '-p', 'init_mode:=auto',
+            '-p', 'visualization_rate_hz:=5.0', '-p', 'diagnostics_period_s:=0.2']
     lines = _feed(args, 'calibration_file')
     estimates, summary = lines[:-1], lines[-1]['summary']
     tracked = [e for e in estimates if e['status'] == 3]
     assert len(tracked) >= 5 and all(e['n_cameras'] == 2 for e in tracked)
     # the model overlaid on cam0's image, and 10 cones + a stick figure for RViz
-    assert summary['debug_images'] >= 5 and summary['debug_size'] == [320, 240, 'rgb8']
-    assert summary['visualizations'] >= 5 and summary['vis_markers'] == 11
+    assert summary['debug_images'] >= 2 and summary['debug_size'] == [320, 240, 'rgb8']
+    assert summary['visualizations'] >= 2 and summary['vis_markers'] == 11
+    # at 5 Hz of the sets' stamps (they are 50 ms apart): never two within 200 ms (less the
+    # 5 % StampRate allows), where every set would give them 50 ms apart
+    for key in ('vis_stamps', 'debug_stamps'):
+        gaps = [b - a for a, b in zip(summary[key], summary[key][1:])]
+        assert gaps and min(gaps) >= 190_000_000, (key, gaps)
+    # debug images of cam0 only, whose topic the feeder subscribes to, not of cam1: every
+    # one the node made was received
+    published = summary['tracker_diagnostics']
+    assert int(published['debug_images_published']) == summary['debug_images']
+    assert int(published['visualizations_published']) == summary['visualizations']
+    assert float(published['publish_ms']) > 0.0
 
 
 @pytest.mark.parametrize('override, reason', [

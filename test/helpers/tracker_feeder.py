@@ -73,29 +73,39 @@ def main(script, namespace=''):
     for n in spec['posed']:           # e.g. cam2 never gets a camera_pose
         _, pose = conversions.camera_to_messages(cameras[n])
         poses[n].publish(pose)
+    moving = None                     # the rig's frame in tf_parent, sent on /tf with each set
     if spec.get('tf_parent'):         # the cameras' optical frames on /tf_static instead
         from geometry_msgs.msg import TransformStamped
         from hmmapf_ros.ros.qos import tf_static_qos
         tf_static = node.create_publisher(TFMessage, '/tf_static', tf_static_qos())
+        # tf_rig: the optical frames hang from a 'rig' frame (at tf_parent's origin) whose
+        # transform comes on /tf only, as from a robot's odometry
+        rig = spec.get('tf_rig')
         message = TFMessage()
         for n in names:
             position, orientation = cameras[n].pose_fields()
             item = TransformStamped(child_frame_id=f'{n}_optical')
-            item.header.frame_id = spec['tf_parent']
+            item.header.frame_id = rig or spec['tf_parent']
             (item.transform.translation.x, item.transform.translation.y,
              item.transform.translation.z) = map(float, position)
             (item.transform.rotation.x, item.transform.rotation.y, item.transform.rotation.z,
              item.transform.rotation.w) = map(float, orientation)
             message.transforms.append(item)
         tf_static.publish(message)
+        if rig:
+            moving = TransformStamped(child_frame_id=rig)
+            moving.header.frame_id = spec['tf_parent']
+            moving.transform.rotation.w = 1.0
     summary = {'debug_images': 0, 'debug_size': None, 'visualizations': 0, 'vis_markers': 0,
                'vis_cleared': 0, 'diagnostics': [], 'joint_frame_ids': [],
                'descriptions': 0, 'description_joints': 0, 'description_root': None,
-               'tf_frames': [], 'tf_parents': []}
+               'tf_frames': [], 'tf_parents': [], 'debug_stamps': [], 'vis_stamps': [],
+               'tracker_diagnostics': {}}
 
     def on_debug(msg):
         summary['debug_images'] += 1
         summary['debug_size'] = [msg.width, msg.height, msg.encoding]
+        summary['debug_stamps'].append(conversions.time_to_ns(msg.header.stamp))
 
     def on_visualization(msg):
         if any(m.action == m.DELETEALL for m in msg.markers):
@@ -103,6 +113,7 @@ def main(script, namespace=''):
             return
         summary['visualizations'] += 1
         summary['vis_markers'] = len(msg.markers)
+        summary['vis_stamps'].append(conversions.time_to_ns(msg.markers[0].header.stamp))
 
     def on_description(msg):
         import xml.etree.ElementTree as ElementTree
@@ -126,6 +137,8 @@ def main(script, namespace=''):
         for status in msg.status:
             if status.name not in summary['diagnostics']:
                 summary['diagnostics'].append(status.name)
+            if status.name.endswith('hmmapf_tracker: tracking'):
+                summary['tracker_diagnostics'] = {kv.key: kv.value for kv in status.values}
 
     node.create_subscription(Image, f'{ns}/hmmapf/debug/cam0/image', on_debug, output_qos())
     node.create_subscription(MarkerArray, f'{ns}/hmmapf/visualization', on_visualization,
@@ -197,9 +210,13 @@ def main(script, namespace=''):
                 messages += [(publisher, img), (infos[n], info)]
             sets.append(messages)
         steps.append((what, sets))
+    tf = node.create_publisher(TFMessage, '/tf', tf_qos()) if moving else None
     for what, sets in steps:
         burst = what == 'burst'        # published back to back, no pause between sets
         for i, messages in enumerate(sets):
+            if moving:
+                moving.header.stamp = messages[0][1].header.stamp
+                tf.publish(TFMessage(transforms=[moving]))
             for publisher, msg in messages:
                 publisher.publish(msg)
             pause = PERIOD_S
@@ -279,10 +296,16 @@ SCRIPTS = {
     'info_offset': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'info_offset_ns': 8_000_000,
         'steps': [('background', 6), ('person', 30)]},
-    # calibration from a rig file: no camera_pose topic at all
+    # the optical frames on /tf_static in a 'rig' frame, the rig in 'map' on /tf only (with
+    # every set, as a robot's odometry): no camera_pose
+    'tf_moving': {
+        'cameras': ['cam0', 'cam1'], 'posed': [], 'tf_parent': 'map', 'tf_rig': 'rig',
+        'steps': [('background', 6), ('person', 10)]},
+    # calibration from a rig file: no camera_pose topic at all; 20 person sets, 50 ms apart
+    # in stamp, so that outputs at 5 Hz come several times
     'calibration_file': {
         'cameras': ['cam0', 'cam1'], 'posed': [],
-        'steps': [('background', 6), ('person', 10)]},
+        'steps': [('background', 6), ('person', 20)]},
 }
 
 if __name__ == '__main__':

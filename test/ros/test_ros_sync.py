@@ -258,3 +258,27 @@ def test_a_jump_forward_beyond_jump_forward_s_starts_the_synchroniser_again():
     assert sync.jumps == 1 and sync.last_jump[2:] == (9_050 * 10**6, 60_000 * 10**6)
     with pytest.raises(ConfigError, match='jump_forward_s'):
         SyncSettings(jump_forward_s=-1.0)
+
+
+def test_stamp_rate_lets_sets_through_at_the_rate_of_their_stamps():
+    from hmmapf_ros.ros.sync import StampRate
+    period_ns = 1_000_000_000 // 60          # a 60 fps camera: 16.666666 ms
+    stamps = [10**12 + round(k * 1e9 / 60) for k in range(121)]
+    for rate_hz, every in ((15.0, 4), (10.0, 6), (0.0, 1)):
+        gate = StampRate(rate_hz)
+        shown = []
+        for stamp in stamps:
+            if gate.due(stamp):
+                gate.passed(stamp)
+                shown.append(stamp)
+        assert shown == stamps[::every], rate_hz
+    # a set that was due but not sent (nobody subscribed) does not count
+    gate = StampRate(10.0)
+    assert gate.due(stamps[0]) and gate.due(stamps[1])
+    gate.passed(stamps[1])
+    assert not gate.due(stamps[2]) and gate.due(stamps[1] + 6 * period_ns)
+    # a stamp behind the last one shown (a bag looped) passes at once
+    assert gate.due(stamps[0])
+    for bad in (-1.0, float('nan'), float('inf'), True, '10'):
+        with pytest.raises(ConfigError, match='rate_hz'):
+            StampRate(bad)
