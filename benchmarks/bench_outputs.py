@@ -8,7 +8,10 @@ host slows both alike): the per-element messages (:func:`outputs.transforms` of
 (``serialize_message``, the work ``Publisher.publish`` does with a message object), against
 :class:`outputs.BodyFrames` / :class:`outputs.BodyMarkerArray`, which write the arrays into
 serialised bytes (what the node publishes). The pose, forward kinematics and markers are the
-same for both and not timed. Run from the repository after scripts/build.sh, with
+same for both and not timed. Last, what the executor thread spent per set when the tracker
+read all of /tf (before ``moving_cameras``): deserialising its own 25-frame TFMessage
+(``deserialize_message``, as rclpy does before a callback) and storing each transform in its
+TransformTree, as ``TrackerNode._on_tf`` did. Run from the repository after scripts/build.sh, with
 scripts/env.sh sourced.
 """
 
@@ -22,7 +25,9 @@ def main(argv=None):
     parser.add_argument('--sets', type=int, default=2000)
     args = parser.parse_args(argv)
     import numpy as np
-    from rclpy.serialization import serialize_message
+    from rclpy.serialization import deserialize_message, serialize_message
+    from tf2_msgs.msg import TFMessage
+    from hmmapf_ros.camera.transforms import TransformTree
     from hmmapf_ros.body import default_body_shape, forward_kinematics
     from hmmapf_ros.body.urdf import part_frames
     from hmmapf_ros.evaluation.experiments import cpu_model
@@ -39,7 +44,16 @@ def main(argv=None):
             type('E', (), {'mean_markers': m})(), shape, s, geometry=g)),
         'markers from arrays': lambda g, m, s: markers.serialize(g, m, shape, s),
     }
+    tree = TransformTree()
+
+    def take_in(data):
+        for item in deserialize_message(data, TFMessage).transforms:
+            t, q = item.transform.translation, item.transform.rotation
+            tree.set(item.header.frame_id, item.child_frame_id, [t.x, t.y, t.z],
+                     [q.x, q.y, q.z, q.w])
+
     times = {name: [] for name in ways}
+    times['own /tf taken in'] = []
     for k in range(args.sets):
         pose = np.zeros(31)
         pose[3:6] = rng.uniform(-1.0, 1.0, 3) + [0.0, 0.0, 0.9]
@@ -50,6 +64,10 @@ def main(argv=None):
             began = time.perf_counter()
             way(geometry, geometry.markers[0], stamp_ns)
             times[name].append(time.perf_counter() - began)
+        data = frames.serialize(geometry, stamp_ns)
+        began = time.perf_counter()
+        take_in(data)
+        times['own /tf taken in'].append(time.perf_counter() - began)
     print(f'CPU: {cpu_model()}; {args.sets} sets, microseconds per set (median / 95th '
           'percentile), the ways interleaved set by set')
     medians = {}

@@ -20,6 +20,12 @@ whole machine stalled, not only the tracker) or of a probe, or near neither (the
 own). A stall's burst takes 150-250 ms to drain (``--stall``), so for each lost set it also
 prints how long before the set was published the last machine stall of 40 ms or more ended.
 
+``--viewer`` makes the listener subscribe to ``/hmmapf/visualization`` too, as RViz would, so
+that the tracker builds its MarkerArray (at its ``visualization_rate_hz``). The tracker's own
+figure of its publish path (every output of a set built and sent, median ms per set, from its
+/diagnostics ``publish_ms``) is printed with the CPU per thread; ``tracker`` is the executor
+thread's name.
+
 ``--evidence-nodes`` runs one ``evidence`` node per camera and the tracker with
 ``input_mode:=evidence``, so the per-camera work is in other processes (no shared GIL).
 
@@ -156,6 +162,10 @@ node.create_subscription(PoseEstimate, '/hmmapf/estimate', on_estimate, QoSProfi
 node.create_subscription(CameraInfo, '/cam0/camera_info', on_input,
                          QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
 node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, QoSProfile(depth=10))
+if len(sys.argv) > 2 and sys.argv[2] == 'viewer':
+    from visualization_msgs.msg import MarkerArray
+    node.create_subscription(MarkerArray, '/hmmapf/visualization', lambda m: None,
+                             QoSProfile(depth=10))
 end = time.time() + float(sys.argv[1])
 while time.time() < end:
     rclpy.spin_once(node, timeout_sec=0.05)
@@ -182,6 +192,8 @@ def main(argv=None):
                         help='stop the tracker process for MS ms every --stall-period s while '
                              'the person is tracked (default: no stalls)')
     parser.add_argument('--stall-period', type=float, default=1.0, metavar='S')
+    parser.add_argument('--viewer', action='store_true',
+                        help='the listener also subscribes to /hmmapf/visualization (as RViz)')
     parser.add_argument('--evidence-nodes', action='store_true',
                         help='one evidence node per camera, the tracker with '
                              'input_mode:=evidence (it only filters)')
@@ -215,7 +227,8 @@ def main(argv=None):
         + (['-p', 'input_mode:=evidence'] if args.evidence_nodes else []),
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     duration = (args.frames + 40) / 60.0
-    listener = subprocess.Popen([sys.executable, '-P', '-c', LISTENER, str(duration + 12)],
+    listener = subprocess.Popen([sys.executable, '-P', '-c', LISTENER, str(duration + 12)]
+                                + (['viewer'] if args.viewer else []),
                                 env=env, stdout=subprocess.PIPE, text=True)
     # One probe pinned to each CPU: a stall of one virtual CPU delays the probe on it.
     cpus = sorted(os.sched_getaffinity(0))
@@ -257,6 +270,8 @@ def main(argv=None):
         process.wait(timeout=20)
     result = json.loads(out)
     latency = np.array(result['latencies'][40:]) * 1000     # the tracked frames
+    if latency.size == 0:           # a host too busy to answer a tracked set: say so, go on
+        latency = np.array([float('nan')])
     sets = args.frames + 40
     print(f'CPU: {cpu_model()}, {os.cpu_count()} cores')
     print(f'{args.cameras} cameras 640x480 at 60 fps, HMM-APF {args.particles} x 5, evidence '
@@ -279,6 +294,10 @@ def main(argv=None):
         print('tracker CPU by thread while tracking (cores; threads of one name summed): '
               + ', '.join(f'{name} {cores:.2f}' for cores, name in reversed(threads)
                           if cores >= 0.005))
+    diag = result['diag']
+    print(f'publish path (tracker /diagnostics publish_ms, median per set): '
+          f'{diag.get("publish_ms", "not reported")} ms; MarkerArrays published: '
+          f'{diag.get("visualizations_published", "not reported")}')
     played_s = samples[-1][0] - samples[0][0]
     steal = steal_seconds() - steal_before
     print(f'on the same machine meanwhile: player CPU {player_cpu / played_s:.2f} cores, '

@@ -434,9 +434,11 @@ class TrackerNode(Node):
             pose, source = self.poses.get(cam), 'topic'
         if pose is None:
             topic = self.resolve_topic_name(f'{cam}/camera_pose')
+            tf = '/tf_static or /tf' if self.p['moving_cameras'] else \
+                '/tf_static (/tf is read with moving_cameras:=true)'
             self._warn(('pose', cam), f'no {topic} yet (transient local) and no transform '
                        f'{self.p["world_frame"]} -> {info.header.frame_id or "(no frame_id)"} '
-                       f'on /tf_static or /tf: {cam} is left out until one arrives')
+                       f'on {tf}: {cam} is left out until one arrives')
             return None
         key = (source, conversions.calibration_key(info, pose))
         cached = self.camera_cache.get(cam)
