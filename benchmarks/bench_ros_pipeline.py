@@ -294,6 +294,12 @@ def main(argv=None):
         print('tracker CPU by thread while tracking (cores; threads of one name summed): '
               + ', '.join(f'{name} {cores:.2f}' for cores, name in reversed(threads)
                           if cores >= 0.005))
+    # The executor thread's CPU time over the playback, per set
+    # played: it takes every set's messages in, processed or not, so this is less moved by a
+    # busy host than the cores while tracking.
+    executor_s = samples[-1][2].get('tracker', 0.0) - samples[0][2].get('tracker', 0.0)
+    print(f'executor thread (\'tracker\') CPU over the playback: {executor_s:.2f} s, '
+          f'{1000 * executor_s / sets:.2f} ms per set played')
     diag = result['diag']
     print(f'publish path (tracker /diagnostics publish_ms, median per set): '
           f'{diag.get("publish_ms", "not reported")} ms; MarkerArrays published: '
