@@ -36,7 +36,7 @@ from visualization_msgs.msg import MarkerArray
 
 from hmmapf_ros.activity.model_file import ActivityModel
 from hmmapf_ros.body import BodyShape, default_body_shape, forward_kinematics
-from hmmapf_ros.body.urdf import body_urdf, part_frames
+from hmmapf_ros.body.urdf import body_urdf
 from hmmapf_ros.camera import matrix_to_quaternion
 from hmmapf_ros.camera.rig import load_rig
 from hmmapf_ros.camera.transforms import TransformTree
@@ -44,7 +44,6 @@ from hmmapf_ros.errors import HmmapfError
 from hmmapf_ros.msg import MarkerSet, PoseEstimate
 from hmmapf_ros.nodes._startup import spin_node, StartupError, wants_help
 from hmmapf_ros.ros import conversions, outputs
-from hmmapf_ros.ros.outputs import BodyFrames, BodyMarkerArray
 from hmmapf_ros.ros.node_parameters import (
     EDGES_TOPIC as EDGES, EVIDENCE_INFO_TOPIC as EVIDENCE_INFO, SILHOUETTE_TOPIC as SILHOUETTE,
     TRACKER_PARAMETERS, TrackerNodeSettings)
@@ -205,9 +204,9 @@ class TrackerNode(Node):
         # only for moving cameras: it carries this node's own 25 body frames of every set.
         self.tf_tree = TransformTree()
         self._camera_frames = set()     # the optical frames looked up on TF
-        self._body_frames = BodyFrames(node.frame_prefix, node.world_frame)
+        self._body_frames = outputs.BodyFrames(node.frame_prefix, node.world_frame)
         self._own_frames = frozenset(self._body_frames.names)
-        self._body_markers = BodyMarkerArray(node.world_frame)
+        self._body_markers = outputs.BodyMarkerArray(node.world_frame)
         self.create_subscription(TFMessage, '/tf_static', self._on_tf_static, tf_static_qos())
         if node.moving_cameras:
             self.create_subscription(TFMessage, '/tf', self._on_tf, tf_qos())

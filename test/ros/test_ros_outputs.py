@@ -74,7 +74,7 @@ def test_body_frames_from_arrays_equal_the_per_element_tf_message(out, rng, pref
     from hmmapf_ros.body.urdf import part_frames
     shape = default_body_shape()
     frames = out.BodyFrames(prefix, parent)
-    for k in range(5):
+    for _ in range(5):
         geometry = forward_kinematics(_walk_pose(rng), shape)
         stamp_ns = int(rng.integers(0, 2**31 - 1)) * 10**9 + int(rng.integers(0, 10**9))
         got = _deserialize(frames.serialize(geometry, stamp_ns), TFMessage)
@@ -143,7 +143,6 @@ def test_a_template_writes_exactly_the_values_given(rng):
 
 
 def test_a_stamp_outside_the_time_range_is_refused(out):
-    from hmmapf_ros.body import default_body_shape
     geometry = forward_kinematics(np.zeros(31), default_body_shape())
     with pytest.raises(ConfigError, match='stamp'):
         out.BodyFrames().serialize(geometry, -1)
