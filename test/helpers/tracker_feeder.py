@@ -297,10 +297,11 @@ SCRIPTS = {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'info_offset_ns': 8_000_000,
         'steps': [('background', 6), ('person', 30)]},
     # the optical frames on /tf_static in a 'rig' frame, the rig in 'map' on /tf only (with
-    # every set, as a robot's odometry): no camera_pose
+    # every set, as a robot's odometry): no camera_pose; 16 person sets, as the tracker then
+    # also takes in /tf (its own frames among it) on a host that may be busy
     'tf_moving': {
         'cameras': ['cam0', 'cam1'], 'posed': [], 'tf_parent': 'map', 'tf_rig': 'rig',
-        'steps': [('background', 6), ('person', 10)]},
+        'steps': [('background', 6), ('person', 16)]},
     # calibration from a rig file: no camera_pose topic at all; 20 person sets, 50 ms apart
     # in stamp, so that outputs at 5 Hz come several times
     'calibration_file': {
