@@ -22,8 +22,8 @@ prints how long before the set was published the last machine stall of 40 ms or 
 
 ``--viewer`` makes the listener subscribe to ``/hmmapf/visualization`` too, as RViz would, so
 that the tracker builds its MarkerArray (at its ``visualization_rate_hz``). The tracker's own
-figure of its publish path (every output of a set built and sent, median ms per set, from its
-/diagnostics ``publish_ms``) is printed with the CPU per thread; ``tracker`` is the executor
+figure of its publish path (every output of a set built and sent, median CPU ms per set, from
+its /diagnostics ``publish_ms``) is printed with the CPU per thread; ``tracker`` is the executor
 thread's name.
 
 ``--evidence-nodes`` runs one ``evidence`` node per camera and the tracker with
@@ -301,7 +301,7 @@ def main(argv=None):
     print(f'executor thread (\'tracker\') CPU over the playback: {executor_s:.2f} s, '
           f'{1000 * executor_s / sets:.2f} ms per set played')
     diag = result['diag']
-    print(f'publish path (tracker /diagnostics publish_ms, median per set): '
+    print(f'publish path (tracker /diagnostics publish_ms, median CPU time per set): '
           f'{diag.get("publish_ms", "not reported")} ms; MarkerArrays published: '
           f'{diag.get("visualizations_published", "not reported")}')
     played_s = samples[-1][0] - samples[0][0]

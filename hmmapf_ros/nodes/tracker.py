@@ -169,7 +169,7 @@ class TrackerNode(Node):
         self.out_times = deque(maxlen=300)
         self.latency_s = deque(maxlen=300)
         self.processing_s = deque(maxlen=300)
-        self.publish_s = deque(maxlen=300)      # the publish path's time per set
+        self.publish_s = deque(maxlen=300)      # the publish path's CPU time per set
         self.published = {'visualizations': 0, 'debug_images': 0}
         self._visual_rate = StampRate(node.visualization_rate_hz)
         self.last_status = TrackStatus.WAITING_FOR_BACKGROUND
@@ -542,9 +542,10 @@ class TrackerNode(Node):
         for cam, problem in result.problems:
             self._warn(('input', cam), f'{cam}: frame at {synced.stamp_ns} ns skipped: '
                        f'{problem}')
-        began = time.perf_counter()
+        # CPU time of this thread: the output work itself, not the waits for the GIL.
+        began = time.thread_time()
         self._publish(result, synced.stamp_ns, work.messages)
-        self.publish_s.append(time.perf_counter() - began)
+        self.publish_s.append(time.thread_time() - began)
         now = time.monotonic()
         self.stats['processed'] += 1
         self.out_times.append(now)

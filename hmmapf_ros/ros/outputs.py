@@ -360,7 +360,8 @@ class TrackerHealth:
         Seconds since the last image of any camera (inf if none).
     last_problem : str
     publish_s : float
-        Median time of a set's publish path (every output built and sent; NaN before any).
+        Median CPU time of a set's publish path (every output built and sent, on the thread
+        that sends them; NaN before any).
     visualizations, debug_images : int
         MarkerArrays and debug images published (they are only for someone, and at most at
         ``visualization_rate_hz``).
