@@ -9,7 +9,9 @@ distortion.
 """
 
 from hmmapf_ros.camera.model import (
-    Camera, DISTORTION_MODELS, matrix_to_quaternion, MIN_DEPTH_M, quaternion_to_matrix)
+    Camera, DISTORTION_MODELS, matrices_to_quaternions, matrix_to_quaternion, MIN_DEPTH_M,
+    quaternion_to_matrix)
 
-__all__ = ['Camera', 'DISTORTION_MODELS', 'matrix_to_quaternion', 'MIN_DEPTH_M',
+__all__ = ['Camera', 'DISTORTION_MODELS', 'matrices_to_quaternions', 'matrix_to_quaternion',
+           'MIN_DEPTH_M',
            'quaternion_to_matrix']
