@@ -14,6 +14,7 @@ from hmmapf_ros.ros.parameters import (
 from hmmapf_ros.tracking.scheduler import QueueSettings
 from hmmapf_ros.ros.sync import SyncSettings
 from helpers.paths import REPO
+from helpers.ros import require_built_package
 
 # A valid instance of every settings root (the player and recorder have required fields).
 BASES = {LiveSettings: LiveSettings(), TrackerNodeSettings: TrackerNodeSettings(),
@@ -84,3 +85,42 @@ def test_values_become_settings_and_bad_ones_are_refused_with_the_reason():
     assert refusal(by_name['cameras'], ['rig/left', 'cam0'], TrackerNodeSettings()) is None
     for bad in (['/rig/left'], ['rig//left'], ['rig/'], ['2cam'], ['rig/left-1']):
         assert 'relative ROS names' in refusal(by_name['cameras'], bad, TrackerNodeSettings())
+
+
+INTEGER_RANGES = [s for s in ALL_SPECS if s.range is not None and isinstance(s.default, int)
+                  and not isinstance(s.default, bool)]
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('spec', INTEGER_RANGES, ids=lambda s: s.name)
+def test_each_integer_range_is_declared_to_rclpy_with_both_ends_and_no_more(spec):
+    """Both ends of an integer range are accepted at start-up by a real rclpy node, as the
+    generated config files state, and one past either end is refused."""
+    require_built_package()
+    import random
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.exceptions import ParameterException
+    from rclpy.parameter import Parameter
+    from hmmapf_ros.ros.parameters import declare
+    low, high = spec.range
+    assert f'Range [{low}, {high}]' in config_yaml([spec], '')
+    context = Context()
+    rclpy.init(context=context, domain_id=random.SystemRandom().randint(101, 200))
+    try:
+        def declared(value):
+            node = rclpy.create_node(
+                'range_check', context=context, start_parameter_services=False,
+                parameter_overrides=[Parameter(spec.name, Parameter.Type.INTEGER, value)])
+            try:
+                return declare(node, [spec])[spec.name]
+            finally:
+                node.destroy_node()
+
+        assert declared(low) == low
+        assert declared(high) == high
+        for outside in (low - 1, high + 1):
+            with pytest.raises(ParameterException):
+                declared(outside)
+    finally:
+        rclpy.shutdown(context=context)
