@@ -112,6 +112,26 @@ def test_crossover_swaps_whole_groups_between_pairs(rng):
     np.testing.assert_array_equal(crossover(particles, groups, 0.0, rng), particles)
 
 
+def test_crossover_chooses_every_group_equally_often_at_the_given_rate(rng):
+    # Particle i holds i in every column: a changed block shows which group a pair swapped.
+    n, d, rate, n_draws = 2000, 6, 0.5, 20
+    groups = ((0, 1), (2, 3, 4), (5,))
+    particles = np.repeat(np.arange(n, dtype=np.float64)[:, None], d, axis=1)
+    counts = np.zeros(len(groups), dtype=int)
+    for _ in range(n_draws):
+        changed = crossover(particles, groups, rate, rng) != particles
+        for g, columns in enumerate(groups):
+            block = changed[:, columns]
+            assert np.all(block.all(axis=1) == block.any(axis=1))     # whole groups only
+            counts[g] += block.all(axis=1).sum() // 2                 # two rows per pair
+        assert changed.sum(axis=1).max() <= max(len(c) for c in groups)   # one group a pair
+    # Each of the n // 2 pairs swaps with probability rate, one group chosen uniformly:
+    # counts[g] ~ Binomial(n_pairs, rate / len(groups)); 5 standard deviations either side.
+    n_pairs = n_draws * (n // 2)
+    p = rate / len(groups)
+    np.testing.assert_allclose(counts, n_pairs * p, atol=5 * np.sqrt(n_pairs * p * (1 - p)))
+
+
 # ------------------------------------------------------------------ Eqs. 10-12
 def test_layer_scale_follows_eq_10():
     assert layer_scale(5, 5, 0.5) == 1.0
