@@ -44,7 +44,25 @@ def _feed(tracker_args, script, log=None):
         finally:
             assert _stop(tracker) == 0
     assert feeder.returncode == 0, feeder.stderr
+    print(feeder.stdout)                     # shown when a test fails
     return [json.loads(line) for line in feeder.stdout.splitlines()]
+
+
+# A paced feeder script (tracker_feeder.py) sends a set only once the tracker has answered the
+# one before, so that every set is processed whatever the machine's speed. Meanwhile the
+# cameras are silent: on a busy machine longer than the default camera_timeout_s, and such a
+# pause is not a camera gone.
+PACED = ['-p', 'camera_timeout_s:=30.0']
+FIRST_STAMP = 1_000_000_000_000
+SET_NS = 50_000_000
+
+
+def _answered(lines, n_sets):
+    """The estimates and summary of a paced run; every one of its n_sets sets answered once."""
+    estimates, summary = lines[:-1], lines[-1]['summary']
+    assert summary['unanswered'] == [], summary['unanswered']
+    assert len(estimates) == n_sets, [e['status'] for e in estimates]
+    return estimates, summary
 
 
 def test_bad_input_is_logged_and_the_node_carries_on(tmp_path):
@@ -122,7 +140,7 @@ def test_compressed_images_are_read_when_no_raw_ones_are_offered(tmp_path):
     env = isolated_ros_env()
     log = tmp_path / 'tracker.log'
     args = [_tracker_exe(), '--ros-args', '-p', 'background_frames:=5', '-p', 'n_particles:=20',
-            '-p', 'evidence_scale:=1.0', '-p', 'init_mode:=auto']
+            '-p', 'evidence_scale:=1.0', '-p', 'init_mode:=auto'] + PACED
     with open(log, 'w') as stream:
         tracker = subprocess.Popen(args, env=env, stdout=stream, stderr=subprocess.STDOUT)
         try:
@@ -132,8 +150,9 @@ def test_compressed_images_are_read_when_no_raw_ones_are_offered(tmp_path):
         finally:
             assert _stop(tracker) == 0
     assert feeder.returncode == 0, feeder.stderr
-    lines = [json.loads(line) for line in feeder.stdout.splitlines()]
-    estimates, summary = lines[:-1], lines[-1]['summary']
+    # the sets with a corrupt cam1 frame are answered too, from cam0 alone
+    estimates, summary = _answered([json.loads(line) for line in feeder.stdout.splitlines()],
+                                   16)
     assert summary['compressed_subscribers'] == ['hmmapf_tracker']
     assert summary['raw_subscribers'] == []
     assert sum(e['status'] == 3 and e['n_cameras'] == 2 for e in estimates) >= 4
@@ -146,9 +165,8 @@ def test_a_camera_publishing_best_effort_feeds_the_tracker():
     """Many drivers publish with the sensor-data QoS (best effort): the tracker must match."""
     require_built_package()
     args = [_tracker_exe(), '--ros-args', '-p', 'background_frames:=5', '-p', 'n_particles:=20',
-            '-p', 'init_mode:=auto']
-    lines = _feed(args, 'best_effort')
-    estimates, summary = lines[:-1], lines[-1]['summary']
+            '-p', 'init_mode:=auto'] + PACED
+    estimates, summary = _answered(_feed(args, 'best_effort'), 22)
     assert {'node': 'hmmapf_tracker', 'reliability': 'best_effort'} in \
         summary['image_subscriptions']
     # the body's URDF, latched, with the 31 JointState names as its moving joints
@@ -165,7 +183,7 @@ def test_two_trackers_in_their_own_namespaces_run_side_by_side():
     require_built_package()
     env = isolated_ros_env()
     common = ['-p', 'background_frames:=5', '-p', 'n_particles:=20', '-p', 'init_mode:=auto',
-              '-p', 'diagnostics_period_s:=0.2']
+              '-p', 'diagnostics_period_s:=0.2'] + PACED
     trackers = [subprocess.Popen([_tracker_exe(), '--ros-args', '-r', f'__ns:=/{side}',
                                   '-p', f'frame_prefix:={side}/'] + common,
                                  env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -183,7 +201,8 @@ def test_two_trackers_in_their_own_namespaces_run_side_by_side():
     for side, (stdout, stderr) in out.items():
         assert feeders[side].returncode == 0, stderr
         lines[side] = [json.loads(line) for line in stdout.splitlines()]
-    left, right = lines['left'][:-1], lines['right'][:-1]
+    left, _ = _answered(lines['left'], 22)          # each feeder paced on its own tracker
+    right, _ = _answered(lines['right'], 16)
     # the left tracker saw only the walk, the right one only its empty room
     assert sum(e['status'] == 3 for e in left) >= 5
     assert right and not any(e['status'] == 3 or e['has_pose'] for e in right)
@@ -204,9 +223,8 @@ def test_camera_extrinsics_come_from_tf_static_in_the_world_frame():
     """No camera_pose topic, no rig file: each optical frame's pose in world_frame on TF."""
     require_built_package()
     args = [_tracker_exe(), '--ros-args', '-p', 'world_frame:=map', '-p', 'background_frames:=5',
-            '-p', 'n_particles:=20', '-p', 'init_mode:=auto']
-    lines = _feed(args, 'tf_extrinsics')
-    estimates, summary = lines[:-1], lines[-1]['summary']
+            '-p', 'n_particles:=20', '-p', 'init_mode:=auto'] + PACED
+    estimates, summary = _answered(_feed(args, 'tf_extrinsics'), 16)
     tracked = [e for e in estimates if e['status'] == 3]
     assert len(tracked) >= 5 and all(e['n_cameras'] == 2 for e in tracked)
     assert summary['tf_parents'] == ['map']          # the body's frames in that world frame
@@ -216,16 +234,18 @@ def test_a_replayed_input_whose_stamps_jump_back_is_tracked_again(tmp_path):
     require_built_package()
     log = tmp_path / 'tracker.log'
     args = [_tracker_exe(), '--ros-args', '-p', 'background_frames:=5', '-p', 'n_particles:=20',
-            '-p', 'init_mode:=auto']
-    estimates = _feed(args, 'replayed', log)[:-1]
-    first = 1_000_000_000_000
-    # each pass's person sets are stamped 7..14 sets after the start
-    person = {first + 50_000_000 * k for k in range(7, 15)}
-    tracked = [e['stamp'] for e in estimates if e['status'] == 3 and e['stamp'] in person]
-    pass_two = tracked[tracked.index(max(tracked)) + 1:] if tracked else []
-    # Tracked in both passes. Automatic initialisation takes 2-5 of a pass's 8 person sets (a
-    # clean-clone CI run saw 4 tracked in the first pass and 2 in the second).
-    assert len(tracked) >= 5 and len(pass_two) >= 2, tracked
+            '-p', 'init_mode:=auto'] + PACED
+    estimates, _ = _answered(_feed(args, 'replayed', log), 28)
+    # each pass: 6 background sets, then 8 person sets stamped 7..14 sets after the start
+    stamps = [FIRST_STAMP + SET_NS * k for k in range(1, 15)]
+    assert [e['stamp'] for e in estimates] == stamps + stamps
+    person = set(stamps[6:])
+    passes = estimates[:14], estimates[14:]
+    tracked = [[e['stamp'] for e in one if e['status'] == 3 and e['stamp'] in person]
+               for one in passes]
+    # Tracked in both passes, after the jump as before it: automatic initialisation takes the
+    # first person set or two of a pass, and the rest are tracked.
+    assert all(len(one) >= 5 for one in tracked), tracked
     text = log.read_text()
     assert text.count('time jumped back') == 1 and 'Traceback' not in text
 
@@ -234,13 +254,15 @@ def test_a_background_learned_with_the_person_in_view_is_learned_anew_after_a_ju
     require_built_package()
     log = tmp_path / 'tracker.log'
     args = [_tracker_exe(), '--ros-args', '-p', 'background_frames:=5', '-p', 'n_particles:=20',
-            '-p', 'init_mode:=auto', '-p', 'relearn_background_on_jump:=true']
-    estimates = _feed(args, 'person_first', log)[:-1]
-    first = 1_000_000_000_000
+            '-p', 'init_mode:=auto', '-p', 'relearn_background_on_jump:=true'] + PACED
+    estimates, _ = _answered(_feed(args, 'person_first', log), 28)
     # after the rewind: 6 empty sets (the new background), then 8 person sets
-    person = {first + 50_000_000 * k for k in range(7, 15)}
+    person = {FIRST_STAMP + SET_NS * k for k in range(7, 15)}
     jumped = next(i for i in range(1, len(estimates))
                   if estimates[i]['stamp'] < estimates[i - 1]['stamp'])
+    assert jumped == 14 and estimates[jumped]['stamp'] == FIRST_STAMP + SET_NS
+    # the background learned anew from the first 5 empty sets, then the person tracked
+    assert [e['status'] for e in estimates[jumped:jumped + 5]] == [0] * 5
     tracked = [e for e in estimates[jumped:] if e['status'] == 3 and e['stamp'] in person]
     assert len(tracked) >= 3, [e['status'] for e in estimates]
     text = log.read_text()
@@ -269,8 +291,8 @@ def test_camera_info_stamped_off_its_image_is_named_and_paired_by_arrival_on_req
 def test_camera_names_may_hold_a_namespace():
     require_built_package()
     args = [_tracker_exe(), '--ros-args', '-p', 'cameras:=[rig/left, rig/right]',
-            '-p', 'background_frames:=5', '-p', 'n_particles:=20', '-p', 'init_mode:=auto']
-    estimates = _feed(args, 'rig_names')[:-1]
+            '-p', 'background_frames:=5', '-p', 'n_particles:=20', '-p', 'init_mode:=auto'] + PACED
+    estimates, _ = _answered(_feed(args, 'rig_names'), 16)
     tracked = [e for e in estimates if e['status'] == 3]
     assert len(tracked) >= 5 and all(e['n_cameras'] == 2 for e in tracked)
 
@@ -284,9 +306,8 @@ def test_calibration_from_a_rig_file_and_the_visual_outputs(tmp_path):
     rig.write_text(yaml.safe_dump(rig_to_dict(CameraRig(ConeScene('07_01', n_frames=30).cameras))))
     args = [_tracker_exe(), '--ros-args', '-p', f'calibration_file:={rig}',
             '-p', 'background_frames:=5', '-p', 'n_particles:=20', '-p', 'evidence_scale:=1.0',
-            '-p', 'publish_debug_images:=true', '-p', 'init_mode:=auto']
-    lines = _feed(args, 'calibration_file')
-    estimates, summary = lines[:-1], lines[-1]['summary']
+            '-p', 'publish_debug_images:=true', '-p', 'init_mode:=auto'] + PACED
+    estimates, summary = _answered(_feed(args, 'calibration_file'), 16)
     tracked = [e for e in estimates if e['status'] == 3]
     assert len(tracked) >= 5 and all(e['n_cameras'] == 2 for e in tracked)
     # the model overlaid on cam0's image, and 10 cones + a stick figure for RViz

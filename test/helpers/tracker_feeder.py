@@ -9,6 +9,12 @@ with ``-r __ns:=/left``.
 Scripts are defined in SCRIPTS below: the cameras to publish, whether to publish their
 camera_pose, and a list of (what, frames) steps. The last line printed is a JSON summary of the
 debug images and visualization messages received.
+
+A script marked ``paced`` publishes a set only once the tracker has answered the one before on
+/hmmapf/estimate (an estimate with its stamp, received after it was published), or after
+PACE_TIMEOUT_S: every set is then processed whatever the machine's speed, and the tests can
+assert what was tracked rather than how many sets a busy machine kept up with. The summary's
+``unanswered`` lists the stamps of the sets the tracker did not answer in time.
 """
 
 import json
@@ -26,6 +32,7 @@ from hmmapf_ros.ros import conversions  # noqa: E402
 from hmmapf_ros.ros.qos import latched_qos, output_qos, sensor_qos, tf_qos  # noqa: E402
 
 PERIOD_S = 0.06
+PACE_TIMEOUT_S = 20.0
 
 
 def main(script, namespace=''):
@@ -91,7 +98,7 @@ def main(script, namespace=''):
     summary = {'debug_images': 0, 'debug_size': None, 'visualizations': 0, 'vis_markers': 0,
                'vis_cleared': 0, 'diagnostics': [], 'joint_frame_ids': [],
                'descriptions': 0, 'description_joints': 0, 'description_root': None,
-               'tf_frames': [], 'tf_parents': []}
+               'tf_frames': [], 'tf_parents': [], 'unanswered': []}
 
     def on_debug(msg):
         summary['debug_images'] += 1
@@ -135,8 +142,9 @@ def main(script, namespace=''):
     node.create_subscription(String, f'{ns}/robot_description', on_description, latched_qos())
     node.create_subscription(TFMessage, '/tf', on_tf, tf_qos())
     deadline = time.monotonic() + 30
-    while time.monotonic() < deadline and any(
-            p.get_subscription_count() == 0 for p in (images or compressed).values()):
+    while time.monotonic() < deadline and (any(
+            p.get_subscription_count() == 0 for p in (images or compressed).values()) or (
+            spec.get('paced') and node.count_publishers(f'{ns}/hmmapf/estimate') == 0)):
         rclpy.spin_once(node, timeout_sec=0.1)
     time.sleep(1.0)
     # How the tracker subscribes to the images, as the graph reports it.
@@ -195,13 +203,23 @@ def main(script, namespace=''):
                         img.header = info.header
                         publisher = compressed[n]
                 messages += [(publisher, img), (infos[n], info)]
-            sets.append(messages)
+            sets.append((stamp, messages))
         steps.append((what, sets))
     for what, sets in steps:
         burst = what == 'burst'        # published back to back, no pause between sets
-        for i, messages in enumerate(sets):
+        for i, (set_stamp, messages) in enumerate(sets):
+            n_before = len(received)
             for publisher, msg in messages:
                 publisher.publish(msg)
+            if spec.get('paced'):
+                # A replayed input repeats its stamps: only an answer received since counts.
+                end = time.monotonic() + PACE_TIMEOUT_S
+                while not any(r['stamp'] == set_stamp for r in received[n_before:]):
+                    if time.monotonic() > end:
+                        summary['unanswered'].append(set_stamp)
+                        break
+                    rclpy.spin_once(node, timeout_sec=0.005)
+                continue
             pause = PERIOD_S
             if burst:
                 # Back to back; after the last one a quiet second, as when input resumes after
@@ -247,33 +265,34 @@ SCRIPTS = {
     # cameras that offer compressed images only (PNG), two of cam1's corrupt
     'compressed_only': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'compressed_only': True,
+        'paced': True,
         'steps': [('background', 6), ('person', 4), ('corrupt_compressed', 2), ('person', 4)]},
-    # a camera driver that publishes with the sensor-data QoS (best effort); 16 person sets,
-    # as two trackers and two feeders share the host's two cores in the namespace test
+    # a camera driver that publishes with the sensor-data QoS (best effort), 16 person sets
     'best_effort': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'best_effort': True,
+        'paced': True,
         'steps': [('background', 6), ('person', 16)]},
     # cameras named with a namespace of their own: rig/left/image_raw, ...
     'rig_names': {
-        'cameras': ['rig/left', 'rig/right'], 'posed': ['rig/left', 'rig/right'],
+        'cameras': ['rig/left', 'rig/right'], 'posed': ['rig/left', 'rig/right'], 'paced': True,
         'steps': [('background', 6), ('person', 10)]},
     # extrinsics from TF only: the optical frames in 'map' on /tf_static, no camera_pose
     'tf_extrinsics': {
-        'cameras': ['cam0', 'cam1'], 'posed': [], 'tf_parent': 'map',
+        'cameras': ['cam0', 'cam1'], 'posed': [], 'tf_parent': 'map', 'paced': True,
         'steps': [('background', 6), ('person', 10)]},
     # a bag played twice with its recorded stamps: the stamps jump back to the start
     'replayed': {
-        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'],
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'paced': True,
         'steps': [('background', 6), ('person', 8), ('rewind', 0), ('background', 6),
                   ('person', 8)]},
     # a tracker started while the person is in view learns them into its background; the
     # input then starts again (stamps jump back 0.65 s, beyond jump_back_s) with the empty room
     'person_first': {
-        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'],
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'paced': True,
         'steps': [('person', 14), ('rewind', 0), ('background', 6), ('person', 8)]},
     # nobody walks: background, then the empty room (a second tracker's input)
     'empty_room': {
-        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'],
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'paced': True,
         'steps': [('background', 6), ('empty', 10)]},
     # cam1's driver stamps camera_info 8 ms after its image (the default slop is 5 ms)
     'info_offset': {
@@ -281,7 +300,7 @@ SCRIPTS = {
         'steps': [('background', 6), ('person', 30)]},
     # calibration from a rig file: no camera_pose topic at all
     'calibration_file': {
-        'cameras': ['cam0', 'cam1'], 'posed': [],
+        'cameras': ['cam0', 'cam1'], 'posed': [], 'paced': True,
         'steps': [('background', 6), ('person', 10)]},
 }
 
