@@ -9,10 +9,16 @@ Reference: J. Darby, B. Li and N. Costen, "Tracking a walking person using activ
 annealed particle filtering", FG 2008.
 """
 
-from pathlib import Path
-import xml.etree.ElementTree as ElementTree
-
 __all__ = ['__version__']
+
+
+def __getattr__(name):
+    """``__version__``, read when first asked for: importing the package stays instant, so a
+    node's executable is guarded against signals from its first moments (nodes/entry_points)."""
+    if name == '__version__':
+        globals()['__version__'] = version = _read_version()
+        return version
+    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
 
 
 def _read_version():
@@ -22,6 +28,8 @@ def _read_version():
     directory; a source checkout has it at the repository root.
     """
     from importlib import metadata
+    from pathlib import Path
+    import xml.etree.ElementTree as ElementTree
     try:
         return metadata.version('hmmapf_ros')
     except metadata.PackageNotFoundError:
@@ -37,5 +45,3 @@ def _read_version():
             return ElementTree.parse(path).getroot().findtext('version', default='unknown')
     return 'unknown'
 
-
-__version__ = _read_version()

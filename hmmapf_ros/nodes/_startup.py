@@ -50,8 +50,10 @@ def spin_node(program, argv, make_node, before_spin=None):
     node = None
     code = 0
     try:
-        node = make_node()
+        # The executor first: built on a context a signal has shut down, it leaves a traceback
+        # in its __del__ (rclpy's SIGTERM handler shuts the context down and raises nothing).
         executor = SingleThreadedExecutor()
+        node = make_node()
         executor.add_node(node)
         if before_spin is not None:
             before_spin()
@@ -61,9 +63,14 @@ def spin_node(program, argv, make_node, before_spin=None):
     except StartupError as error:
         print(f'{program}: {error}', file=sys.stderr)
         code = 2
+    except Exception:  # noqa: BLE001
+        if rclpy.ok():
+            raise
+        # A signal shut the context down while the node was being built.
     finally:
-        # A second Ctrl-C must not interrupt the clean-up with a traceback.
+        # A second signal must not interrupt the clean-up with a traceback.
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         if node is not None:
             node.stop()
             node.destroy_node()

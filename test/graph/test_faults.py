@@ -9,8 +9,9 @@ breaks one thing and asserts that the system comes back, and what it loses:
   pass's empty frames and tracks again;
 - the player killed and started again (the only publisher gone from the graph and back): the
   tracker, which kept running, tracks again, having logged the jump back once;
-- SIGINT or SIGTERM to the tracker before any input, while it learns the background and while
-  it tracks: exit status 0, no traceback, within seconds;
+- SIGINT or SIGTERM to the tracker during its start-up (from its first line of code on),
+  before any input, while it learns the background and while it tracks: exit status 0, no
+  traceback, within seconds;
 - SIGTERM to the recorder mid-recording: a complete bag (metadata.yaml, MCAP footer).
 
 A camera that stops and returns is covered by ``test_tracker_node.py`` (feeder script
@@ -218,6 +219,32 @@ def test_the_tracker_exits_cleanly_on_a_signal_at_each_stage(graph, loop_bag, st
     tracker.send_signal(signal_number)
     assert tracker.wait(timeout=15) == 0
     assert time.monotonic() - sent < 10
+    assert 'Traceback' not in graph.log(tracker)
+
+
+def _handles(pid, signal_number):
+    """Whether the process has a handler of its own for the signal (SigCgt of /proc)."""
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('SigCgt:'):
+            return bool(int(line.split()[1], 16) >> (signal_number - 1) & 1)
+    return False
+
+
+@pytest.mark.parametrize('delay_s', [0.0, 0.2, 0.5, 1.0, 2.0, 3.5])
+@pytest.mark.parametrize('signal_number', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_at_any_moment_of_the_start_up_exits_0_without_a_traceback(
+        graph, signal_number, delay_s):
+    # From the moment the executable's own code runs (it then handles SIGTERM: before that is
+    # the interpreter's start-up), whatever it is doing: importing numpy, OpenCV or rclpy,
+    # building the model, declaring parameters, creating the node, or spinning.
+    tracker = graph.tracker()
+    end = time.monotonic() + 60
+    while not _handles(tracker.pid, signal.SIGTERM):
+        assert tracker.poll() is None and time.monotonic() < end, graph.log(tracker)
+        time.sleep(0.005)
+    time.sleep(delay_s)
+    tracker.send_signal(signal_number)
+    assert tracker.wait(timeout=30) == 0, graph.log(tracker)
     assert 'Traceback' not in graph.log(tracker)
 
 
