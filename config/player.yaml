@@ -57,3 +57,14 @@
     # Play on at once across the gaps of max_gap_s or more instead of waiting them out (/clock
     # still jumps by the gap). (read-only)
     skip_gaps: false
+    # A topic that answers each set of images, e.g. /hmmapf/estimate (stamped with its input
+    # set): publish the next set only once a message stamped at or after the previous set has
+    # come on it, or after pace_timeout_s, so that every set is processed whatever the
+    # machine's speed; the time waited delays the rest of the bag. With rate 1000 the bag is
+    # played as fast as the answers come. The cameras are silent while the player waits: give
+    # the tracker a camera_timeout_s above the longest wait. "" plays with the recorded timing
+    # alone. (read-only)
+    pace_on_topic: ''
+    # With pace_on_topic: the longest wait (s) for an answer before the next set is published
+    # anyway. Range [0.001, 3600.0]. (read-only)
+    pace_timeout_s: 10.0

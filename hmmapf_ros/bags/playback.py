@@ -7,10 +7,17 @@ rclpy, so the timing and restamping are unit-tested without DDS.
 
 Timing: a message logged at ``t`` in a pass that starts at the window start ``t0`` is due
 ``(t - t0) / rate`` seconds of wall time after the pass starts.
+
+Pacing (``pace_on_topic``): :class:`AnswerPacer` holds a set of images back until the set
+before it has been answered (a message on that topic stamped at or after the set's images,
+e.g. the tracker's /hmmapf/estimate) or ``pace_timeout_s`` has passed; the time waited shifts
+the rest of the schedule. A set is the images published until an image topic repeats.
 """
 
 from dataclasses import dataclass
 import re
+import threading
+import time
 from typing import NamedTuple
 
 from hmmapf_ros.bags.reader import header_stamp_ns, with_header_stamp
@@ -105,6 +112,13 @@ class PlayerSettings:
     skip_gaps : bool
         Play on at once across such a gap instead of waiting it out (the wall time between the
         message before and after it is dropped; /clock still jumps by the gap).
+    pace_on_topic : str
+        A topic that answers each set of images (e.g. ``/hmmapf/estimate``, whose messages
+        carry their input set's stamp): the next set is published only once a message stamped
+        at or after the previous set's images has come on it, or after ``pace_timeout_s``
+        (:class:`AnswerPacer`). '' plays with the recorded timing alone.
+    pace_timeout_s : float
+        The longest wait (s, > 0) for an answer before the next set is published anyway.
     """
 
     bag: str = ''
@@ -121,6 +135,8 @@ class PlayerSettings:
     skip_corrupt: bool = False
     max_gap_s: float = 5.0
     skip_gaps: bool = False
+    pace_on_topic: str = ''
+    pace_timeout_s: float = 10.0
 
     def __post_init__(self):
         if not isinstance(self.bag, str) or not self.bag.strip():
@@ -147,6 +163,12 @@ class PlayerSettings:
         parse_remaps(self.remap)
         if self.skip_gaps and not self.max_gap_s > 0.0:
             raise ConfigError('skip_gaps needs max_gap_s > 0 (the length of a gap to skip)')
+        if self.pace_on_topic:
+            check_topic_name(self.pace_on_topic, 'pace_on_topic')
+        if not (isinstance(self.pace_timeout_s, (int, float)) and
+                0.0 < self.pace_timeout_s < float('inf')):
+            raise ConfigError(f'pace_timeout_s must be a finite number > 0, got '
+                              f'{self.pace_timeout_s!r}')
 
     @property
     def remaps(self):
@@ -156,6 +178,92 @@ class PlayerSettings:
     def output_topic(self, topic):
         """Return the name a bag topic is published under."""
         return self.remaps.get(topic, topic)
+
+
+class AnswerPacer:
+    """Holds each set of images back until the one before it is answered, or a timeout.
+
+    The player calls :meth:`before_image` before publishing an image and :meth:`published`
+    after; a subscription of the answering topic calls :meth:`answer` (from any thread) with
+    each answer's header stamp. A set is the images published until an image topic repeats
+    (so the cameras' stamps may differ within a set); it is answered by an answer stamped at
+    or after its earliest image, received since that image was published (a looped bag
+    repeats its stamps: earlier answers do not count).
+
+    Parameters
+    ----------
+    timeout_s : float
+        The longest wait for an answer (s, > 0).
+    clock : callable, optional
+        Monotonic seconds (default ``time.monotonic``).
+    """
+
+    def __init__(self, timeout_s, clock=time.monotonic):
+        self.timeout_s = timeout_s
+        self._clock = clock
+        self._condition = threading.Condition()
+        self._topics = set()            # image topics of the set being published
+        self._first_stamp_ns = None     # its earliest published image stamp
+        self._answered = False
+        self.n_sets = 0
+        self.n_answered = 0
+        self.n_timed_out = 0
+
+    def answer(self, stamp_ns):
+        """An answer stamped ``stamp_ns`` came (any thread)."""
+        with self._condition:
+            if self._first_stamp_ns is not None and stamp_ns >= self._first_stamp_ns:
+                self._answered = True
+                self._condition.notify_all()
+
+    def before_image(self, topic, stop=lambda: False):
+        """Wait, if ``topic`` starts a new set, until the set before is answered.
+
+        Parameters
+        ----------
+        topic : str
+            The image topic about to be published.
+        stop : callable, optional
+            Polled while waiting; True ends the wait (e.g. the node is shutting down).
+
+        Returns
+        -------
+        float
+            Seconds waited (the player shifts the rest of its schedule by them).
+        """
+        if topic not in self._topics:
+            return 0.0
+        return self.finish_set(stop)
+
+    def finish_set(self, stop=lambda: False):
+        """Wait until the set published last is answered (or the timeout); seconds waited."""
+        start = self._clock()
+        with self._condition:
+            if self._first_stamp_ns is None:
+                return 0.0
+            end = start + self.timeout_s
+            while not self._answered and not stop():
+                left = end - self._clock()
+                if left <= 0.0:
+                    break
+                self._condition.wait(min(left, 0.05))
+            self.n_sets += 1
+            if self._answered:
+                self.n_answered += 1
+            elif not stop():
+                self.n_timed_out += 1
+            self._topics = set()
+            self._first_stamp_ns = None
+            self._answered = False
+        return self._clock() - start
+
+    def published(self, topic, stamp_ns):
+        """An image of the current set was published on ``topic``, stamped ``stamp_ns``."""
+        with self._condition:
+            self._topics.add(topic)
+            if self._first_stamp_ns is None or stamp_ns < self._first_stamp_ns:
+                self._first_stamp_ns = stamp_ns
+                self._answered = False
 
 
 class Due(NamedTuple):

@@ -38,6 +38,9 @@ and /clock from the bag's log time. Parameters (see config/player.yaml):
   publish_clock           publish /clock (default true)
   wait_for_subscribers_s  wait up to this long for subscribers of every image topic (default 0)
   wait_for_topics         other published topics to wait for too, [] = none (default [])
+  pace_on_topic           publish each set of images once the one before is answered on this
+                          topic, e.g. /hmmapf/estimate; "" = recorded timing only (default "")
+  pace_timeout_s          the longest wait for an answer, s (default 10)
 Exit status: 0 at the end of the bag or on Ctrl-C, 1 for a bad bag, 2 for bad parameters.
 """
 
@@ -69,6 +72,10 @@ def check_parameter(name, value):
         if name in ('start_offset_s', 'duration_s', 'wait_for_subscribers_s', 'max_gap_s') and (
                 not value >= 0.0):
             return f'{name} must be >= 0, got {value}'
+        if name == 'pace_timeout_s' and not value > 0.0:
+            return f'pace_timeout_s must be > 0, got {value}'
+        if name == 'pace_on_topic' and value:
+            check_topic_name(value, 'pace_on_topic')
         if name == 'stamp_mode' and value not in STAMP_MODES:
             return f'stamp_mode must be one of {", ".join(STAMP_MODES)}, got {value!r}'
         if name in ('topics', 'wait_for_topics') and value:
@@ -125,6 +132,8 @@ class Player:
         self.clock_publisher = None
         self.counts = {}
         self.skipped = {}
+        self.pacer = None
+        self._pace_subscription = None
 
     def _make_publishers(self, reader):
         from hmmapf_ros.bags.playback import IMAGE_TYPES
@@ -172,6 +181,34 @@ class Player:
         self.latched = [t for t, (_, out, _) in self.publishers.items()
                         if bag_topics[t].transient_local or is_latched_topic(out)]
 
+    def _subscribe_answers(self):
+        """Subscribe pace_on_topic once its publisher (and so its type) is known; True if so."""
+        if self._pace_subscription is not None:
+            return True
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from hmmapf_ros.bags.reader import header_stamp_ns
+        from hmmapf_ros.errors import ConfigError
+        topic = self.node.resolve_topic_name(self.settings.pace_on_topic)
+        types = dict(self.node.get_topic_names_and_types()).get(topic)
+        publishers = self.node.get_publishers_info_by_topic(topic)
+        if not types or not publishers:
+            return False
+        cls = _message_class(types[0])
+        fields = list(cls.get_fields_and_field_types().items()) if cls is not None else []
+        if not fields or fields[0] != ('header', 'std_msgs/Header'):
+            raise ConfigError(f'pace_on_topic: {topic} carries {types[0]}, which has no '
+                              f'std_msgs/Header as its first field to match answers by')
+        reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+                       for p in publishers)
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE if reliable
+                         else ReliabilityPolicy.BEST_EFFORT)
+        pacer = self.pacer
+        self._pace_subscription = self.node.create_subscription(
+            cls, topic, lambda data: pacer.answer(header_stamp_ns(data)), qos, raw=True)
+        self.log.info(f'pacing on {topic} ({types[0]}): each set of images waits for the answer '
+                      f'to the one before, at most {self.settings.pace_timeout_s:g} s')
+        return True
+
     def _wait_for_subscribers(self):
         timeout_s = self.settings.wait_for_subscribers_s
         wanted = set(self.settings.wait_for_topics)
@@ -184,10 +221,14 @@ class Player:
             return
         deadline = time.monotonic() + timeout_s
         waiting = images
-        while waiting and time.monotonic() < deadline:
+        while (waiting or (self.pacer is not None and not self._subscribe_answers())) and \
+                time.monotonic() < deadline:
             waiting = [(pub, out) for pub, out in waiting if pub.get_subscription_count() == 0]
-            if waiting:
-                time.sleep(0.02)
+            time.sleep(0.02)
+        if self.pacer is not None and not self._subscribe_answers():
+            self.log.warning(f'pace_on_topic: no publisher of {self.settings.pace_on_topic} '
+                             f'after {timeout_s:g} s; each set waits pace_timeout_s until one '
+                             f'appears')
         if waiting:
             self.log.warning(f'no subscriber on {", ".join(out for _, out in waiting)} after '
                              f'{timeout_s:g} s; playing anyway')
@@ -205,6 +246,9 @@ class Player:
         from hmmapf_ros.bags.playback import Restamper
         settings = self.settings
         self._make_publishers(reader)
+        if settings.pace_on_topic:
+            from hmmapf_ros.bags.playback import AnswerPacer
+            self.pacer = AnswerPacer(settings.pace_timeout_s)
         if not self.publishers:
             self.log.warning('nothing to play: no publishable topic selected')
             return EXIT_OK
@@ -266,6 +310,7 @@ class Player:
     def _play_pass(self, reader, topics, restamper):
         """Play the window once; return the number of messages published."""
         from hmmapf_ros.bags.playback import playback_schedule
+        from hmmapf_ros.bags.reader import header_stamp_ns
         pass_start = time.monotonic()
         last_clock_ns = None
         last_progress = pass_start
@@ -273,9 +318,18 @@ class Player:
         n_published = 0
         self._bag_time_s_pass = 0.0
         on_corrupt = self.log.warning if self.settings.skip_corrupt else None
+        pacer = self.pacer
+
+        def stopping():
+            return not self.node.context.ok()
+
         for due in playback_schedule(reader, self.settings, topics, self.latched,
                                      on_corrupt=on_corrupt):
             message = due.message
+            paced = pacer is not None and self.publishers[message.topic][2] and not due.preamble
+            if paced:
+                self._subscribe_answers()
+                pass_start += pacer.before_image(message.topic, stopping)
             delay = pass_start + due.wall_offset_s - time.monotonic()
             if self.settings.max_gap_s > 0.0 and delay >= self.settings.max_gap_s:
                 self.log.info(f'waiting {delay:.3f} s for the next message (bag time '
@@ -291,6 +345,8 @@ class Player:
                 last_clock_ns = message.log_time_ns
             data = message.data if restamper is None else restamper.restamp(message)
             self.publishers[message.topic][0].publish(data)
+            if paced:
+                pacer.published(message.topic, header_stamp_ns(data))
             n_published += 1
             self._total += 1
             self.counts[message.topic] = self.counts.get(message.topic, 0) + 1
@@ -303,6 +359,8 @@ class Player:
                 self.log.info(f'pass {self._n_passes}: {self._total} messages, bag time '
                               f'{(message.log_time_ns - reader.start_time_ns) * 1e-9:.2f} / '
                               f'{reader.duration_s:.2f} s')
+        if pacer is not None:
+            pacer.finish_set(stopping)
         self._bag_time_s += self._bag_time_s_pass
         self._bag_time_s_pass = 0.0
         return n_published
@@ -314,7 +372,10 @@ class Player:
         self.log.info(f'{what}: {self._total} messages{passes} in {wall_s:.2f} s of wall time '
                       f'for {self._bag_time_s:.2f} s of bag time (rate '
                       f'{self.settings.rate:g}); {per_topic or "nothing published"}' +
-                      (f'; skipped {", ".join(self.skipped)}' if self.skipped else ''))
+                      (f'; skipped {", ".join(self.skipped)}' if self.skipped else '') +
+                      (f'; paced on {self.settings.pace_on_topic}: {self.pacer.n_sets} sets, '
+                       f'{self.pacer.n_answered} answered, {self.pacer.n_timed_out} timed out'
+                       if self.pacer is not None else ''))
 
 
 def _duration(seconds):

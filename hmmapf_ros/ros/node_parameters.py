@@ -331,6 +331,15 @@ PLAYER_PARAMETERS = (
             range=(0.0, 1e9)),
     _player('skip_gaps', 'Play on at once across the gaps of max_gap_s or more instead of '
             'waiting them out (/clock still jumps by the gap)'),
+    _player('pace_on_topic', 'A topic that answers each set of images, e.g. /hmmapf/estimate '
+            '(stamped with its input set): publish the next set only once a message stamped '
+            'at or after the previous set has come on it, or after pace_timeout_s, so that '
+            'every set is processed whatever the machine\'s speed; the time waited delays the '
+            'rest of the bag. With rate 1000 the bag is played as fast as the answers come. '
+            'The cameras are silent while the player waits: give the tracker a '
+            'camera_timeout_s above the longest wait. "" plays with the recorded timing alone'),
+    _player('pace_timeout_s', 'With pace_on_topic: the longest wait (s) for an answer before '
+            'the next set is published anyway', range=(0.001, 3600.0)),
 )
 
 RECORDER_PARAMETERS = (

@@ -1,11 +1,13 @@
 """hmmapf_ros.bags.playback: settings, schedule and restamping, without DDS."""
 
 import itertools
+import threading
 
 import pytest
 
 from helpers.bags import T0_NS, write_test_bag
-from hmmapf_ros.bags.playback import parse_remaps, playback_schedule, PlayerSettings, Restamper
+from hmmapf_ros.bags.playback import (
+    AnswerPacer, parse_remaps, playback_schedule, PlayerSettings, Restamper)
 from hmmapf_ros.bags.reader import BagReader, header_stamp_ns
 from hmmapf_ros.errors import ConfigError
 
@@ -32,9 +34,49 @@ def test_settings_validation():
             ({'bag': 'b', 'remap': ('/a:/b',)}, 'remap entries must look like /from:=/to'),
             ({'bag': 'b', 'wait_for_topics': ('ground_truth',)}, 'absolute ROS topic name'),
             ({'bag': 'b', 'max_gap_s': -1.0}, 'max_gap_s must be a finite number'),
-            ({'bag': 'b', 'skip_gaps': True, 'max_gap_s': 0.0}, 'skip_gaps needs max_gap_s')]:
+            ({'bag': 'b', 'skip_gaps': True, 'max_gap_s': 0.0}, 'skip_gaps needs max_gap_s'),
+            ({'bag': 'b', 'pace_on_topic': 'hmmapf/estimate'}, 'absolute ROS topic name'),
+            ({'bag': 'b', 'pace_timeout_s': 0.0}, 'pace_timeout_s must be a finite number > 0')]:
         with pytest.raises(ConfigError, match=message):
             PlayerSettings(**kwargs)
+
+
+def _ticking_clock(step_s=1.0):
+    """A clock that moves step_s per reading: waits time out after a few readings."""
+    ticks = itertools.count()
+    return lambda: next(ticks) * step_s
+
+
+def test_the_pacer_holds_a_set_until_the_one_before_is_answered():
+    pacer = AnswerPacer(timeout_s=600.0)
+    assert pacer.before_image('/cam0/image_raw') == 0.0          # nothing published yet
+    pacer.published('/cam0/image_raw', 1_000)
+    assert pacer.before_image('/cam1/image_raw') == 0.0          # the same set
+    pacer.published('/cam1/image_raw', 1_002)                    # stamps may differ in a set
+    # the tracker answers with its set's stamp (here cam0's), from another thread
+    threading.Timer(0.05, pacer.answer, args=(1_000,)).start()
+    pacer.before_image('/cam0/image_raw')                        # cam0 again: a new set
+    assert (pacer.n_sets, pacer.n_answered, pacer.n_timed_out) == (1, 1, 0)
+    pacer.published('/cam0/image_raw', 2_000)
+    pacer.answer(1_000)                                          # a late answer to the old set
+    pacer.answer(1_999)
+    stopped = []
+    pacer.before_image('/cam0/image_raw', stop=lambda: stopped.append(1) or len(stopped) > 3)
+    assert (pacer.n_sets, pacer.n_answered, pacer.n_timed_out) == (2, 1, 0)   # stopped
+    assert pacer.finish_set() == 0.0                             # no set left to wait for
+
+
+def test_the_pacer_times_out_and_counts_only_answers_since_the_set_was_published():
+    pacer = AnswerPacer(timeout_s=5.0, clock=_ticking_clock())
+    pacer.answer(7_000)                                          # before anything was published
+    pacer.published('/cam0/image_raw', 5_000)
+    assert pacer.finish_set() >= 5.0
+    assert (pacer.n_sets, pacer.n_answered, pacer.n_timed_out) == (1, 0, 1)
+    # a looped bag: the stamps start again, and so do the answers
+    pacer.published('/cam0/image_raw', 5_000)
+    pacer.answer(5_000)
+    assert pacer.finish_set() < 5.0
+    assert (pacer.n_sets, pacer.n_answered, pacer.n_timed_out) == (2, 1, 1)
 
 
 def test_parse_remaps():

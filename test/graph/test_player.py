@@ -351,3 +351,86 @@ def test_corrupt_chunks_metadata_and_gaps_are_reported_and_never_waited_on(tmp_p
     assert result.returncode == 0 and 'skipped (skip_gaps)' in result.stderr, result.stderr
     assert 'waiting' not in result.stderr
     assert 'done: 20 messages' in result.stderr
+
+
+def _tracker_behind_a_player(tmp_path, bag_path, player_params, tracker_params, n_sets):
+    """Listener, tracker, then the player; (player result, estimates) once the player is done
+    and n_sets estimates have come in (or no more for 2 s, or 30 s passed)."""
+    from helpers.ros import executable
+    env = isolated_ros_env()
+    tmp_path.mkdir()
+    out = tmp_path / 'estimates.jsonl'
+    processes = []
+
+    def start(args):
+        processes.append(subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL,
+                                          stderr=subprocess.DEVNULL))
+
+    try:
+        start([PYTHON, '-P', str(HELPERS / 'estimate_listener.py'), str(out)])
+        start([executable('tracker'), '--ros-args', '-p', 'background_frames:=5', '-p',
+               'n_particles:=20', '-p', 'init_mode:=ground_truth'] +
+              [a for p in tracker_params for a in ('-p', p)])
+        end = time.monotonic() + 60
+        while not Path(f'{out}.ready').exists():         # the listener found the tracker
+            assert time.monotonic() < end, 'the listener found no estimate publisher'
+            time.sleep(0.1)
+        player = subprocess.run(
+            [executable('player'), '--ros-args', '-p', f'bag:={bag_path}', '-p',
+             'wait_for_subscribers_s:=30.0'] + [a for p in player_params for a in ('-p', p)],
+            env=env, capture_output=True, text=True, timeout=300)
+        def read():
+            return [json.loads(line) for line in out.read_text().splitlines()
+                    if line.endswith('}')] if out.exists() else []
+
+        # until n_sets estimates, or none more for 2 s (the sets the tracker dropped)
+        end = time.monotonic() + 30
+        seen, quiet_since = -1, time.monotonic()
+        while len(read()) < n_sets and time.monotonic() < end:
+            if len(read()) != seen:
+                seen, quiet_since = len(read()), time.monotonic()
+            elif time.monotonic() - quiet_since > 2.0:
+                break
+            time.sleep(0.2)
+        return player, read()
+    finally:
+        for process in processes:
+            process.send_signal(signal.SIGINT)
+        for process in processes:
+            try:
+                process.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+
+
+def test_paced_on_the_estimates_every_set_is_tracked_as_fast_as_the_tracker_answers(tmp_path):
+    """pace_on_topic: a bag played through ROS at full quality whatever the machine's speed."""
+    require_built_package()
+    from helpers.ros import render_small_bag
+    from hmmapf_ros.bags.reader import BagReader, header_stamp_ns
+    n_background, n_person = 8, 16
+    bag_path = render_small_bag(tmp_path / 'bag', n_background, n_person)
+    with BagReader(bag_path) as reader:
+        stamps = [header_stamp_ns(m.data) for m in reader.messages(
+                      topics=['/cam0/image_raw/compressed'])]
+    assert len(stamps) == n_background + n_person
+    # The tracker drops every overtaken set at once (max_wait_s 0): without pacing, a bag
+    # played at 1000 times its speed loses sets; paced on the estimates, none.
+    common = ['max_wait_s:=0.0', 'camera_timeout_s:=60.0']
+    player, unpaced = _tracker_behind_a_player(tmp_path / 'unpaced', bag_path,
+                                               ['rate:=1000.0'], common, len(stamps))
+    assert player.returncode == 0, player.stderr
+    assert len(unpaced) < len(stamps), [e['stamp'] for e in unpaced]
+    player, paced = _tracker_behind_a_player(
+        tmp_path / 'paced', bag_path,
+        ['rate:=1000.0', 'pace_on_topic:=/hmmapf/estimate', 'pace_timeout_s:=60.0'], common,
+        len(stamps))
+    assert player.returncode == 0, player.stderr
+    assert f'paced on /hmmapf/estimate: {len(stamps)} sets, {len(stamps)} answered, ' \
+        '0 timed out' in player.stderr, player.stderr
+    assert [e['stamp'] for e in paced] == stamps, [e['status'] for e in paced]
+    statuses = [e['status'] for e in paced]
+    assert statuses[:5] == [0] * 5                       # learning the background
+    assert sum(s == 3 for s in statuses[n_background:]) >= n_person - 2, statuses
+    assert 'Traceback' not in player.stderr
