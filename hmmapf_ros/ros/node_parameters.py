@@ -334,7 +334,7 @@ PLAYER_PARAMETERS = (
     _player('pace_on_topic', 'A topic that answers each set of images, e.g. /hmmapf/estimate '
             '(stamped with its input set): publish the next set only once a message stamped '
             'at or after the previous set has come on it, or after pace_timeout_s, so that '
-            'every set is processed whatever the machine\'s speed; the time waited delays the '
+            "every set is processed whatever the machine's speed; the time waited delays the "
             'rest of the bag. With rate 1000 the bag is played as fast as the answers come. '
             'The cameras are silent while the player waits: give the tracker a '
             'camera_timeout_s above the longest wait. "" plays with the recorded timing alone'),
