@@ -66,7 +66,7 @@ class Graph:
                 'n_particles:=20', '-p', 'init_mode:=ground_truth']
         return self.start(name, args + [a for p in params for a in ('-p', p)])
 
-    def player(self, bag, name='player', wait=True):
+    def player(self, bag, name='player', wait=True, paced=False):
         # With a tracker: wait for its subscriptions, so that a tracker that is up learns its
         # background from the empty frames at the bag's start; with a listener, wait until it
         # has found the tracker's estimate publisher, so it misses none of those frames' output.
@@ -76,9 +76,12 @@ class Graph:
             while not ready.exists():
                 assert time.monotonic() < end, 'the listener found no estimate publisher'
                 time.sleep(0.1)
+        # paced: each set waits for the tracker's estimate of the one before (or 30 s)
+        pace = ['-p', 'pace_on_topic:=/hmmapf/estimate', '-p', 'pace_timeout_s:=30.0'] \
+            if paced else []
         return self.start(name, [executable('player'), '--ros-args', '-p', f'bag:={bag}', '-p',
                                  f'rate:={RATE}', '-p', 'loop:=true', '-p',
-                                 f'wait_for_subscribers_s:={30.0 if wait else 0.0}'])
+                                 f'wait_for_subscribers_s:={30.0 if wait else 0.0}'] + pace)
 
     def listener(self):
         self.listening = True
@@ -138,10 +141,12 @@ def _tracked_after(wall, n=3):
 
 
 def test_looped_playback_with_recorded_stamps_is_tracked_in_every_pass(graph, loop_bag):
+    # The player paced on the estimates: every set of every pass is processed, whatever the
+    # machine's speed (the cameras are silent meanwhile: not for camera_timeout_s).
     graph.listener()
-    tracker = graph.tracker()
+    tracker = graph.tracker('tracker', 'camera_timeout_s:=30.0')
     time.sleep(2.0)
-    graph.player(loop_bag)
+    graph.player(loop_bag, paced=True)
 
     def passes(estimates):
         found, last = [], None
@@ -155,6 +160,7 @@ def test_looped_playback_with_recorded_stamps_is_tracked_in_every_pass(graph, lo
     estimates = graph.wait_for(lambda e: len(passes(e)) >= 4, 8 * PASS_S + 30,
                                'four passes')
     done = passes(estimates)[:3]                         # the fourth may have just begun
+    assert [len(one) for one in done] == [N_BACKGROUND + N_PERSON] * 3   # every set answered
     assert all(sum(e['status'] == TRACKING for e in one) >= N_PERSON // 2 for one in done), \
         [[e['status'] for e in one] for one in done]
     text = graph.log(tracker)

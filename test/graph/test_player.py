@@ -251,10 +251,18 @@ def test_sigint_exits_zero(bag):
                                '-p', 'loop:=true'], env=env, stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True)
     try:
+        # Interrupted once it plays (its start-up takes seconds on a busy machine): the bag
+        # lasts 1 s, so it has looped by then.
+        head = []
+        for line in player.stderr:
+            head.append(line)
+            if 'playing ' in line:
+                break
         time.sleep(2.5)
         assert player.poll() is None, 'a looping player should still be running'
         player.send_signal(signal.SIGINT)
         _, err = player.communicate(timeout=15)
+        err = ''.join(head) + err
     finally:
         if player.poll() is None:
             player.kill()

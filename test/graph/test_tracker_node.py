@@ -71,7 +71,7 @@ def test_bad_input_is_logged_and_the_node_carries_on(tmp_path):
     log = tmp_path / 'tracker.log'
     args = [_tracker_exe(), '--ros-args', '-p', 'cameras:=[cam0, cam1, cam2]',
             '-p', 'background_frames:=5', '-p', 'n_particles:=20', '-p', 'evidence_scale:=1.0',
-            '-p', 'camera_timeout_s:=0.5', '-p', 'init_mode:=auto']
+            '-p', 'camera_timeout_s:=2.0', '-p', 'init_mode:=auto']
     with open(log, 'w') as stream:
         tracker = subprocess.Popen(args, env=env, stdout=stream, stderr=subprocess.STDOUT)
         try:
@@ -90,6 +90,8 @@ def test_bad_input_is_logged_and_the_node_carries_on(tmp_path):
     lines = [json.loads(line) for line in feeder.stdout.splitlines()]
     estimates, summary = lines[:-1], lines[-1]['summary']
     statuses = [e['status'] for e in estimates]
+    # every set but those of the stopped camera paced, and answered (with cam0 alone if need be)
+    assert summary['unanswered'] == [], summary['unanswered']
     # raw and compressed both offered: the raw images only, never both
     assert summary['raw_subscribers'] == ['hmmapf_tracker']
     assert summary['compressed_subscribers'] == []
@@ -274,11 +276,14 @@ def test_camera_info_stamped_off_its_image_is_named_and_paired_by_arrival_on_req
     base = [_tracker_exe(), '--ros-args', '-p', 'background_frames:=5', '-p',
             'n_particles:=20', '-p', 'init_mode:=auto']
     runs = {}
-    for pairing in ('stamp', 'arrival'):
+    # paired by stamp no set completes, so nothing answers; paired by arrival, paced
+    for pairing, script, extra in (('stamp', 'info_offset', []),
+                                   ('arrival', 'info_offset_paced', PACED)):
         log = tmp_path / f'{pairing}.log'
-        estimates = _feed(base + ['-p', f'camera_info_pairing:={pairing}'], 'info_offset',
-                          log)[:-1]
-        runs[pairing] = (estimates, log.read_text())
+        lines = _feed(base + ['-p', f'camera_info_pairing:={pairing}'] + extra, script, log)
+        runs[pairing] = (lines[:-1], log.read_text())
+        if pairing == 'arrival':
+            _answered(lines, 36)
     estimates, text = runs['stamp']
     assert estimates == [], estimates                   # no set of the rig completes
     assert 'cam1: camera_info is stamped +8.0 ms from its image, beyond sync_slop_s (5 ms)' \

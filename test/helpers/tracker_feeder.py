@@ -14,7 +14,9 @@ A script marked ``paced`` publishes a set only once the tracker has answered the
 /hmmapf/estimate (an estimate with its stamp, received after it was published), or after
 PACE_TIMEOUT_S: every set is then processed whatever the machine's speed, and the tests can
 assert what was tracked rather than how many sets a busy machine kept up with. The summary's
-``unanswered`` lists the stamps of the sets the tracker did not answer in time.
+``unanswered`` lists the stamps of the sets the tracker did not answer in time. ``paced`` is
+True (every step) or the names of the steps to pace; the others keep their timing (a camera
+that stops, a burst).
 """
 
 import json
@@ -33,6 +35,9 @@ from hmmapf_ros.ros.qos import latched_qos, output_qos, sensor_qos, tf_qos  # no
 
 PERIOD_S = 0.06
 PACE_TIMEOUT_S = 20.0
+#: The sets of the bad-input script's 'cam1_stopped' step come this far apart (s), so that cam1
+#: is silent for 25 of them longer than the test's camera_timeout_s of 2 s.
+STOPPED_PERIOD_S = 0.15
 
 
 def main(script, namespace=''):
@@ -207,11 +212,12 @@ def main(script, namespace=''):
         steps.append((what, sets))
     for what, sets in steps:
         burst = what == 'burst'        # published back to back, no pause between sets
+        paced = spec.get('paced') is True or what in spec.get('paced', ())
         for i, (set_stamp, messages) in enumerate(sets):
             n_before = len(received)
             for publisher, msg in messages:
                 publisher.publish(msg)
-            if spec.get('paced'):
+            if paced:
                 # A replayed input repeats its stamps: only an answer received since counts.
                 end = time.monotonic() + PACE_TIMEOUT_S
                 while not any(r['stamp'] == set_stamp for r in received[n_before:]):
@@ -220,7 +226,7 @@ def main(script, namespace=''):
                         break
                     rclpy.spin_once(node, timeout_sec=0.005)
                 continue
-            pause = PERIOD_S
+            pause = STOPPED_PERIOD_S if what == 'cam1_stopped' else PERIOD_S
             if burst:
                 # Back to back; after the last one a quiet second, as when input resumes after
                 # a stall, so that no later set overtakes the burst's newest before the node
@@ -246,16 +252,21 @@ def main(script, namespace=''):
 
 SCRIPTS = {
     # A bad frame is only decoded, and named, if its set is filtered: the first person sets
-    # (automatic initialisation, the slowest step) come well before the first bad one, and
-    # each bad case has 3 sets, so that sets the node drops while busy do not hide one.
+    # (automatic initialisation, the slowest step) come well before the first bad one, each
+    # bad case has 3 sets, and every step is paced but cam1_stopped, whose silence the tracker
+    # notices by its clock, and cam1_back (person sets, cam1 again): the set during which a
+    # camera returns can be lost (the tracker starts its synchroniser again), and a paced
+    # feeder would then wait so long that every camera looked stopped.
     'bad_input': {
         'cameras': ['cam0', 'cam1', 'cam2'], 'posed': ['cam0', 'cam1'],
+        'paced': ('background', 'person', 'wrong_encoding', 'size_mismatch', 'zero_k', 'nan_k',
+                  'empty'),
         'steps': [
             ('background', 6), ('person', 8),
             ('wrong_encoding', 3), ('person', 2), ('size_mismatch', 3), ('person', 2),
             ('zero_k', 3), ('person', 2), ('nan_k', 3), ('person', 2),
             ('empty', 3), ('person', 4),
-            ('cam1_stopped', 25), ('person', 6),
+            ('cam1_stopped', 25), ('cam1_back', 6),
         ]},
     # after tracking starts, bursts of 5 sets published back to back (as after a stall)
     'bursts': {
@@ -298,6 +309,10 @@ SCRIPTS = {
     'info_offset': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'info_offset_ns': 8_000_000,
         'steps': [('background', 6), ('person', 30)]},
+    # the same, paced: for a tracker that pairs camera_info by arrival and so answers every set
+    'info_offset_paced': {
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'info_offset_ns': 8_000_000,
+        'paced': True, 'steps': [('background', 6), ('person', 30)]},
     # calibration from a rig file: no camera_pose topic at all
     'calibration_file': {
         'cameras': ['cam0', 'cam1'], 'posed': [], 'paced': True,
