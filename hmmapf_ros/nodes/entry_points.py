@@ -61,13 +61,13 @@ def run(target, imports=()):
             if received:
                 break
             importlib.import_module(name)
-    if received:
-        return 0
     # A shell's `cmd &` starts a process with SIGINT ignored: restored here, as in the
     # foreground, since the handler was replaced above anyway.
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, _interrupt)
     try:
+        if received:                # noted before the handlers above took over
+            return 0
         return main()
     except KeyboardInterrupt:
         return 0
