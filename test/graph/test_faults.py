@@ -9,8 +9,9 @@ breaks one thing and asserts that the system comes back, and what it loses:
   pass's empty frames and tracks again;
 - the player killed and started again (the only publisher gone from the graph and back): the
   tracker, which kept running, tracks again, having logged the jump back once;
-- SIGINT or SIGTERM to the tracker before any input, while it learns the background and while
-  it tracks: exit status 0, no traceback, within seconds;
+- SIGINT or SIGTERM to the tracker during its start-up (from its first line of code on),
+  before any input, while it learns the background and while it tracks: exit status 0, no
+  traceback, within seconds;
 - SIGTERM to the recorder mid-recording: a complete bag (metadata.yaml, MCAP footer).
 
 A camera that stops and returns is covered by ``test_tracker_node.py`` (feeder script
@@ -65,7 +66,7 @@ class Graph:
                 'n_particles:=20', '-p', 'init_mode:=ground_truth']
         return self.start(name, args + [a for p in params for a in ('-p', p)])
 
-    def player(self, bag, name='player', wait=True):
+    def player(self, bag, name='player', wait=True, paced=False):
         # With a tracker: wait for its subscriptions, so that a tracker that is up learns its
         # background from the empty frames at the bag's start; with a listener, wait until it
         # has found the tracker's estimate publisher, so it misses none of those frames' output.
@@ -75,9 +76,12 @@ class Graph:
             while not ready.exists():
                 assert time.monotonic() < end, 'the listener found no estimate publisher'
                 time.sleep(0.1)
+        # paced: each set waits for the tracker's estimate of the one before (or 30 s)
+        pace = ['-p', 'pace_on_topic:=/hmmapf/estimate', '-p', 'pace_timeout_s:=30.0'] \
+            if paced else []
         return self.start(name, [executable('player'), '--ros-args', '-p', f'bag:={bag}', '-p',
                                  f'rate:={RATE}', '-p', 'loop:=true', '-p',
-                                 f'wait_for_subscribers_s:={30.0 if wait else 0.0}'])
+                                 f'wait_for_subscribers_s:={30.0 if wait else 0.0}'] + pace)
 
     def listener(self):
         self.listening = True
@@ -137,10 +141,12 @@ def _tracked_after(wall, n=3):
 
 
 def test_looped_playback_with_recorded_stamps_is_tracked_in_every_pass(graph, loop_bag):
+    # The player paced on the estimates: every set of every pass is processed, whatever the
+    # machine's speed (the cameras are silent meanwhile: not for camera_timeout_s).
     graph.listener()
-    tracker = graph.tracker()
+    tracker = graph.tracker('tracker', 'camera_timeout_s:=30.0')
     time.sleep(2.0)
-    graph.player(loop_bag)
+    graph.player(loop_bag, paced=True)
 
     def passes(estimates):
         found, last = [], None
@@ -154,6 +160,7 @@ def test_looped_playback_with_recorded_stamps_is_tracked_in_every_pass(graph, lo
     estimates = graph.wait_for(lambda e: len(passes(e)) >= 4, 8 * PASS_S + 30,
                                'four passes')
     done = passes(estimates)[:3]                         # the fourth may have just begun
+    assert [len(one) for one in done] == [N_BACKGROUND + N_PERSON] * 3   # every set answered
     assert all(sum(e['status'] == TRACKING for e in one) >= N_PERSON // 2 for one in done), \
         [[e['status'] for e in one] for one in done]
     text = graph.log(tracker)
@@ -218,6 +225,32 @@ def test_the_tracker_exits_cleanly_on_a_signal_at_each_stage(graph, loop_bag, st
     tracker.send_signal(signal_number)
     assert tracker.wait(timeout=15) == 0
     assert time.monotonic() - sent < 10
+    assert 'Traceback' not in graph.log(tracker)
+
+
+def _handles(pid, signal_number):
+    """Whether the process has a handler of its own for the signal (SigCgt of /proc)."""
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('SigCgt:'):
+            return bool(int(line.split()[1], 16) >> (signal_number - 1) & 1)
+    return False
+
+
+@pytest.mark.parametrize('delay_s', [0.0, 0.2, 0.5, 1.0, 2.0, 3.5])
+@pytest.mark.parametrize('signal_number', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_at_any_moment_of_the_start_up_exits_0_without_a_traceback(
+        graph, signal_number, delay_s):
+    # From the moment the executable's own code runs (it then handles SIGTERM: before that is
+    # the interpreter's start-up), whatever it is doing: importing numpy, OpenCV or rclpy,
+    # building the model, declaring parameters, creating the node, or spinning.
+    tracker = graph.tracker()
+    end = time.monotonic() + 60
+    while not _handles(tracker.pid, signal.SIGTERM):
+        assert tracker.poll() is None and time.monotonic() < end, graph.log(tracker)
+        time.sleep(0.005)
+    time.sleep(delay_s)
+    tracker.send_signal(signal_number)
+    assert tracker.wait(timeout=30) == 0, graph.log(tracker)
     assert 'Traceback' not in graph.log(tracker)
 
 

@@ -9,6 +9,14 @@ with ``-r __ns:=/left``.
 Scripts are defined in SCRIPTS below: the cameras to publish, whether to publish their
 camera_pose, and a list of (what, frames) steps. The last line printed is a JSON summary of the
 debug images and visualization messages received.
+
+A script marked ``paced`` publishes a set only once the tracker has answered the one before on
+/hmmapf/estimate (an estimate with its stamp, received after it was published), or after
+PACE_TIMEOUT_S: every set is then processed whatever the machine's speed, and the tests can
+assert what was tracked rather than how many sets a busy machine kept up with. The summary's
+``unanswered`` lists the stamps of the sets the tracker did not answer in time. ``paced`` is
+True (every step) or the names of the steps to pace; the others keep their timing (a camera
+that stops, a burst).
 """
 
 import json
@@ -26,6 +34,10 @@ from hmmapf_ros.ros import conversions  # noqa: E402
 from hmmapf_ros.ros.qos import latched_qos, output_qos, sensor_qos, tf_qos  # noqa: E402
 
 PERIOD_S = 0.06
+PACE_TIMEOUT_S = 20.0
+#: The sets of the bad-input script's 'cam1_stopped' step come this far apart (s), so that cam1
+#: is silent for 25 of them longer than the test's camera_timeout_s of 2 s.
+STOPPED_PERIOD_S = 0.15
 
 
 def main(script, namespace=''):
@@ -121,7 +133,7 @@ def main(script, namespace=''):
                'vis_cleared': 0, 'diagnostics': [], 'joint_frame_ids': [],
                'descriptions': 0, 'description_joints': 0, 'description_root': None,
                'tf_frames': [], 'tf_parents': [], 'debug_stamps': [], 'vis_stamps': [],
-               'tracker_diagnostics': {}}
+               'tracker_diagnostics': {}, 'unanswered': []}
 
     def on_debug(msg):
         summary['debug_images'] += 1
@@ -184,8 +196,9 @@ def main(script, namespace=''):
     node.create_subscription(String, f'{ns}/robot_description', on_description, latched_qos())
     node.create_subscription(TFMessage, '/tf', on_tf, tf_qos())
     deadline = time.monotonic() + 30
-    while time.monotonic() < deadline and any(
-            p.get_subscription_count() == 0 for p in (images or compressed).values()):
+    while time.monotonic() < deadline and (any(
+            p.get_subscription_count() == 0 for p in (images or compressed).values()) or (
+            spec.get('paced') and node.count_publishers(f'{ns}/hmmapf/estimate') == 0)):
         rclpy.spin_once(node, timeout_sec=0.1)
     time.sleep(1.0)
     # How the tracker subscribes to the images, as the graph reports it.
@@ -252,18 +265,29 @@ def main(script, namespace=''):
                         img.header = info.header
                         publisher = compressed[n]
                 messages += [(publisher, img), (infos[n], info)]
-            sets.append(messages)
+            sets.append((stamp, messages))
         steps.append((what, sets))
     tf = node.create_publisher(TFMessage, '/tf', tf_qos()) if moving else None
     for what, sets in steps:
         burst = what == 'burst'        # published back to back, no pause between sets
-        for i, messages in enumerate(sets):
+        paced = spec.get('paced') is True or what in spec.get('paced', ())
+        for i, (set_stamp, messages) in enumerate(sets):
+            n_before = len(received)
             if moving:
                 moving.header.stamp = messages[0][1].header.stamp
                 tf.publish(TFMessage(transforms=[moving]))
             for publisher, msg in messages:
                 publisher.publish(msg)
-            pause = PERIOD_S
+            if paced:
+                # A replayed input repeats its stamps: only an answer received since counts.
+                end = time.monotonic() + PACE_TIMEOUT_S
+                while not any(r['stamp'] == set_stamp for r in received[n_before:]):
+                    if time.monotonic() > end:
+                        summary['unanswered'].append(set_stamp)
+                        break
+                    rclpy.spin_once(node, timeout_sec=0.005)
+                continue
+            pause = STOPPED_PERIOD_S if what == 'cam1_stopped' else PERIOD_S
             if burst:
                 # Back to back; after the last one a quiet second, as when input resumes after
                 # a stall, so that no later set overtakes the burst's newest before the node
@@ -307,16 +331,21 @@ def _through_sensor(sensor, background, person, pose, shape, rng, stamp):
 
 SCRIPTS = {
     # A bad frame is only decoded, and named, if its set is filtered: the first person sets
-    # (automatic initialisation, the slowest step) come well before the first bad one, and
-    # each bad case has 3 sets, so that sets the node drops while busy do not hide one.
+    # (automatic initialisation, the slowest step) come well before the first bad one, each
+    # bad case has 3 sets, and every step is paced but cam1_stopped, whose silence the tracker
+    # notices by its clock, and cam1_back (person sets, cam1 again): the set during which a
+    # camera returns can be lost (the tracker starts its synchroniser again), and a paced
+    # feeder would then wait so long that every camera looked stopped.
     'bad_input': {
         'cameras': ['cam0', 'cam1', 'cam2'], 'posed': ['cam0', 'cam1'],
+        'paced': ('background', 'person', 'wrong_encoding', 'size_mismatch', 'zero_k', 'nan_k',
+                  'empty'),
         'steps': [
             ('background', 6), ('person', 8),
             ('wrong_encoding', 3), ('person', 2), ('size_mismatch', 3), ('person', 2),
             ('zero_k', 3), ('person', 2), ('nan_k', 3), ('person', 2),
             ('empty', 3), ('person', 4),
-            ('cam1_stopped', 25), ('person', 6),
+            ('cam1_stopped', 25), ('cam1_back', 6),
         ]},
     # after tracking starts, bursts of 5 sets published back to back (as after a stall)
     'bursts': {
@@ -326,38 +355,43 @@ SCRIPTS = {
     # cameras that offer compressed images only (PNG), two of cam1's corrupt
     'compressed_only': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'compressed_only': True,
+        'paced': True,
         'steps': [('background', 6), ('person', 4), ('corrupt_compressed', 2), ('person', 4)]},
-    # a camera driver that publishes with the sensor-data QoS (best effort); 16 person sets,
-    # as two trackers and two feeders share the host's two cores in the namespace test
+    # a camera driver that publishes with the sensor-data QoS (best effort), 16 person sets
     'best_effort': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'best_effort': True,
+        'paced': True,
         'steps': [('background', 6), ('person', 16)]},
     # cameras named with a namespace of their own: rig/left/image_raw, ...
     'rig_names': {
-        'cameras': ['rig/left', 'rig/right'], 'posed': ['rig/left', 'rig/right'],
+        'cameras': ['rig/left', 'rig/right'], 'posed': ['rig/left', 'rig/right'], 'paced': True,
         'steps': [('background', 6), ('person', 10)]},
     # extrinsics from TF only: the optical frames in 'map' on /tf_static, no camera_pose
     'tf_extrinsics': {
-        'cameras': ['cam0', 'cam1'], 'posed': [], 'tf_parent': 'map',
+        'cameras': ['cam0', 'cam1'], 'posed': [], 'tf_parent': 'map', 'paced': True,
         'steps': [('background', 6), ('person', 10)]},
     # a bag played twice with its recorded stamps: the stamps jump back to the start
     'replayed': {
-        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'],
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'paced': True,
         'steps': [('background', 6), ('person', 8), ('rewind', 0), ('background', 6),
                   ('person', 8)]},
     # a tracker started while the person is in view learns them into its background; the
     # input then starts again (stamps jump back 0.65 s, beyond jump_back_s) with the empty room
     'person_first': {
-        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'],
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'paced': True,
         'steps': [('person', 14), ('rewind', 0), ('background', 6), ('person', 8)]},
     # nobody walks: background, then the empty room (a second tracker's input)
     'empty_room': {
-        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'],
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'paced': True,
         'steps': [('background', 6), ('empty', 10)]},
     # cam1's driver stamps camera_info 8 ms after its image (the default slop is 5 ms)
     'info_offset': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'info_offset_ns': 8_000_000,
         'steps': [('background', 6), ('person', 30)]},
+    # the same, paced: for a tracker that pairs camera_info by arrival and so answers every set
+    'info_offset_paced': {
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'info_offset_ns': 8_000_000,
+        'paced': True, 'steps': [('background', 6), ('person', 30)]},
     # every lens model: cam0 a rational_polynomial lens, cam1 a fisheye (equidistant) whose
     # driver crops a roi of the 640x480 sensor and bins it 2x2; then 3 sets in which cam1's
     # camera_info names a model the tracker does not know
@@ -378,7 +412,7 @@ SCRIPTS = {
     # calibration from a rig file: no camera_pose topic at all; 20 person sets, 50 ms apart
     # in stamp, so that outputs at 5 Hz come several times
     'calibration_file': {
-        'cameras': ['cam0', 'cam1'], 'posed': [],
+        'cameras': ['cam0', 'cam1'], 'posed': [], 'paced': True,
         'steps': [('background', 6), ('person', 20)]},
 }
 
