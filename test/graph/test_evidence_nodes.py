@@ -51,11 +51,14 @@ def _run(tmp_path, bag, evidence_nodes):
                                           f'camera:={cam}', *common])
         tracker = start('tracker', [
             executable('tracker'), '--ros-args', '-p', 'n_particles:=20', '-p', 'seed:=3', '-p',
-            'init_mode:=ground_truth', *common] +
+            'init_mode:=ground_truth', '-p', 'camera_timeout_s:=30.0', *common] +
             (['-p', 'input_mode:=evidence'] if evidence_nodes else []))
         time.sleep(3.0)
         player = start('player', [executable('player'), '--ros-args', '-p', f'bag:={bag}', '-p',
-                                  f'rate:={RATE}', '-p', 'wait_for_subscribers_s:=20.0'])
+                                  f'rate:={RATE}', '-p', 'wait_for_subscribers_s:=20.0',
+                                  # each set once the tracker has answered the one before, so
+                                  # both runs filter every set, however busy the machine
+                                  '-p', 'pace_on_topic:=/hmmapf/estimate'])
         assert player.wait(timeout=120) == 0
         time.sleep(3.0)
     finally:
