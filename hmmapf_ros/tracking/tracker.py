@@ -23,8 +23,8 @@ from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.filters import FilterSettings, make_filter
 from hmmapf_ros.filters.annealing import find_beta, normalised_log_weights
 from hmmapf_ros.filters.initialisation import (
-    candidate_poses, initialise_from_silhouettes, InitialisationSettings, MonitorSettings, refine_body_scale,
-    search_body_scale, TrackMonitor)
+    candidate_poses, initialise_from_silhouettes, InitialisationSettings, MonitorSettings,
+    refine_body_scale, search_body_scale, TrackMonitor)
 from hmmapf_ros.likelihood import FrameWeighting, WeightingSettings
 from hmmapf_ros.tracking.adaptation import AdaptationSettings, MeanPoseAdaptation
 from hmmapf_ros.tracking.status import TrackStatus
