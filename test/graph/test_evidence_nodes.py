@@ -28,6 +28,14 @@ def bag(tmp_path_factory):
     return render_small_bag(tmp_path_factory.mktemp('bag') / 'bag', N_BACKGROUND, N_PERSON)
 
 
+def _first_person_pose(bag):
+    """The ground-truth pose of the bag's first person frame, as a ROS parameter value."""
+    from hmmapf_ros.bags.dataset_reader import open_dataset_bag
+    with open_dataset_bag(bag) as reader:
+        pose = reader.ground_truth.poses[0]
+    return '[' + ', '.join(repr(float(v)) for v in pose) + ']'
+
+
 def _run(tmp_path, bag, evidence_nodes):
     env = isolated_ros_env()
     tmp_path.mkdir()
@@ -49,9 +57,13 @@ def _run(tmp_path, bag, evidence_nodes):
             for cam in ('cam0', 'cam1'):
                 start(f'evidence_{cam}', [executable('evidence'), '--ros-args', '-p',
                                           f'camera:={cam}', *common])
+        # From the first person frame's true pose (init_mode pose), not from the ground-truth
+        # topic: whether that frame's ground truth comes before its images is a race, and a
+        # pipeline that misses it starts one frame later, with other estimates from then on.
         tracker = start('tracker', [
             executable('tracker'), '--ros-args', '-p', 'n_particles:=20', '-p', 'seed:=3', '-p',
-            'init_mode:=ground_truth', '-p', 'camera_timeout_s:=30.0', *common] +
+            'init_mode:=pose', '-p', f'initial_pose:={_first_person_pose(bag)}',
+            '-p', 'camera_timeout_s:=30.0', *common] +
             (['-p', 'input_mode:=evidence'] if evidence_nodes else []))
         time.sleep(3.0)
         player = start('player', [executable('player'), '--ros-args', '-p', f'bag:={bag}', '-p',
