@@ -62,6 +62,15 @@
     # Estimate the person's own mean pose while tracking: 'auto' (unknown-subject models),
     # 'on', 'off'. One of: auto, on, off. (read-only)
     adapt_to_person: 'auto'
+    # Refine the body's limb lengths and girths over each track's first seconds (Eq. 8 over
+    # its frames): 'auto' (when the size is estimated: no body_shape_file), 'on', 'off' (the
+    # default: it tracks worse than the size from the stature alone; docs/tracking.md). One
+    # of: auto, on, off. (read-only)
+    adapt_body: 'off'
+    # How far a person's crown (the silhouettes' top) rises above the model's head top, metres
+    # at the default shape's size: the body's size is estimated from the stature with it (no
+    # body_shape_file). Range [0.0, 0.3]. (read-only)
+    crown_above_head_m: 0.09
     # Seed the particles facing the walk again when the estimate's heading is this far from
     # the walk's direction (degrees; 180: never). Range [0.0, 180.0]. (read-only)
     reorient_after_deg: 40.0

@@ -23,6 +23,7 @@ forward kinematics' markers (:func:`markers`), and the per-pixel Gaussian mixtur
 """
 
 from concurrent.futures import ThreadPoolExecutor
+import copy
 import ctypes
 import functools
 import os
@@ -486,6 +487,26 @@ class NativeWeighting:
         array = np.ascontiguousarray(array, dtype=dtype)
         self._keep.append(array)
         return array
+
+    def with_shape(self, shape, gamma=None):
+        """The same frame's weighting function for another body shape (the maps shared).
+
+        Parameters
+        ----------
+        shape : BodyShape
+        gamma : float, optional
+            Eq. 9's exponent instead of the frame's.
+
+        Returns
+        -------
+        NativeWeighting
+        """
+        other = copy.copy(self)
+        other._body = _body(shape)
+        if gamma is not None:
+            other._settings = type(self._settings).from_buffer_copy(self._settings)
+            other._settings.gamma = float(gamma)
+        return other
 
     def __call__(self, q):
         """Evaluate the weighting function.

@@ -1,7 +1,7 @@
 """The body-size experiment: people shorter and taller than the subject, no body shape given.
 
 A tracker given no body shape starts from the default one and estimates a global scale of it
-at automatic initialisation (:mod:`hmmapf_ros.filters.initialisation`). This experiment
+from the stature its silhouettes show (:mod:`hmmapf_ros.filters.initialisation`). This experiment
 renders each held-out trial walking along the world's +x by a person :data:`BODY_SCALES` times
 the subject's size (stature and stride; :class:`hmmapf_ros.render.placement.WalkPlacement`),
 seen by ``config/rig_2cam.yaml``, and tracks it with the unknown-subject model from automatic
@@ -9,6 +9,8 @@ initialisation, HMM-APF 40 x 5:
 
 * ``estimated``: the default shape, scaled by the estimate (what the node does without
   ``body_shape_file``);
+* ``candidate search``: the same, with the scale found by weighing the initialisation's
+  candidates at every scale (``body_scale_method`` 'search', the earlier method);
 * ``true shape``: the person's own shape (the subject's limb lengths times the size);
 * ``default, fixed``: the default shape, not scaled (what the tracker did before).
 
@@ -77,7 +79,10 @@ def body_size_experiment(bags_dir, seeds=5, n_frames=150, trials=None):
     estimated = replace(fixed, initialisation=InitialisationSettings(estimate_body_scale=True))
     base = RunConfig('estimated', estimated, model='unknown_except', shape='default',
                      init_mode='auto', n_frames=n_frames)
-    configs = (base, replace(base, name='true shape', tracker=fixed, shape='subject'),
+    search = replace(estimated, initialisation=InitialisationSettings(
+        estimate_body_scale=True, body_scale_method='search'))
+    configs = (base, replace(base, name='candidate search', tracker=search),
+               replace(base, name='true shape', tracker=fixed, shape='subject'),
                replace(base, name='default, fixed', tracker=fixed))
     return Experiment('f_body_size', '(f) unknown body size (2 cameras, unknown subject, '
                       'HMM-APF 40x5, automatic initialisation)', bags, configs,
@@ -97,7 +102,7 @@ def body_size_section(runs):
         scales = np.array([r.body_scale for r in group])
         heights = np.array([r.height_error_mm for r in group])
         scale_text = (f'{scales.mean():.3f} ({scales.min():.3f}-{scales.max():.3f})'
-                      if config == 'estimated' else '-')
+                      if config in ('estimated', 'candidate search') else '-')
         height_text = (f'{format_mean_std(np.nanmean(heights), np.nanstd(heights, ddof=1))} '
                        f'(worst {np.nanmax(np.abs(heights)):.0f})'
                        if np.isfinite(heights).any() else '-')

@@ -19,18 +19,21 @@ Initialisation from silhouettes alone:
    a few filter steps on the same frame.
 
 Body size (optional, ``InitialisationSettings.estimate_body_scale``): people's statures range
-from about 1.5 to 1.95 m, and a tracker given no body shape uses a default one. The size is
-searched like the heading and phase: the candidates of step 2 are weighed with the shape
-scaled by each of ``n_body_scales`` factors over ``body_scale_range`` (every limb length and
-radius; the pelvis at the height where that body stands on the floor), and the factor whose
-best candidates score highest (the mean of their 5 best log-weights) is kept
-(:func:`search_body_scale`). After the refinement on the first frame, the refined particles
-are weighed again at factors within +-4 % of it in 1 % steps and the best kept
-(:func:`refine_body_scale`). The silhouette term of Eq. 8 alone favours a smaller body (one
-that stays inside the foreground); at the true pose the edge term brings the weighting's peak
-to within 2.5 % of the true scale, but from the initialisation's candidates the estimate is
-still biased low (docs/results.md, experiment f). The scale is estimated at every automatic
-(re-)initialisation and kept until the next.
+from about 1.5 to 1.95 m, and a tracker given no body shape uses a default one, scaled as a
+whole (every limb length and radius) by a factor estimated from the stature
+(``body_scale_method`` 'stature', :func:`body_scale_from_stature`): the top of each camera's
+silhouette is traced back to where its ray passes over the located person
+(:func:`measure_stature`; the person stands on the floor, so that height is the stature,
+whatever the world frame's axes), less the crown above the model's head top
+(``crown_above_head_m``), and the factor is the one at which the model's mean pose stands that
+tall (:func:`scale_for_stature`). The tracker measures again over the track's first
+``stature_frames`` frames and follows the median (:class:`hmmapf_ros.tracking.Tracker`).
+The earlier method, ``body_scale_method`` 'search', weighs the candidates of step 2 with the
+shape scaled by each of ``n_body_scales`` factors over ``body_scale_range`` and keeps the factor
+whose best candidates score highest (:func:`search_body_scale`, then :func:`refine_body_scale`
+on the refined particles); the silhouette term of Eq. 8 favours a smaller body (one that stays
+inside the foreground), and from candidates that fit the silhouettes only roughly it is
+biased low, often to the range's end (docs/tracking.md).
 
 Lost-track detection watches the best log-weight of each step: the track is lost when it stays,
 for ``patience`` consecutive frames, below both a floor and the running median of recent good
@@ -45,6 +48,8 @@ from hmmapf_ros.body import default_body_shape, forward_kinematics, FREE_DOF_IND
     MARKER_NAMES
 from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.filters.annealing import find_beta, normalised_log_weights
+
+BODY_SCALE_METHODS = ('stature', 'search')
 
 
 @dataclass(frozen=True)
@@ -68,6 +73,22 @@ class InitialisationSettings:
         (low, high) of the scales searched.
     n_body_scales : int
         Scales tried over ``body_scale_range`` (evenly spaced, ends included).
+    body_scale_method : {'stature', 'search'}
+        How the scale is estimated: 'stature', from the silhouettes' top above the floor
+        (:func:`body_scale_from_stature`); 'search', by weighing the candidates at every scale
+        (:func:`search_body_scale`, then :func:`refine_body_scale`).
+    crown_above_head_m : float
+        How far a person's crown (the silhouette's top) rises above the model's head top at
+        scale 1 (metres; scaled with the body). The model's head cone ends where the motion
+        capture's head bone does (cmu-mocap.md), at the level of the head markers, about 9 cm
+        below the crown of an adult of 1.75 m.
+    stature_frames : int
+        With 'stature': over a track's first this many frames the stature is measured again
+        at every ``stature_every``-th frame, at the estimate's position, and the scale follows
+        the median of the measurements (a walking person's head rises and falls through the
+        gait cycle; the model's mean pose stands as the cycle does on average).
+    stature_every : int
+        See ``stature_frames``.
     """
 
     n_headings: int = 12
@@ -77,16 +98,29 @@ class InitialisationSettings:
     estimate_body_scale: bool = False
     body_scale_range: tuple = (0.8, 1.2)
     n_body_scales: int = 9
+    body_scale_method: str = 'stature'
+    crown_above_head_m: float = 0.09
+    stature_frames: int = 60
+    stature_every: int = 5
 
     def __post_init__(self):
         for name, low in (('n_headings', 1), ('min_foreground_px', 1), ('n_hypotheses', 1),
-                          ('refine_steps', 0), ('n_body_scales', 1)):
+                          ('refine_steps', 0), ('n_body_scales', 1), ('stature_frames', 0),
+                          ('stature_every', 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
                 raise ConfigError(f'{name} must be an integer >= {low}, got {value!r}')
         if not isinstance(self.estimate_body_scale, (bool, np.bool_)):
             raise ConfigError(f'estimate_body_scale must be a bool, got '
                               f'{self.estimate_body_scale!r}')
+        if self.body_scale_method not in BODY_SCALE_METHODS:
+            raise ConfigError(f'body_scale_method must be one of {BODY_SCALE_METHODS}, got '
+                              f'{self.body_scale_method!r}')
+        crown = self.crown_above_head_m
+        if isinstance(crown, bool) or not isinstance(crown, (int, float, np.number)) or \
+                not 0.0 <= float(crown) <= 0.3:
+            raise ConfigError(f'crown_above_head_m must be in [0, 0.3] m, got '
+                              f'{self.crown_above_head_m!r}')
         low_high = tuple(float(v) for v in self.body_scale_range)
         if len(low_high) != 2 or not 0.3 < low_high[0] <= 1.0 <= low_high[1] < 3.0:
             raise ConfigError(f'body_scale_range must be (low <= 1 <= high) within (0.3, 3), '
@@ -157,6 +191,102 @@ def first_heading(evidence, position_xy):
     if not np.all(np.isfinite(towards)) or np.hypot(*towards) < 1e-9:
         return 0.0
     return float(np.arctan2(towards[1], towards[0]))
+
+
+def measure_stature(evidence, position_xy, min_foreground_px=50):
+    """The height (m) of the silhouettes' top above the floor at the person's position.
+
+    Each camera that sees enough foreground gives the ray through the top of its silhouette
+    (the row above which 0.2 % of the foreground lies, at the median column of the rows near
+    it; the pixel's upper edge). Where that ray passes the vertical line through the located
+    person (``position_xy``, :func:`locate_person`) is the top of the head; the median over the
+    cameras is returned. The person stands on the floor (z = 0), so this is the stature in
+    the walking posture, whatever the world frame's axes.
+
+    Parameters
+    ----------
+    evidence : sequence of hmmapf_ros.evidence.CameraEvidence
+    position_xy : array_like, shape (2,)
+    min_foreground_px : int
+
+    Returns
+    -------
+    float or None
+        None when no camera sees enough foreground or looks at the person from the side.
+    """
+    where = np.asarray(position_xy, dtype=np.float64)
+    heights = []
+    for item in evidence:
+        mask = item.silhouette > 0.5
+        if int(mask.sum()) < min_foreground_px:
+            continue
+        v, u = np.nonzero(mask)
+        top = float(np.percentile(v, 0.2))
+        near = v <= top + 2.0
+        origin, direction = (a[0] for a in item.camera.pixel_rays(
+            np.array([[np.median(u[near]), top - 0.5]])))
+        horizontal = direction[:2] @ direction[:2]
+        if horizontal < 1e-6:
+            continue
+        along = float((where - origin[:2]) @ direction[:2] / horizontal)
+        if along <= 0.0:
+            continue
+        heights.append(origin[2] + along * direction[2])
+    return float(np.median(heights)) if heights else None
+
+
+def model_head_top(model, shape, mean_pose=None):
+    """float: the head top's height (m) in the mean pose with ``shape`` standing on the floor.
+
+    The pelvis at :func:`standing_pelvis_height`, the height :func:`measure_stature` measures
+    of a person in that posture.
+    """
+    mean = np.array(model.subspace.mean_pose if mean_pose is None else mean_pose, float)
+    mean[5] = standing_pelvis_height(model, shape, mean)
+    return float(forward_kinematics(mean[None, :], shape).markers[0, MARKER_NAMES.index(
+        'head'), 2])
+
+
+def body_scale_from_stature(model, evidence, shape, settings, mean_pose=None):
+    """The scale of ``shape`` whose standing height matches the measured stature, or None.
+
+    The scale s solves ``model_head_top(shape.scaled(s)) + s * crown = measure_stature(...)``
+    with crown = ``settings.crown_above_head_m`` (the head top's height is nearly proportional
+    to s: it is found on the model at two scales and interpolated), clipped to
+    ``settings.body_scale_range``.
+
+    Parameters
+    ----------
+    model : ActivityModel
+    evidence : sequence of CameraEvidence
+    shape : hmmapf_ros.body.BodyShape
+    settings : InitialisationSettings
+    mean_pose : array_like, shape (31,), optional
+
+    Returns
+    -------
+    float or None
+        None if the person could not be located or measured.
+    """
+    position = locate_person(evidence, settings.min_foreground_px)
+    if position is None:
+        return None
+    stature = measure_stature(evidence, position, settings.min_foreground_px)
+    if stature is None or not np.isfinite(stature) or stature <= 0.0:
+        return None
+    return scale_for_stature(model, shape, stature, settings, mean_pose)
+
+
+def scale_for_stature(model, shape, stature_m, settings, mean_pose=None):
+    """float: the scale of ``shape`` whose mean pose stands ``stature_m`` tall, clipped.
+
+    See :func:`body_scale_from_stature`.
+    """
+    low, high = settings.body_scale_range
+    at_low, at_high = (model_head_top(model, shape.scaled(x), mean_pose)
+                       + x * settings.crown_above_head_m for x in (low, high))
+    scale = low + (stature_m - at_low) * (high - low) / (at_high - at_low)
+    return float(np.clip(scale, low, high))
 
 
 def search_body_scale(model, evidence, shape, likelihood_for_scale, settings, mean_pose=None):

@@ -1,5 +1,8 @@
 """The weighting function's entry points: every backend choice goes through resolve_backend."""
 
+import copy
+import dataclasses
+
 import numpy as np
 
 from hmmapf_ros import native
@@ -133,6 +136,31 @@ class FrameWeighting:
                     for ev in self.evidence]
             self._native = native.NativeWeighting(shape, self.evidence, maps, self.settings,
                                                   limits, VALUE_OF_LEVEL, COST_OF_LEVEL)
+
+    def with_shape(self, shape, gamma=None):
+        """The same frame's weighting function for another body shape (and Eq. 9's gamma).
+
+        The prepared evidence is shared, so this costs far less than building a new one: the
+        body adaptation (:mod:`hmmapf_ros.tracking.body_adaptation`) weighs each of its
+        candidate shapes on the frames it keeps.
+
+        Parameters
+        ----------
+        shape : BodyShape
+        gamma : float, optional
+            Eq. 9's exponent instead of the frame's.
+
+        Returns
+        -------
+        FrameWeighting
+        """
+        other = copy.copy(self)
+        other.shape = shape
+        if gamma is not None:
+            other.settings = dataclasses.replace(self.settings, gamma=float(gamma))
+        if self._native is not None:
+            other._native = self._native.with_shape(shape, gamma)
+        return other
 
     def terms(self, poses):
         """Every term of the weighting function for ``poses`` ((n, 31) or (31,)).

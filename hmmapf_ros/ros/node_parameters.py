@@ -27,6 +27,7 @@ from hmmapf_ros.tracking.scheduler import QueueSettings
 from hmmapf_ros.ros.sync import SyncSettings
 from hmmapf_ros.tracking import LIMIT_MODES
 from hmmapf_ros.tracking.adaptation import ADAPTATION_MODES
+from hmmapf_ros.tracking.body_adaptation import BODY_ADAPTATION_MODES
 
 TRANSPORTS = ('auto', 'raw', 'compressed')
 INFO_PAIRINGS = ('stamp', 'arrival')
@@ -257,6 +258,15 @@ TRACKER_PARAMETERS = (
     _live('adapt_to_person', 'tracker.adaptation.mode', "Estimate the person's own mean pose "
           "while tracking: 'auto' (unknown-subject models), 'on', 'off'",
           choices=ADAPTATION_MODES),
+    _live('adapt_body', 'tracker.body_adaptation.mode', "Refine the body's limb lengths and "
+          "girths over each track's first seconds (Eq. 8 over its frames): 'auto' (when the "
+          "size is estimated: no body_shape_file), 'on', 'off' (the default: it tracks worse "
+          'than the size from the stature alone; docs/tracking.md)',
+          choices=BODY_ADAPTATION_MODES),
+    _live('crown_above_head_m', 'tracker.initialisation.crown_above_head_m', "How far a "
+          "person's crown (the silhouettes' top) rises above the model's head top, metres at "
+          "the default shape's size: the body's size is estimated from the stature with it "
+          '(no body_shape_file)', range=(0.0, 0.3)),
     _live('reorient_after_deg', 'tracker.reorient_after_deg', "Seed the particles facing the "
           "walk again when the estimate's heading is this far from the walk's direction "
           '(degrees; 180: never)', range=(0.0, 180.0)),

@@ -23,10 +23,12 @@ from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.filters import FilterSettings, make_filter
 from hmmapf_ros.filters.annealing import find_beta, normalised_log_weights
 from hmmapf_ros.filters.initialisation import (
-    candidate_poses, initialise_from_silhouettes, InitialisationSettings, MonitorSettings,
-    refine_body_scale, search_body_scale, TrackMonitor)
+    body_scale_from_stature, candidate_poses, initialise_from_silhouettes,
+    InitialisationSettings, measure_stature, MonitorSettings, refine_body_scale,
+    scale_for_stature, search_body_scale, TrackMonitor)
 from hmmapf_ros.likelihood import FrameWeighting, WeightingSettings
 from hmmapf_ros.tracking.adaptation import AdaptationSettings, MeanPoseAdaptation
+from hmmapf_ros.tracking.body_adaptation import BodyAdaptationSettings, BodyShapeAdaptation
 from hmmapf_ros.tracking.status import TrackStatus
 
 LIMIT_MODES = ('auto', 'on', 'off')
@@ -105,6 +107,10 @@ class TrackerSettings:
     adaptation : AdaptationSettings
         The person's own mean pose, estimated while tracking
         (:mod:`hmmapf_ros.tracking.adaptation`; by default for unknown-subject models).
+    body_adaptation : BodyAdaptationSettings
+        The person's limb lengths and girths, refined over the first seconds of each track
+        (:mod:`hmmapf_ros.tracking.body_adaptation`; by default when the tracker estimates the
+        body's size).
     """
 
     filter: FilterSettings = field(default_factory=FilterSettings)
@@ -121,6 +127,7 @@ class TrackerSettings:
     mirror_fraction: float = 0.0
     reorient_after_deg: float = 40.0
     adaptation: AdaptationSettings = field(default_factory=AdaptationSettings)
+    body_adaptation: BodyAdaptationSettings = field(default_factory=BodyAdaptationSettings)
 
     def __post_init__(self):
         if not 0.0 <= self.min_foreground_fraction < 1.0:
@@ -160,7 +167,7 @@ class FrameResult:
         Wall time of this frame's processing (excluding evidence extraction).
     shape : hmmapf_ros.body.BodyShape or None
         The body shape the estimate was made with (the tracker's, scaled when it estimates the
-        body's size).
+        body's size, and adapted to the person when it adapts the body).
     mean_pose_offset : numpy.ndarray, shape (31,), or None
         The person's mean-pose offset Delta in force after this frame (radians, at the learned
         angles; :mod:`hmmapf_ros.tracking.adaptation`); None when the tracker does not adapt.
@@ -203,6 +210,12 @@ class Tracker:
             self.adaptation = MeanPoseAdaptation(settings.adaptation, _child_generator(rng),
                                                  model.subspace, model.hmm,
                                                  self._base_mean_pose)
+        self.body_adaptation = None
+        if settings.body_adaptation.applies_to(settings.initialisation.estimate_body_scale):
+            self.body_adaptation = BodyShapeAdaptation(settings.body_adaptation,
+                                                       _child_generator(rng))
+        self._start_scale = 1.0
+        self._track_age, self._statures = 0, []
         use = settings.use_limits == 'on' or (settings.use_limits == 'auto'
                                               and model.mode == 'known')
         self.limits = model.joint_limits() if use else None
@@ -236,6 +249,56 @@ class Tracker:
             if self.adaptation.hmm is not None:
                 self.filter.use_hmm(self.adaptation.hmm)
 
+    def _adapt_body(self, estimate, likelihood):
+        """Feed a tracked frame to the body adaptation; track with its new shape if it moved."""
+        if self.body_adaptation is not None and self.body_adaptation.observe(
+                estimate, likelihood.weighting):
+            self._use_shape(self.body_adaptation.shape())
+            self.body_scale = self._start_scale * float(np.exp(self.body_adaptation.theta[0]))
+
+    def _use_shape(self, shape):
+        """Track with ``shape`` from now on, the particles as they are: the silhouettes place
+        the pelvis, so a longer or shorter body keeps it where it was tracked."""
+        self.shape = shape
+        self.filter.shape = shape
+
+    def _measure_stature(self, evidence, estimate):
+        """Pool the stature over the track's first frames; rescale when its median moves.
+
+        The stature is measured at the estimate's position, and the scale is the one at
+        which the model's mean pose stands as tall as the median of the measurements
+        (:func:`hmmapf_ros.filters.initialisation.scale_for_stature`): the gait cycle's rise
+        and fall averages out. The estimate's own posture is not used: a poor early track
+        would then bend the size, and the size the track.
+        """
+        init = self.settings.initialisation
+        if not init.estimate_body_scale or init.body_scale_method != 'stature' or \
+                self._track_age >= init.stature_frames:
+            return
+        self._track_age += 1
+        if self._track_age % init.stature_every:
+            return
+        stature = measure_stature(evidence, estimate.mean_pose[3:5], init.min_foreground_px)
+        if stature is None:
+            return
+        self._statures.append(stature)
+        scale = scale_for_stature(self.model, self.base_shape, float(np.median(self._statures)),
+                                  init, getattr(self.filter.space, 'mean_pose', None))
+        if abs(scale / self.body_scale - 1.0) > 0.002:
+            self.body_scale = self._start_scale = scale
+            self._use_shape(self.base_shape.scaled(scale))
+            if self.body_adaptation is not None:     # its limbs start again from this size
+                self.body_adaptation.start_track(self.shape)
+
+    def _start_body(self):
+        """A track starts: the stature is pooled again; the body adaptation starts from the
+        shape in force."""
+        self._track_age = 0
+        self._statures = []
+        if self.body_adaptation is not None:
+            self.body_adaptation.start_track(self.shape)
+            self._start_scale = self.body_scale
+
     def _offset(self):
         return None if self.adaptation is None else self.adaptation.offset_pose()
 
@@ -246,9 +309,14 @@ class Tracker:
             self._new_filter()
 
     def reset(self):
-        """Forget the track (and the person's adapted mean); the next frame initialises."""
+        """Forget the track (and the person's adapted mean and body); the next frame
+        initialises."""
         if self.adaptation is not None:
             self.adaptation.reset()
+        if self.body_adaptation is not None and self.body_adaptation.start is not None:
+            self.shape = self.body_adaptation.start
+            self.body_scale = self._start_scale
+            self.body_adaptation.reset()
         self._new_filter()
         self.monitor.reset()
         self._travel = []
@@ -341,16 +409,20 @@ class Tracker:
                                                init, self.settings.filter.survival_rate)
         for_scale = self._likelihood_for_scale(evidence)
         mean_pose = getattr(self.filter.space, 'mean_pose', None)
-        scale = search_body_scale(self.model, evidence, self.base_shape, for_scale, init,
-                                  mean_pose)
+        if init.body_scale_method == 'stature':
+            scale = body_scale_from_stature(self.model, evidence, self.base_shape, init,
+                                            mean_pose)
+        else:
+            scale = search_body_scale(self.model, evidence, self.base_shape, for_scale, init,
+                                      mean_pose)
         if scale is None:
             return None
         self._use_body_scale(scale)
         estimate = initialise_from_silhouettes(
             self.filter, self.model, evidence, for_scale(scale), init,
             self.settings.filter.survival_rate)
-        if estimate is None:
-            return None
+        if estimate is None or init.body_scale_method == 'stature':
+            return estimate
         refined, poses = refine_body_scale(estimate.particle_poses, estimate.weights, scale,
                                            for_scale, init)
         if refined != scale:
@@ -384,6 +456,7 @@ class Tracker:
             if self._base_mean_pose is not None:
                 self.filter.space.mean_pose = self._mean_pose()
             self.filter.initialise(np.asarray(initial_pose, dtype=np.float64))
+            self._start_body()
             self.monitor.reset()
             self._travel = []
             self._since_reorient = None
@@ -404,6 +477,7 @@ class Tracker:
                                    time.perf_counter() - start)
             self._start_filter(len(evidence))
             estimate = self._initialise(evidence, likelihood)
+            self._start_body()
             if self._lost and estimate is not None:
                 self.reinitialisations += 1
             self._lost = False
@@ -419,6 +493,7 @@ class Tracker:
         self._reorient_if_needed(likelihood)
         self._mirror_some_particles()
         estimate = self.filter.step(likelihood)
+        shape = self.shape
         self._remember(estimate)
         if self.monitor.update(estimate.best_log_weight):
             status = TrackStatus.LOST
@@ -426,8 +501,10 @@ class Tracker:
             self.reset()
         else:
             self._adapt(estimate, likelihood)
+            self._measure_stature(evidence, estimate)
+            self._adapt_body(estimate, likelihood)
         return FrameResult(status, estimate, self.reinitialisations, time.perf_counter() - start,
-                           self.shape, self._offset())
+                           shape, self._offset())
 
 
 def _child_generator(rng):
