@@ -106,9 +106,10 @@ def _parser():
                         help='--all: held-out trials to use (default all three)')
     parser.add_argument('--only', nargs='*', default=None,
                         help='--all: only these experiment keys (a_known a_unknown b_mono '
-                             'c_rho c_particles d_auto e_robust f_body_size)')
+                             'c_rho c_particles d_auto e_robust e_person f_body_size)')
     parser.add_argument('--robustness-seeds', type=int, default=5,
-                        help='--all: runs per configuration of e_robust and f_body_size (5)')
+                        help='--all: runs per configuration of e_robust and f_body_size (5; '
+                             'e_person runs at most 3)')
     parser.add_argument('--quiet', action='store_true', help='no progress output')
     return parser
 
@@ -162,21 +163,26 @@ def _all(args, progress, argv):
         write_report)
     from hmmapf_ros.evaluation.results import write_results_csv, write_results_json
     from hmmapf_ros.evaluation.body_size import body_size_experiment, render_body_size_bags
-    from hmmapf_ros.evaluation.robustness import render_robustness_bags, robustness_experiment
+    from hmmapf_ros.evaluation.robustness import (
+        person_experiment, render_robustness_bags, robustness_experiment)
     start = time.perf_counter()
     commit = git_commit()                # the code that runs, before any later commit
     note = None if args.quiet else (lambda m: print(m, file=sys.stderr))
     wanted = set(args.only or ('a_known', 'a_unknown', 'b_mono', 'c_rho', 'c_particles',
-                               'd_auto', 'e_robust', 'f_body_size'))
+                               'd_auto', 'e_robust', 'e_person', 'f_body_size'))
     experiments = []
-    if wanted - {'e_robust', 'f_body_size'}:
+    if wanted - {'e_robust', 'e_person', 'f_body_size'}:
         render_bags(args.bags_dir, args.subjects, n_frames=args.frames, progress=note)
         experiments += [e for e in paper_experiments(args.bags_dir, args.seeds, args.frames,
                                                      args.subjects) if e.key in wanted]
-    if 'e_robust' in wanted:
+    if wanted & {'e_robust', 'e_person'}:
         render_robustness_bags(args.bags_dir, args.subjects, args.frames, progress=note)
+    if 'e_robust' in wanted:
         experiments.append(robustness_experiment(args.bags_dir, args.robustness_seeds,
                                                  args.frames, args.subjects))
+    if 'e_person' in wanted:
+        experiments.append(person_experiment(args.bags_dir, min(3, args.robustness_seeds),
+                                             args.frames, args.subjects))
     if 'f_body_size' in wanted:
         render_body_size_bags(args.bags_dir, args.subjects, args.frames, progress=note)
         experiments.append(body_size_experiment(args.bags_dir, args.robustness_seeds,

@@ -475,6 +475,10 @@ def write_report(path, results, metadata, figures_dir, wall_s=None, command=None
             from hmmapf_ros.evaluation.robustness import robustness_section
             out += robustness_section(runs, path, figures_dir)
             continue
+        if key == 'e_person':
+            from hmmapf_ros.evaluation.robustness import person_section
+            out += person_section(runs, results.get('e_robust', []))
+            continue
         if key == 'f_body_size':
             from hmmapf_ros.evaluation.body_size import body_size_section
             out += body_size_section(runs)

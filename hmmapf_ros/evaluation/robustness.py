@@ -36,6 +36,7 @@ from hmmapf_ros.filters import FilterSettings
 from hmmapf_ros.mocap.dataset import HELD_OUT_TRIALS
 from hmmapf_ros.render.placement import WalkPlacement
 from hmmapf_ros.tracking import TrackerSettings
+from hmmapf_ros.tracking.adaptation import AdaptationSettings
 
 HEADINGS_DEG = tuple(range(0, 360, 45))
 CURVATURE_DEG_PER_M = 30.0
@@ -165,6 +166,66 @@ def robustness_experiment(bags_dir, seeds=5, n_frames=150, trials=None):
     return Experiment('e_robust', '(e) robustness: headings, curves, pace, rigs (unknown '
                       'subject, HMM-APF 40x5)', bags, configs, tuple(range(seeds)),
                       ('absolute_mm',))
+
+
+#: The configurations of the person experiment, beside e_robust's automatic start.
+PERSON_CONFIGS = ('unknown subject, no adaptation', 'known subject')
+
+
+def person_experiment(bags_dir, seeds=3, n_frames=150, trials=None):
+    """The robustness bags seen by 2 cameras, tracked without the mean-pose adaptation and with
+    the known-subject model (key ``e_person``), to set beside e_robust's automatic start.
+
+    Returns
+    -------
+    Experiment
+    """
+    trials = tuple(trials or HELD_OUT_TRIALS)
+    bags = tuple(str(Path(bags_dir) / bag_name(t, v, 2)) for t in trials for v in variants())
+    tracker = TrackerSettings(filter=FilterSettings(kind='hmm_apf', n_particles=40, n_layers=5))
+    unadapted = RunConfig(PERSON_CONFIGS[0], replace(
+        tracker, adaptation=AdaptationSettings(mode='off')), model='unknown_except',
+        shape='others_mean', init_mode='auto', n_frames=n_frames)
+    known = RunConfig(PERSON_CONFIGS[1], tracker, model='known', shape='subject',
+                      init_mode='auto', n_frames=n_frames)
+    return Experiment('e_person', "(e') people the model never saw: the robustness bags, 2 "
+                      'cameras, automatic start, HMM-APF 40x5', bags, (unadapted, known),
+                      tuple(range(seeds)), ('absolute_mm',))
+
+
+def person_section(person_runs, robust_runs):
+    """list of str: the Markdown of e_person beside e_robust's 2-camera automatic start."""
+    adapted = [r for r in robust_runs if r.config.endswith('auto init')
+               and _parse_bag(r.bag)[2] == 2]
+    rows = robustness_rows(adapted + list(person_runs))
+    by_variant = {}
+    for row in rows:
+        by_variant.setdefault(row['variant'], {})[row['config']] = row
+    names = ['HMM-APF 40x5 auto init'] + list(PERSON_CONFIGS)
+    labels = ['unknown subject, adapted (the default)'] + list(PERSON_CONFIGS)
+    out = ['Mean absolute error (mm) per variant, mean over the held-out trials and runs; '
+           '"first s" is the first second (60 frames), "swapped" the frames with the legs '
+           'the other way round. The unknown-subject rows track with the others\' model and '
+           'mean shape (the adapted one is e_robust\'s automatic start, 5 runs; the others 3 '
+           'runs), the known-subject row with the subject\'s own model and shape.', '',
+           '| variant | ' + ' | '.join(labels) + ' |',
+           '|---|' + '---|' * len(labels)]
+    for variant, cells in by_variant.items():
+        out.append(f'| {variant} | ' + ' | '.join(
+            f'{cells[n]["mean_mm"]:.0f} (first s {cells[n]["first_second_mm"]:.0f}, swapped '
+            f'{cells[n]["swapped_pct"]:.0f} %)' if n in cells else '-' for n in names) + ' |')
+    summary = []
+    for name, label in zip(names, labels):
+        means = [c[name]['mean_mm'] for c in by_variant.values() if name in c]
+        if means:
+            summary.append((label, float(np.mean(means)), float(np.max(means))))
+    out.append('')
+    for label, mean, worst in summary:
+        out.append(f'- {label}: mean over variants {mean:.1f} mm, worst variant {worst:.1f} mm')
+    if len(summary) == 3:
+        out.append(f'- unknown (adapted) / known subject: {summary[0][1] / summary[2][1]:.2f}; '
+                   f'without adaptation: {summary[1][1] / summary[2][1]:.2f}')
+    return out + ['']
 
 
 def lost_for_good(absolute_mm, threshold_mm=LOST_MM, frames=LOST_FRAMES):

@@ -59,3 +59,24 @@ def test_rows_and_targets():
     assert table.count('\n') == 2 + len(rows)
     assert all(line.count('|') == table.splitlines()[0].count('|')
                for line in table.splitlines())
+
+
+def test_the_person_section_sets_known_and_unknown_side_by_side(tmp_path):
+    from hmmapf_ros.evaluation.robustness import person_experiment, person_section
+    experiment = person_experiment(tmp_path, seeds=3)
+    assert {c.name for c in experiment.configs} == {'unknown subject, no adaptation',
+                                                     'known subject'}
+    assert all(b.endswith('_2cam') for b in experiment.bags)
+    assert len(experiment.bags) == 3 * len(variants())
+    robust = [_run('07_01_heading000_2cam', 'HMM-APF 40x5 auto init', s, 60) for s in range(2)]
+    robust += [_run('07_01_heading000_3cam', 'HMM-APF 40x5 auto init', 0, 999),
+               _run('07_01_heading000_2cam', 'HMM-APF 40x5 ground-truth start', 0, 999)]
+    person = [_run('07_01_heading000_2cam', 'unknown subject, no adaptation', 0, 75),
+              _run('07_01_heading000_2cam', 'known subject', 0, 40)]
+    lines = person_section(person, robust)
+    row = next(line for line in lines if line.startswith('| heading000 |'))
+    assert row.split('|')[2].strip().startswith('60 ')      # 3 cameras and ground truth left out
+    assert row.split('|')[3].strip().startswith('75 ') and row.split('|')[4].strip().startswith(
+        '40 ')
+    assert any('/ known subject: 1.50' in line and 'without adaptation: 1.88' in line
+               for line in lines)
