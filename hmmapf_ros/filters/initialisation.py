@@ -421,6 +421,38 @@ def candidate_poses(model, position_xy, n_headings, mean_pose=None, heading_offs
     return model.subspace.reconstruct(free, features, mean)
 
 
+def seed_from_candidates(tracker, candidates, log_likelihood, n_hypotheses,
+                         target_survival=0.5):
+    """Start a filter from the best of some candidate poses (step 3 of the module doc).
+
+    The candidates are weighed in one call of the frame's weighting function; the best
+    ``n_hypotheses`` start the filter with annealed weights (the beta of Eq. 7 that gives
+    ``target_survival``).
+
+    Parameters
+    ----------
+    tracker : hmmapf_ros.filters.AnnealedParticleFilter
+    candidates : numpy.ndarray, shape (m, 31)
+    log_likelihood : callable
+        The frame's weighting function, poses (n, 31) -> (n,).
+    n_hypotheses : int
+    target_survival : float
+
+    Returns
+    -------
+    bool
+        False (and the filter untouched) when no candidate has a finite weight.
+    """
+    log_w = np.asarray(log_likelihood(candidates), dtype=np.float64)
+    if not np.isfinite(log_w).any():
+        return False
+    order = np.argsort(-log_w)[:n_hypotheses]
+    best = log_w[order]
+    weights = np.exp(normalised_log_weights(best, find_beta(best, target_survival)))
+    tracker.initialise(poses=candidates[order], weights=weights)
+    return True
+
+
 def initialise_from_silhouettes(tracker, model, evidence, log_likelihood, settings,
                                 target_survival=0.5):
     """Seed a filter from silhouettes and refine it on the same frame (see the module doc).
@@ -447,13 +479,9 @@ def initialise_from_silhouettes(tracker, model, evidence, log_likelihood, settin
     mean_pose = getattr(tracker.space, 'mean_pose', None)
     candidates = candidate_poses(model, position, settings.n_headings, mean_pose,
                                  first_heading(evidence, position), tracker.shape)
-    log_w = np.asarray(log_likelihood(candidates), dtype=np.float64)
-    if not np.isfinite(log_w).any():
+    if not seed_from_candidates(tracker, candidates, log_likelihood, settings.n_hypotheses,
+                                target_survival):
         return None
-    order = np.argsort(-log_w)[:settings.n_hypotheses]
-    best = log_w[order]
-    weights = np.exp(normalised_log_weights(best, find_beta(best, target_survival)))
-    tracker.initialise(poses=candidates[order], weights=weights)
     estimate = None
     for _ in range(max(1, settings.refine_steps)):
         estimate = tracker.step(log_likelihood)

@@ -65,6 +65,7 @@ from hmmapf_ros.activity.hmm import GaussianHMM
 from hmmapf_ros.body import LEARNED_DOF_INDICES, N_DOF
 from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.filters.state_space import POSE_CROSSOVER_GROUPS
+from hmmapf_ros.tracking.confidence import ConfidenceGate
 
 ADAPTATION_MODES = ('auto', 'on', 'off')
 _LEARNED = np.array([int(i) for i in LEARNED_DOF_INDICES])
@@ -188,6 +189,7 @@ class MeanPoseAdaptation:
         if subspace is not None:
             phi = np.asarray(subspace.components, dtype=np.float64)
             self._outside_span = np.eye(phi.shape[0]) - phi @ phi.T
+        self._gate = ConfidenceGate(settings.confident_margin)
         self.reset()
 
     def reset(self):
@@ -198,7 +200,7 @@ class MeanPoseAdaptation:
         self._n_unsearched = 0
         self._since_search = 0
         self._since_kept = None
-        self._best_log_weights = []
+        self._gate.reset()
         self._frames = []                           # [(weighting, base pose (31,))]
         self.searches = 0
         self.hmm = self._base_hmm if self.settings.adapt_state_means else None
@@ -217,15 +219,6 @@ class MeanPoseAdaptation:
         full[_LEARNED] = self.offset
         return full
 
-    def _confident(self, best_log_weight):
-        recent = self._best_log_weights
-        confident = np.isfinite(best_log_weight) and (
-            len(recent) < 3 or best_log_weight >= np.median(recent)
-            - self.settings.confident_margin)
-        if np.isfinite(best_log_weight):
-            self._best_log_weights = (recent + [float(best_log_weight)])[-30:]
-        return confident
-
     def observe(self, estimate, weighting):
         """Take one tracked frame; return True when Delta changed (the filter must rebuild).
 
@@ -242,7 +235,7 @@ class MeanPoseAdaptation:
         """
         s = self.settings
         self._since_search += 1
-        if self._confident(estimate.best_log_weight):
+        if self._gate(estimate.best_log_weight):
             self._n_confident += 1
             self._n_unsearched += 1
             if self.hmm is not None:

@@ -21,11 +21,10 @@ import numpy as np
 from hmmapf_ros.body.symmetry import mirror_pose
 from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.filters import FilterSettings, make_filter
-from hmmapf_ros.filters.annealing import find_beta, normalised_log_weights
 from hmmapf_ros.filters.initialisation import (
     body_scale_from_stature, candidate_poses, initialise_from_silhouettes,
     InitialisationSettings, measure_stature, MonitorSettings, refine_body_scale,
-    scale_for_stature, search_body_scale, TrackMonitor)
+    scale_for_stature, search_body_scale, seed_from_candidates, TrackMonitor)
 from hmmapf_ros.likelihood import FrameWeighting, WeightingSettings
 from hmmapf_ros.tracking.adaptation import AdaptationSettings, MeanPoseAdaptation
 from hmmapf_ros.tracking.body_adaptation import BodyAdaptationSettings, BodyShapeAdaptation
@@ -222,9 +221,8 @@ class Tracker:
         self.monitor = TrackMonitor(settings.monitor)
         self.reinitialisations = 0
         self.reorientations = 0
-        self._since_reorient = None
         self._lost = False
-        self._travel = []          # the last travel_window estimated pelvis positions (x, y)
+        self._forget_motion()
 
     def person_visible(self, evidence):
         """bool: whether any camera's foreground fraction reaches the threshold."""
@@ -319,7 +317,11 @@ class Tracker:
             self.body_adaptation.reset()
         self._new_filter()
         self.monitor.reset()
-        self._travel = []
+        self._forget_motion()
+
+    def _forget_motion(self):
+        """A new track: no walking direction yet, and no reorientation."""
+        self._travel = []          # the last travel_window estimated pelvis positions (x, y)
         self._since_reorient = None
 
     def travel_heading(self):
@@ -373,14 +375,9 @@ class Tracker:
         candidates = np.concatenate([
             candidate_poses(self.model, position, 1, mean_pose, heading_rad + np.deg2rad(d),
                             self.shape) for d in (-30.0, -15.0, 0.0, 15.0, 30.0)])
-        log_w = np.asarray(likelihood(candidates), dtype=np.float64)
-        if not np.isfinite(log_w).any():
+        if not seed_from_candidates(self.filter, candidates, likelihood, init.n_hypotheses,
+                                    self.settings.filter.survival_rate):
             return
-        order = np.argsort(-log_w)[:init.n_hypotheses]
-        best = log_w[order]
-        weights = np.exp(normalised_log_weights(best, find_beta(
-            best, self.settings.filter.survival_rate)))
-        self.filter.initialise(poses=candidates[order], weights=weights)
         self.reorientations += 1
         self._since_reorient = 0
 
@@ -458,8 +455,7 @@ class Tracker:
             self.filter.initialise(np.asarray(initial_pose, dtype=np.float64))
             self._start_body()
             self.monitor.reset()
-            self._travel = []
-            self._since_reorient = None
+            self._forget_motion()
             if self._lost:
                 self.reinitialisations += 1
             self._lost = False
@@ -482,8 +478,7 @@ class Tracker:
                 self.reinitialisations += 1
             self._lost = False
             self.monitor.reset()
-            self._travel = []
-            self._since_reorient = None
+            self._forget_motion()
             if estimate is not None:
                 self._remember(estimate)
             return FrameResult(TrackStatus.INITIALISING, estimate, self.reinitialisations,

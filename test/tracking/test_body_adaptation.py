@@ -17,7 +17,8 @@ from hmmapf_ros.render.placement import WalkPlacement
 from hmmapf_ros.tracking import Tracker, TrackerSettings
 from hmmapf_ros.tracking.adaptation import AdaptationSettings
 from hmmapf_ros.tracking.body_adaptation import (
-    adapted_shape, BodyAdaptationSettings, ConfidenceGate, SHAPE_GROUP_NAMES)
+    adapted_shape, BodyAdaptationSettings, SHAPE_GROUP_NAMES)
+from hmmapf_ros.tracking.confidence import ConfidenceGate
 
 HEAD = LENGTH_KEYS.index('head')
 
