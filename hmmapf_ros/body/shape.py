@@ -18,6 +18,7 @@ YAML layout (SI units on disk; see ``hmmapf_ros/data/body_shape_default.yaml``):
 """
 
 from dataclasses import dataclass
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -282,8 +283,13 @@ def _number(value, what):
     return float(value)
 
 
+@functools.lru_cache(maxsize=1)
 def default_body_shape():
-    """Load the shipped default shape, ``hmmapf_ros/data/body_shape_default.yaml``.
+    """The shipped default shape, ``hmmapf_ros/data/body_shape_default.yaml``.
+
+    Read once and shared (a BodyShape is immutable): the initialisation asks for it at every
+    call (:func:`hmmapf_ros.filters.initialisation.standing_pelvis_height`), and parsing the
+    YAML took longer than the initialisation's weighting.
 
     Returns
     -------
