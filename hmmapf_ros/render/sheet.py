@@ -45,10 +45,14 @@ def contact_sheet(images, labels=None, columns=None, scale=1.0):
         else:
             tile = tile.copy()
         if labels is not None and i < n:
-            cv2.putText(tile, str(labels[i]), (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6,
-                        (255, 255, 255), 3, cv2.LINE_AA)
-            cv2.putText(tile, str(labels[i]), (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6,
-                        (0, 0, 0), 1, cv2.LINE_AA)
+            # Once, in white on a black box: a halo (the text drawn thick, then thin) reads
+            # as a doubled label once the sheet is viewed scaled.
+            text = str(labels[i])
+            (width, height), baseline = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, 0.6, 1)
+            cv2.rectangle(tile, (4, 22 - height - 4), (12 + width, 22 + baseline + 2),
+                          (0, 0, 0), -1)
+            cv2.putText(tile, text, (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1,
+                        cv2.LINE_AA)
         tiles.append(tile)
     return np.concatenate([np.concatenate(tiles[r * columns:(r + 1) * columns], axis=1)
                            for r in range(rows)], axis=0)

@@ -206,3 +206,21 @@ def test_contact_sheet_tiles_every_camera(rng):
     assert not sheet[12:, 16:].any()
     with pytest.raises(ConfigError):
         contact_sheet(images, labels=['only one'])
+
+
+def test_a_tile_label_is_drawn_once_white_on_a_black_box():
+    import cv2
+    from hmmapf_ros.render.sheet import contact_sheet
+    grey = np.full((60, 200, 3), 128, np.uint8)
+    sheet = contact_sheet([grey, grey], labels=['cam0 frame 12', 'cam1'], columns=2)
+    (width, _), _ = cv2.getTextSize('cam0 frame 12', cv2.FONT_HERSHEY_SIMPLEX, 0.6, 1)
+    tile = sheet[:, :200]
+    white = np.argwhere(tile.min(axis=2) > 200)
+    # One label: its white strokes span the text's own width, not a second copy beside it.
+    assert white.size and white[:, 1].max() - white[:, 1].min() <= width + 1
+    assert white[:, 1].min() >= 6
+    changed = np.argwhere(np.any(tile != 128, axis=2))
+    box = tile[changed[:, 0].min():changed[:, 0].max() + 1,
+               changed[:, 1].min():changed[:, 1].max() + 1]
+    assert (box.max(axis=2) < 30).mean() > 0.5          # a dark box behind it
+    assert np.all(tile[40:] == 128)                     # and nothing below it
