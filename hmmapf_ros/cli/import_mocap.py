@@ -6,10 +6,18 @@ Example (the shipped file)::
         --out hmmapf_ros/data/cmu_walk.npz
 
 Your own data: ``--asf my.asf --amc my_01.amc my_02.amc --out my.npz``.
+
+CMU subject 35's walks and jogs at 30 Hz, brought to 60 Hz
+(:mod:`hmmapf_ros.mocap.walkjog`)::
+
+    python -m hmmapf_ros.cli.import_mocap \\
+        --walkjog-mat /work/shared/data/cmu35-walkjog/cmu35WalkJog.mat \\
+        --asf /work/shared/data/cmu-walk/35/35.asf --out /tmp/cmu35_walkjog.npz
 """
 
 import argparse
 import sys
+import time
 
 import numpy as np
 
@@ -36,6 +44,8 @@ def build_parser():
     p.add_argument('--data-dir', help='folder with <subject>/<subject>.asf and *.amc files')
     p.add_argument('--asf', nargs='+', default=[], help='ASF skeleton files')
     p.add_argument('--amc', nargs='+', default=[], help='AMC motion files')
+    p.add_argument('--walkjog-mat', help='cmu35WalkJog.mat (CMU subject 35 at 30 Hz; with '
+                   '--asf 35.asf): its walks and jogs, fitted and brought to 60 Hz')
     p.add_argument('--out', default=str(DEFAULT_DATASET_PATH), help='output .npz path')
     p.add_argument('--subsample', type=int, default=2,
                    help='keep every n-th frame (default 2: 120 Hz -> 60 Hz)')
@@ -46,9 +56,34 @@ def build_parser():
     return p
 
 
+def _walkjog(args):
+    """The --walkjog-mat path of main()."""
+    if args.data_dir or args.amc or len(args.asf) != 1:
+        print('import_mocap: --walkjog-mat takes one --asf (35.asf) and no --data-dir/--amc',
+              file=sys.stderr)
+        return 2
+    from hmmapf_ros.mocap.walkjog import activity_of, import_walkjog
+    start = time.perf_counter()
+    try:
+        dataset = import_walkjog(args.walkjog_mat, args.asf[0], progress=None if args.quiet
+                                 else (lambda message: print(message, flush=True)),
+                                 max_frames=args.max_frames)
+        save_motion_dataset(args.out, dataset)
+    except (HmmapfError, OSError) as exc:
+        print(f'import_mocap: {exc}', file=sys.stderr)
+        return 1
+    jogs = sum(activity_of(name) == 'jog' for name in dataset.trials)
+    frames = sum(t.n_frames for t in dataset.trials.values())
+    print(f'wrote {args.out}: {len(dataset.trials)} trials ({jogs} jogs), {frames} frames at '
+          f'60 Hz in {time.perf_counter() - start:.1f} s')
+    return 0
+
+
 def main(argv=None):
     """Run the importer; return the exit status (0 ok, 1 bad input, 2 usage)."""
     args = build_parser().parse_args(argv)
+    if args.walkjog_mat:
+        return _walkjog(args)
     if bool(args.data_dir) == bool(args.asf or args.amc):
         print('import_mocap: give either --data-dir or --asf/--amc', file=sys.stderr)
         return 2

@@ -33,3 +33,18 @@ def test_usage_and_bad_input(tmp_path, capsys):
     assert rc == 1
     assert 'lacks the bones' in capsys.readouterr().err
     assert not (tmp_path / 'x.npz').exists()
+
+
+def test_import_the_walks_and_jogs_at_30_hz(tmp_path, capsys):
+    from helpers.mocap_data import walkjog_file
+    asf = cmu_dir() / '35' / '35.asf'
+    out = tmp_path / 'walkjog.npz'
+    rc = main(['--walkjog-mat', str(walkjog_file()), '--asf', str(asf), '--max-frames', '3',
+               '--out', str(out), '--quiet'])
+    text = capsys.readouterr().out
+    assert rc == 0 and 'wrote' in text and '33 trials (10 jogs)' in text
+    ds = load_motion_dataset(out)
+    assert len(ds.trials) == 33 and ds.trials['35_20'].fps == 60.0
+    assert ds.trials['35_20'].n_frames == 5             # 3 frames at 30 Hz -> 5 at 60 Hz
+    assert main(['--walkjog-mat', str(walkjog_file())]) == 2
+    assert 'one --asf' in capsys.readouterr().err

@@ -21,3 +21,17 @@ def cmu_dir():
     looked = [str(c) for c in candidates]
     pytest.skip('CMU walking data not found: set HMMAPF_CMU_DIR or put a copy of '
                 f'shared/data/cmu-walk beside the clone (looked in {looked})')
+
+
+def walkjog_file():
+    """shared/data/cmu35-walkjog/cmu35WalkJog.mat beside the clone, or skip."""
+    env = os.environ.get('HMMAPF_WALKJOG_MAT')
+    candidates = [Path(env)] if env else []
+    for root in (REPO.parent, REPO.parent.parent):
+        candidates.append(root / 'shared' / 'data' / 'cmu35-walkjog' / 'cmu35WalkJog.mat')
+    for path in candidates:
+        if path.is_file():
+            return path
+    pytest.skip('CMU walk/jog data not found: set HMMAPF_WALKJOG_MAT or put a copy of '
+                f'shared/data/cmu35-walkjog beside the clone (looked in '
+                f'{[str(c) for c in candidates]})')
