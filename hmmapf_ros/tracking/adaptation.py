@@ -65,7 +65,7 @@ from hmmapf_ros.activity.hmm import GaussianHMM
 from hmmapf_ros.body import LEARNED_DOF_INDICES, N_DOF
 from hmmapf_ros.errors import ConfigError
 from hmmapf_ros.filters.state_space import POSE_CROSSOVER_GROUPS
-from hmmapf_ros.tracking.confidence import ConfidenceGate
+from hmmapf_ros.tracking.online import ConfidenceGate, group_random_search
 
 ADAPTATION_MODES = ('auto', 'on', 'off')
 _LEARNED = np.array([int(i) for i in LEARNED_DOF_INDICES])
@@ -298,31 +298,6 @@ class MeanPoseAdaptation:
             Radians, within +- max_offset_deg.
         """
         s = self.settings
-        bound = np.deg2rad(s.max_offset_deg)
-        current = np.clip(np.asarray(start, dtype=np.float64), -bound, bound)
-        current_score = self.score(current)[0]
-        step = np.deg2rad(s.step_deg)
-        m = s.n_candidates
-        for _ in range(s.n_iterations):
-            candidates = np.repeat(current[None, :], m * len(BODY_PART_GROUPS), axis=0)
-            for g, group in enumerate(BODY_PART_GROUPS):
-                rows = slice(g * m, (g + 1) * m)
-                candidates[rows, list(group)] += step * self.rng.standard_normal(
-                    (m, len(group)))
-            candidates = np.clip(candidates, -bound, bound)
-            scores = self.score(candidates)
-            combined, best_single, best_single_score = current.copy(), None, current_score
-            for g, group in enumerate(BODY_PART_GROUPS):
-                k = g * m + int(np.argmax(scores[g * m:(g + 1) * m]))
-                if scores[k] > current_score:
-                    combined[list(group)] = candidates[k, list(group)]
-                    if scores[k] > best_single_score:
-                        best_single, best_single_score = candidates[k], scores[k]
-            if best_single is not None:
-                combined_score = self.score(combined)[0]
-                if combined_score >= best_single_score:
-                    current, current_score = combined, combined_score
-                else:
-                    current, current_score = best_single.copy(), best_single_score
-            step *= 0.5
-        return current
+        return group_random_search(self.score, start, BODY_PART_GROUPS, self.rng,
+                                   s.n_candidates, s.n_iterations, np.deg2rad(s.step_deg),
+                                   np.deg2rad(s.max_offset_deg))

@@ -52,7 +52,7 @@ import numpy as np
 from hmmapf_ros.body.kinematics import N_CONES
 from hmmapf_ros.body.shape import BodyShape, N_LENGTHS, USED_LENGTH_INDICES
 from hmmapf_ros.errors import ConfigError
-from hmmapf_ros.tracking.confidence import ConfidenceGate
+from hmmapf_ros.tracking.online import ConfidenceGate, group_random_search
 
 BODY_ADAPTATION_MODES = ('auto', 'on', 'off')
 
@@ -73,6 +73,7 @@ SHAPE_GROUPS = (
     ('arm_girth', (), (5, 6, 7, 8)),
 )
 SHAPE_GROUP_NAMES = tuple(name for name, _, _ in SHAPE_GROUPS)
+_ONE_GROUP_EACH = tuple((g,) for g in range(len(SHAPE_GROUPS)))
 _LENGTH_LOADING = np.zeros((len(SHAPE_GROUPS), N_LENGTHS))
 _RADIUS_LOADING = np.zeros((len(SHAPE_GROUPS), N_CONES))
 for _g, (_, _lengths, _cones) in enumerate(SHAPE_GROUPS):
@@ -298,28 +299,5 @@ class BodyShapeAdaptation:
             Within +- max_log_factor.
         """
         s = self.settings
-        bound = s.max_log_factor
-        current = np.clip(np.asarray(start, dtype=np.float64), -bound, bound)
-        current_score = self.score(current)[0]
-        step, m, n_groups = s.step, s.n_candidates, len(SHAPE_GROUPS)
-        for _ in range(s.n_iterations):
-            candidates = np.repeat(current[None, :], m * n_groups, axis=0)
-            for g in range(n_groups):
-                candidates[g * m:(g + 1) * m, g] += step * self.rng.standard_normal(m)
-            candidates = np.clip(candidates, -bound, bound)
-            scores = self.score(candidates)
-            combined, best_single, best_single_score = current.copy(), None, current_score
-            for g in range(n_groups):
-                k = g * m + int(np.argmax(scores[g * m:(g + 1) * m]))
-                if scores[k] > current_score:
-                    combined[g] = candidates[k, g]
-                    if scores[k] > best_single_score:
-                        best_single, best_single_score = candidates[k], scores[k]
-            if best_single is not None:
-                combined_score = self.score(combined)[0]
-                if combined_score >= best_single_score:
-                    current, current_score = combined, combined_score
-                else:
-                    current, current_score = best_single.copy(), best_single_score
-            step *= 0.5
-        return current
+        return group_random_search(self.score, start, _ONE_GROUP_EACH, self.rng,
+                                   s.n_candidates, s.n_iterations, s.step, s.max_log_factor)

@@ -18,7 +18,7 @@ from hmmapf_ros.tracking import Tracker, TrackerSettings
 from hmmapf_ros.tracking.adaptation import AdaptationSettings
 from hmmapf_ros.tracking.body_adaptation import (
     adapted_shape, BodyAdaptationSettings, SHAPE_GROUP_NAMES)
-from hmmapf_ros.tracking.confidence import ConfidenceGate
+from hmmapf_ros.tracking.online import ConfidenceGate
 
 HEAD = LENGTH_KEYS.index('head')
 
