@@ -31,3 +31,7 @@ class BagError(HmmapfError):
 
 class EvidenceError(HmmapfError, ValueError):
     """An image cannot be turned into evidence (encoding, size or content is wrong)."""
+
+
+class NativeError(HmmapfError, RuntimeError):
+    """The C library is not available where it is asked for, or refused a call's input."""

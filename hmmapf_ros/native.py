@@ -33,7 +33,7 @@ import threading
 import numpy as np
 
 from hmmapf_ros.body import N_CONES, N_DOF, N_MARKERS
-from hmmapf_ros.errors import ConfigError
+from hmmapf_ros.errors import ConfigError, NativeError
 
 #: The ABI version this module speaks (``HMMAPF_NATIVE_ABI`` in the C file).
 ABI_VERSION = 7
@@ -227,7 +227,7 @@ def library_path():
 def _library():
     lib, reason = _load()
     if lib is None:
-        raise RuntimeError(f'the native library is not available: {reason}')
+        raise NativeError(f'the native library is not available: {reason}')
     return lib
 
 
@@ -250,7 +250,7 @@ def _background_arrays(image, weights, variances, means, n_modes, mask):
     for array, dtype, shape in expected:
         if array is not None and (array.dtype != dtype or array.shape != shape or
                                   not array.flags.c_contiguous):
-            raise ValueError(f'background model array {array.dtype}{array.shape} does not '
+            raise ConfigError(f'background model array {array.dtype}{array.shape} does not '
                              f'match {np.dtype(dtype)}{shape} (C-contiguous)')
     return n, channels, k
 
@@ -268,7 +268,7 @@ def background_update(image, alpha, params, weights, variances, means, n_modes, 
         _address(variances), _address(means), _address(n_modes),
         None if mask is None else _address(mask))
     if status != 0:
-        raise ValueError(f'hmmapf_background_update refused its input (status {status}, '
+        raise ConfigError(f'hmmapf_background_update refused its input (status {status}, '
                          f'alpha {alpha}, {channels} channels, {k} modes)')
 
 
@@ -279,7 +279,7 @@ def background_classify(image, params, weights, variances, means, n_modes, mask)
         n, channels, k, _address(image), ctypes.byref(params), _address(weights),
         _address(variances), _address(means), _address(n_modes), _address(mask))
     if status != 0:
-        raise ValueError(f'hmmapf_background_classify refused its input (status {status})')
+        raise ConfigError(f'hmmapf_background_classify refused its input (status {status})')
 
 
 def _body(shape):
@@ -534,7 +534,7 @@ class NativeWeighting:
                 for r in ranges[1:]]
         statuses = [self._rows(q, log_w, valid, terms, *ranges[0])] + [j.result() for j in jobs]
         if any(statuses):
-            raise RuntimeError(f'hmmapf_weighting_terms refused its input (status {statuses})')
+            raise NativeError(f'hmmapf_weighting_terms refused its input (status {statuses})')
         return log_w, valid.view(bool), terms[0], terms[1], terms[2], terms[3]
 
     def _rows(self, q, log_w, valid, terms, start, stop):

@@ -171,8 +171,10 @@ class AnnealedParticleFilter:
 
     Parameters
     ----------
-    space : PoseStateSpace or FeatureStateSpace
-    propagator : DiffusionPropagator or HmmPropagator
+    space : hmmapf_ros.filters.protocols.StateSpace
+        PoseStateSpace (APF) or FeatureStateSpace (HMM-APF).
+    propagator : hmmapf_ros.filters.protocols.Propagator
+        DiffusionPropagator or HmmPropagator.
     shape : hmmapf_ros.body.BodyShape
         The body shape for the estimate's markers.
     settings : FilterSettings
@@ -283,7 +285,7 @@ class AnnealedParticleFilter:
 
         Parameters
         ----------
-        log_likelihood : callable
+        log_likelihood : hmmapf_ros.filters.protocols.Likelihood
             ``log_likelihood(poses) -> log_w``: poses (n, 31) to log-weights (n,) (-inf for
             rejected poses), the weighting function of this frame.
 

@@ -5,7 +5,7 @@ import pytest
 
 from helpers.cone_scenes import ConeScene, textured_background
 from hmmapf_ros import native
-from hmmapf_ros.errors import ConfigError
+from hmmapf_ros.errors import ConfigError, HmmapfError
 from hmmapf_ros.evidence import EvidenceExtractor, EvidenceSettings
 from hmmapf_ros.evidence.background import NativeMixtureBackground, OpenCvMixtureBackground, \
     make_background_model, resolve_background_backend
@@ -135,13 +135,14 @@ def test_bad_model_arrays_are_refused():
     model.apply(np.zeros((4, 4, 3), np.uint8), -1.0)
     weights, variances, means, n_modes = model._arrays
     image = np.zeros((4, 4, 3), np.uint8)
-    with pytest.raises(ValueError, match='does not match'):
+    # The library's errors are the project's (a node catches HmmapfError at its boundary).
+    with pytest.raises(HmmapfError, match='does not match'):
         native.background_classify(image, model._params, weights[:, :2].copy(), variances,
                                    means, n_modes, np.empty((4, 4), np.uint8))
     with pytest.raises(ValueError, match='does not match'):
         native.background_update(image, 0.5, model._params, weights, variances,
                                  means.astype(np.float64), n_modes)
-    with pytest.raises(ValueError, match='refused'):
+    with pytest.raises(HmmapfError, match='refused'):
         native.background_update(image, 0.0, model._params, weights, variances, means,
                                  n_modes)
     with pytest.raises(ConfigError, match='n_mixtures'):
