@@ -57,6 +57,13 @@ def _parser():
     parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
     parser.add_argument('--dataset', default=None,
                         help='motion dataset .npz (default: the shipped cmu_walk.npz)')
+    parser.add_argument('--then', nargs='+', default=[], metavar='TRIAL',
+                        help='trials of the same subject that follow --trial, each blended '
+                             'into the one before (a walk, then a jog: '
+                             'hmmapf_ros.mocap.joining); the bag description lists which '
+                             'frames show which trial and activity')
+    parser.add_argument('--blend-frames', type=int, default=6,
+                        help='frames over which each --then trial blends in (default 6)')
     parser.add_argument('--contact-sheet', default=None, metavar='PNG',
                         help='also write a PNG with one frame from every camera')
     parser.add_argument('--sheet-frame', type=int, default=None,
@@ -92,19 +99,34 @@ def _parser():
     return parser
 
 
-def _load_trial(name, dataset_path):
-    """Return (trial, body shape of its subject)."""
+def _load_trial(name, dataset_path, then=(), blend_frames=6):
+    """Return (trial, body shape of its subject, segments or None)."""
     from hmmapf_ros.body import default_body_shape
+    if then:
+        from hmmapf_ros.mocap.dataset import load_motion_dataset
+        from hmmapf_ros.mocap.joining import join_trials
+        from hmmapf_ros.mocap.walkjog import activity_of
+        dataset = load_motion_dataset(dataset_path)
+        missing = [n for n in (name, *then) if n not in dataset.trials]
+        if missing:
+            raise HmmapfError(f'unknown trials {missing}; the dataset has '
+                              f'{sorted(dataset.trials)}')
+        trial, segments = join_trials([dataset.trials[n] for n in (name, *then)], blend_frames)
+        shape = default_body_shape().with_lengths(dataset.limb_lengths_m(trial.subject))
+        return trial, shape, [{'trial': s.trial, 'activity': activity_of(s.trial),
+                               'first_frame': s.first, 'n_frames': s.n_frames}
+                              for s in segments]
     if name == 'synthetic':
         from hmmapf_ros.render.synthetic import synthetic_walk_trial
         shape = default_body_shape()
-        return synthetic_walk_trial(300, 60.0, shape), shape
+        return synthetic_walk_trial(300, 60.0, shape), shape, None
     from hmmapf_ros.mocap.dataset import load_motion_dataset
     dataset = load_motion_dataset(dataset_path)
     if name not in dataset.trials:
         raise HmmapfError(f'unknown trial {name!r}; the dataset has {sorted(dataset.trials)}')
     trial = dataset.trials[name]
-    return trial, default_body_shape().with_lengths(dataset.limb_lengths_m(trial.subject))
+    return trial, default_body_shape().with_lengths(dataset.limb_lengths_m(trial.subject)), \
+        None
 
 
 class _Progress:
@@ -142,7 +164,8 @@ def main(argv=None):
         from hmmapf_ros.render.dataset import render_dataset_bag
         from hmmapf_ros.render.placement import place_trial, random_rig, WalkPlacement
         from hmmapf_ros.camera.rig import default_rig_path, load_rig
-        trial, shape = _load_trial(args.trial, args.dataset)
+        trial, shape, segments = _load_trial(args.trial, args.dataset, args.then,
+                                             args.blend_frames)
         placement = WalkPlacement(
             heading_deg=args.heading_deg, offset_m=tuple(args.offset),
             curvature_deg_per_m=args.curvature_deg_per_m, speed_factor=args.speed,
@@ -170,7 +193,8 @@ def main(argv=None):
             n_background_frames=args.background_frames, first_frame=args.first_frame,
             bag_settings=settings, body_shape=shape, rig_file=str(rig_path),
             progress=progress, placement=None if placement.is_identity else placement,
-            build=args.build, colour_seed=args.clothes_seed)
+            build=args.build, colour_seed=args.clothes_seed,
+            segments=_person_frames(segments, args.first_frame, args.frames))
         print(f'wrote {summary.path}: {summary.n_frames} frames ({summary.n_background_frames} '
               f'background) x {summary.n_cameras} cameras, '
               f'{summary.size_bytes / 2**20:.1f} MiB, {summary.total_s:.1f} s '
@@ -182,6 +206,21 @@ def main(argv=None):
         print(f'render_dataset: error: {exc}', file=sys.stderr)
         return 2
     return 0
+
+
+def _person_frames(segments, first_frame, n_frames):
+    """The segments in the rendered person frames (from first_frame, at most n_frames)."""
+    if segments is None:
+        return None
+    out = []
+    for segment in segments:
+        first = max(segment['first_frame'] - first_frame, 0)
+        last = segment['first_frame'] + segment['n_frames'] - first_frame
+        if n_frames is not None:
+            last = min(last, n_frames)
+        if last > first:
+            out.append(dict(segment, first_frame=first, n_frames=last - first))
+    return out
 
 
 def _write_sheet(args, trial, rig, placement):

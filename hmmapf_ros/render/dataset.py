@@ -98,6 +98,7 @@ def dataset_description(sequence, rig, *, seed, compression, body_shape=None, ri
 def render_dataset_bag(trial, rig, path, *, seed, n_frames=None, n_background_frames=60,
                        first_frame=0, bag_settings=None, scene_settings=None, body_shape=None,
                        rig_file=None, progress=None, placement=None, build=1.0,
+                       segments=None,
                        colour_seed=None):
     """Render a trial for a rig and write it as a dataset bag.
 
@@ -134,6 +135,10 @@ def render_dataset_bag(trial, rig, path, *, seed, n_frames=None, n_background_fr
         radii scale with it).
     colour_seed : int, optional
         Other clothing colours (default the subject's own).
+    segments : list of dict, optional
+        Which person frames show which trial and activity (a joined trial,
+        :func:`hmmapf_ros.mocap.joining.join_trials`): recorded in the description as
+        ``segments`` (``trial``, ``activity``, ``first_frame``, ``n_frames``).
 
     Returns
     -------
@@ -163,6 +168,8 @@ def render_dataset_bag(trial, rig, path, *, seed, n_frames=None, n_background_fr
                                       compression=bag_settings.compression,
                                       body_shape=body_shape, rig_file=rig_file,
                                       placement=placement)
+    if segments is not None:
+        description['segments'] = [dict(s) for s in segments]
     render_s = 0.0
     with DatasetBagWriter(path, rig.cameras, rig.fps, description, bag_settings) as writer:
         for index in range(sequence.n_frames):
