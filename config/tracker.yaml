@@ -125,9 +125,15 @@
     # Seed of the filter's random generator. Range [0, 2147483647]. (read-only)
     seed: 0
     # Prefix of the link names of the body's URDF, published on robot_description, and of the
-    # frames on /tf (e.g. left/ for a second tracker). (read-only)
-    frame_prefix: ''
+    # frames on /tf (e.g. left/); 'auto': the node's namespace (left/ under /left, none under
+    # /); '': none. (read-only)
+    frame_prefix: 'auto'
     # Broadcast the body's part and marker frames on /tf (world -> <frame_prefix>pelvis, ...);
-    # turn off when robot_state_publisher publishes them from robot_description and
+    # ignored with robot_state_publisher, which publishes them from robot_description and
     # hmmapf/joint_states.
     publish_tf: true
+    # A robot_state_publisher node (name, resolved in this node's namespace) whose
+    # robot_description parameter the tracker sets to the body's URDF, again when the body's
+    # size is estimated; the tracker then publishes neither robot_description nor /tf. '':
+    # none. (read-only)
+    robot_state_publisher: ''

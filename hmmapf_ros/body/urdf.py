@@ -10,14 +10,21 @@ RobotModel display and tf2 lookups see the tracked body. The tree:
   ``E(a)^T = Ry(-a_y) Rx(-a_x) Rz(-a_z)``): a fixed joint holds the constant offset rotation and
   the joint's position, then revolute joints about -y, -x and -z in that order, each named as
   its DOF (a joint with fewer DOF skips the others: the knees and elbows only -y);
-* fixed joints place the 15 marker frames (``<prefix>marker_<name>``); the ``thorax`` marker is
-  the midpoint of two of them (``torso_top`` on the pelvis and ``chest`` on the chest), as in
-  the body model, so it has no frame of its own.
+* fixed joints place the 16 marker frames (``<prefix>marker_<name>``, :data:`MARKER_FRAMES`):
+  the 15 markers but ``thorax``, which is the midpoint of two points on different links
+  (``torso_top`` on the pelvis and ``chest`` on the chest), as in the body model, so it has
+  no fixed frame; those two have frames instead.
 
 The root link is the world frame (``world``); the others are named ``<prefix><part>``
 (``pelvis``, ``left_thigh``, ..., ``chest``, the clavicles, ``head``); intermediate links between
 the revolute joints of one body joint are ``<prefix><dof>_link``. Cones are drawn as cylinders
 of the mean radius (visual only). Pure Python: no ROS needed.
+
+The frames the tracker broadcasts itself (:func:`part_frame_names`, ``publish_tf``) are named
+from the same tables: the 10 links that carry a cone (:data:`CONE_LINKS`) and the 16 marker
+frames, each with the pose the URDF gives it, so ``/tf`` names the same frames whether the
+tracker or ``robot_state_publisher`` makes it (the latter adds the URDF's other links: the
+chest, the clavicles and the links between the revolute joints).
 """
 
 from xml.sax.saxutils import quoteattr
@@ -25,7 +32,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from hmmapf_ros.body.kinematics import (
-    CONE_NAMES, SHOULDER_OFFSET, X_ROT_180, X_ROT_270, X_ROT_90, Y_ROT_180)
+    CONE_NAMES, MARKER_NAMES, SHOULDER_OFFSET, X_ROT_180, X_ROT_270, X_ROT_90, Y_ROT_180)
 
 #: Marker name -> (link it sits on, position in that link's frame as a function of the lengths).
 #: 'thorax' is (torso_top + chest) / 2 (see the module docstring).
@@ -78,8 +85,14 @@ _AXES = ((0.0, -1.0, 0.0), (-1.0, 0.0, 0.0), (0.0, 0.0, -1.0))
 CONE_LINKS = dict(zip(CONE_NAMES, ('pelvis', 'left_thigh', 'left_calf', 'right_thigh',
                                    'right_calf', 'left_upper_arm', 'left_forearm',
                                    'right_upper_arm', 'right_forearm', 'head')))
-#: The marker frames (the 'thorax' marker is the midpoint of torso_top and chest).
+#: The marker frames of the URDF and of the tracker's TF, in this order (the 'thorax' marker is
+#: the midpoint of torso_top and chest).
 MARKER_FRAMES = tuple(_MARKER_FRAMES)
+_HEAD, _THORAX = CONE_NAMES.index('head'), MARKER_NAMES.index('thorax')
+# Each marker frame's row in the body model's markers followed by torso_top and chest.
+_MARKER_FRAME_SOURCE = np.array(
+    [MARKER_NAMES.index(m) if m in MARKER_NAMES else len(MARKER_NAMES) + ('torso_top',
+     'chest').index(m) for m in MARKER_FRAMES], dtype=np.intp)
 
 
 def matrix_to_rpy(rotation):
@@ -182,7 +195,7 @@ def body_urdf(shape, prefix='', name='hmmapf_body', world_frame='world'):
 
 
 def part_frames(geometry, prefix=''):
-    """The frames the tracker broadcasts on TF: each body part and each marker, in the world.
+    """The frames the tracker broadcasts on TF: the cones' links and the marker frames.
 
     Parameters
     ----------
@@ -195,18 +208,41 @@ def part_frames(geometry, prefix=''):
     -------
     list of (str, numpy.ndarray (3, 3), numpy.ndarray (3,))
         ``(frame, R_world_frame, t_world_frame)``: the 10 part links of :func:`body_urdf`
-        (same names, same poses) and ``<prefix>marker_<name>`` at each of the 15 markers,
-        aligned with the world.
+        and its 16 marker frames ``<prefix>marker_<name>`` (:data:`MARKER_FRAMES`), with the
+        same names and poses (the marker frames are aligned with the world: the URDF's fixed
+        joints turn them with their link, TF's aligned ones are easier to read).
     """
     rotations, translations = part_frame_arrays(geometry)
     return list(zip(part_frame_names(prefix), rotations, translations))
 
 
 def part_frame_names(prefix=''):
-    """tuple of str: the names of :func:`part_frames`' frames, in its order."""
-    from hmmapf_ros.body.kinematics import MARKER_NAMES
+    """tuple of str: the names of :func:`part_frames`' frames, in its order (26 names)."""
     return tuple(f'{prefix}{CONE_LINKS[c]}' for c in CONE_NAMES) + tuple(
-        f'{prefix}marker_{m}' for m in MARKER_NAMES)
+        f'{prefix}marker_{m}' for m in MARKER_FRAMES)
+
+
+def marker_frame_positions(geometry):
+    """The origins of the 16 marker frames (:data:`MARKER_FRAMES` order) of one posed body.
+
+    The body model's 15 markers but ``thorax``, and the two points it is the midpoint of:
+    ``chest`` is the head cone's origin (the chest link's end) and ``torso_top`` is then
+    ``2 thorax - chest``.
+
+    Parameters
+    ----------
+    geometry : hmmapf_ros.body.BodyGeometry
+        The posed body of one pose.
+
+    Returns
+    -------
+    numpy.ndarray, shape (16, 3), float64
+        Metres, in the world.
+    """
+    markers = geometry.markers[0]
+    chest = geometry.t_world_part[0, _HEAD]
+    points = np.concatenate([markers, [2.0 * markers[_THORAX] - chest, chest]])
+    return points[_MARKER_FRAME_SOURCE]
 
 
 def part_frame_arrays(geometry):
@@ -219,12 +255,13 @@ def part_frame_arrays(geometry):
 
     Returns
     -------
-    R_world_frame : numpy.ndarray, shape (25, 3, 3), float64
-        The 10 parts' rotations, then the identity for each of the 15 markers.
-    t_world_frame : numpy.ndarray, shape (25, 3), float64
-        The parts' origins, then the markers, in the world (the geometry's units).
+    R_world_frame : numpy.ndarray, shape (26, 3, 3), float64
+        The 10 parts' rotations, then the identity for each of the 16 marker frames.
+    t_world_frame : numpy.ndarray, shape (26, 3), float64
+        The parts' origins, then the marker frames' origins, in the world (the geometry's
+        units).
     """
-    markers = geometry.markers[0]
+    markers = marker_frame_positions(geometry)
     rotations = np.concatenate([geometry.R_world_part[0],
                                 np.broadcast_to(np.eye(3), (len(markers), 3, 3))])
     translations = np.concatenate([geometry.t_world_part[0], markers])

@@ -26,8 +26,10 @@ import cv2
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 import numpy as np
+from rcl_interfaces.srv import SetParameters
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, JointState
 from std_msgs.msg import String
@@ -45,8 +47,8 @@ from hmmapf_ros.msg import MarkerSet, PoseEstimate
 from hmmapf_ros.nodes._startup import spin_node, StartupError, wants_help
 from hmmapf_ros.ros import conversions, outputs
 from hmmapf_ros.ros.node_parameters import (
-    EDGES_TOPIC as EDGES, EVIDENCE_INFO_TOPIC as EVIDENCE_INFO, SILHOUETTE_TOPIC as SILHOUETTE,
-    TRACKER_PARAMETERS, TrackerNodeSettings)
+    EDGES_TOPIC as EDGES, EVIDENCE_INFO_TOPIC as EVIDENCE_INFO, resolve_frame_prefix,
+    SILHOUETTE_TOPIC as SILHOUETTE, TRACKER_PARAMETERS, TrackerNodeSettings)
 from hmmapf_ros.ros.parameters import apply_values, declare, refusal, with_value
 from hmmapf_ros.ros.qos import (
     camera_input_qos, latched_qos, output_qos, sensor_qos, tf_qos, tf_static_qos)
@@ -201,10 +203,11 @@ class TrackerNode(Node):
             self.create_subscription(PoseStamped, f'{cam}/camera_pose',
                                      self._pose_callback(cam), latched_qos())
         # Camera extrinsics may come from TF: the optical frames' poses in world_frame. /tf
-        # only for moving cameras: it carries this node's own 25 body frames of every set.
+        # only for moving cameras: it carries this node's own 26 body frames of every set.
         self.tf_tree = TransformTree()
         self._camera_frames = set()     # the optical frames looked up on TF
-        self._body_frames = outputs.BodyFrames(node.frame_prefix, node.world_frame)
+        self.frame_prefix = resolve_frame_prefix(node.frame_prefix, self.get_namespace())
+        self._body_frames = outputs.BodyFrames(self.frame_prefix, node.world_frame)
         self._own_frames = frozenset(self._body_frames.names)
         self._body_markers = outputs.BodyMarkerArray(node.world_frame)
         self.create_subscription(TFMessage, '/tf_static', self._on_tf_static, tf_static_qos())
@@ -219,10 +222,20 @@ class TrackerNode(Node):
         self.pub_estimate = self.create_publisher(PoseEstimate, 'hmmapf/estimate', out)
         self.pub_vis = self.create_publisher(MarkerArray, 'hmmapf/visualization', out)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', out)
-        # The body as a URDF for robot_state_publisher and RViz (latched; sent again when the
-        # body's size is estimated).
-        self.pub_description = self.create_publisher(String, 'robot_description', latched_qos())
-        self.pub_tf = self.create_publisher(TFMessage, '/tf', tf_qos())
+        # The body as a URDF for robot_state_publisher and RViz (sent again when the body's
+        # size is estimated): latched on robot_description, or handed to robot_state_publisher
+        # as its parameter, which then publishes robot_description and the body's TF itself.
+        self._description_client = None
+        self._description_pending = None        # URDF not yet accepted by the publisher
+        self._description_call = None
+        if node.robot_state_publisher:
+            self._description_client = self.create_client(
+                SetParameters, f'{node.robot_state_publisher}/set_parameters')
+            self.create_timer(0.5, self._hand_over_description)
+        else:
+            self.pub_description = self.create_publisher(String, 'robot_description',
+                                                         latched_qos())
+            self.pub_tf = self.create_publisher(TFMessage, '/tf', tf_qos())
         self._described_shape = None
         self._describe(shape)
         self.pub_debug = {cam: self.create_publisher(Image, f'hmmapf/debug/{cam}/image',
@@ -243,10 +256,41 @@ class TrackerNode(Node):
                                   f'from {p["background_frames"]} frames per camera'))
 
     def _describe(self, shape):
-        if shape is not self._described_shape:
-            self.pub_description.publish(String(data=body_urdf(
-                shape, self.p['frame_prefix'], world_frame=self.p['world_frame'])))
-            self._described_shape = shape
+        if shape is self._described_shape:
+            return
+        urdf = body_urdf(shape, self.frame_prefix, world_frame=self.p['world_frame'])
+        self._described_shape = shape
+        if self._description_client is None:
+            self.pub_description.publish(String(data=urdf))
+        else:
+            self._description_pending = urdf        # the executor's timer sends it
+
+    def _hand_over_description(self):
+        # Set robot_state_publisher's robot_description to the newest URDF, once its parameter
+        # service is up; retried on this timer until it accepts.
+        urdf, call = self._description_pending, self._description_call
+        if urdf is None or (call is not None and not call.done()) or \
+                not self._description_client.service_is_ready():
+            return
+        request = SetParameters.Request(parameters=[Parameter(
+            'robot_description', Parameter.Type.STRING, urdf).to_parameter_msg()])
+        self._description_call = self._description_client.call_async(request)
+        self._description_call.add_done_callback(
+            lambda future, sent=urdf: self._description_handed_over(future, sent))
+
+    def _description_handed_over(self, future, urdf):
+        target = self._description_client.srv_name
+        try:
+            result = future.result().results[0]
+        except Exception as error:  # noqa: BLE001 - a failed call is retried, never fatal
+            self._warn('description', f'{target}: robot_description not set: '
+                       f'{type(error).__name__}: {error}')
+            return
+        if not result.successful:
+            self._warn('description', f'{target} refused robot_description: {result.reason}')
+        elif self._description_pending is urdf:
+            self._description_pending = None
+            self.get_logger().info(f'robot_description handed to {target}')
 
     def _subscribe_images(self, cam, transport):
         kind, topic = (Image, f'{cam}/image_raw') if transport == 'raw' else \
@@ -594,7 +638,7 @@ class TrackerNode(Node):
         visual = not gone and self._visual_rate.due(stamp_ns)
         show = visual and self.p['publish_visualization'] and \
             self.pub_vis.get_subscription_count() > 0
-        send_tf = not gone and self.p['publish_tf']
+        send_tf = not gone and self.p['publish_tf'] and self._description_client is None
         geometry = forward_kinematics(estimate.mean_pose, shape) if show or send_tf else None
         if send_tf:
             self.pub_tf.publish(self._body_frames.serialize(geometry, stamp_ns))

@@ -37,6 +37,40 @@ SILHOUETTE_TOPIC = 'hmmapf/silhouette'
 EDGES_TOPIC = 'hmmapf/edges'
 EVIDENCE_INFO_TOPIC = 'hmmapf/evidence_camera_info'
 INIT_MODES = ('auto', 'ground_truth', 'pose')
+#: The ``frame_prefix`` that stands for the node's namespace (:func:`resolve_frame_prefix`).
+NAMESPACE_PREFIX = 'auto'
+
+
+def resolve_frame_prefix(frame_prefix, namespace):
+    """The prefix of the body's frames: ``frame_prefix``, or from the namespace if 'auto'.
+
+    Parameters
+    ----------
+    frame_prefix : str
+        The ``frame_prefix`` parameter: :data:`NAMESPACE_PREFIX` ('auto'), '' (no prefix) or
+        the prefix itself (e.g. 'left/').
+    namespace : str
+        The node's namespace, e.g. '/', '/left' or '/rig/left'.
+
+    Returns
+    -------
+    str
+        'auto' under '/' gives '', under '/rig/left' 'rig/left/': two trackers in their own
+        namespaces publish disjoint frames.
+    """
+    if frame_prefix != NAMESPACE_PREFIX:
+        return frame_prefix
+    namespace = namespace.strip('/')
+    return f'{namespace}/' if namespace else ''
+
+
+def check_node_name(name):
+    """Raise ConfigError unless ``name`` is a node name, relative or absolute ('' = none)."""
+    tokens = (name[1:] if name.startswith('/') else name).split('/')
+    if name and not all(_is_token(t) for t in tokens):
+        raise ConfigError(f'robot_state_publisher must name a node (tokens of a letter, then '
+                          f'letters, digits or _, joined by /, absolute or relative), got '
+                          f'{name!r}')
 
 
 def _is_token(token):
@@ -90,10 +124,16 @@ class TrackerNodeSettings:
     seed : int
     frame_prefix : str
         Put before every link name of the body's URDF (``robot_description``) and every frame
-        the tracker broadcasts, e.g. 'left/'.
+        the tracker broadcasts, e.g. 'left/'; 'auto': the node's namespace
+        (:func:`resolve_frame_prefix`), '' at the root namespace.
     publish_tf : bool
-        Broadcast the body's part and marker frames on /tf (off when robot_state_publisher
-        turns the joint states into TF instead).
+        Broadcast the body's part and marker frames on /tf (ignored with
+        ``robot_state_publisher``, which makes the body's TF instead).
+    robot_state_publisher : str
+        A robot_state_publisher node (its name, resolved in the tracker's namespace): the
+        tracker sets its ``robot_description`` parameter to the body's URDF (again when the
+        body's size is estimated) and publishes neither ``robot_description`` nor /tf itself,
+        so the body's TF comes from one source. '': none.
     world_frame : str
         The frame the cameras' poses are looked up in on TF (and the body is tracked in).
     camera_info_pairing : {'stamp', 'arrival'}
@@ -126,8 +166,9 @@ class TrackerNodeSettings:
     moving_cameras: bool = False
     diagnostics_period_s: float = 1.0
     seed: int = 0
-    frame_prefix: str = ''
+    frame_prefix: str = NAMESPACE_PREFIX
     publish_tf: bool = True
+    robot_state_publisher: str = ''
     world_frame: str = 'world'
     camera_info_pairing: str = 'stamp'
     input_mode: str = 'images'
@@ -174,6 +215,10 @@ class TrackerNodeSettings:
         if not isinstance(self.frame_prefix, str) or any(c.isspace() for c in self.frame_prefix):
             raise ConfigError(f'frame_prefix must be a string without spaces, got '
                               f'{self.frame_prefix!r}')
+        if not isinstance(self.robot_state_publisher, str):
+            raise ConfigError(f'robot_state_publisher must be a node name, got '
+                              f'{self.robot_state_publisher!r}')
+        check_node_name(self.robot_state_publisher)
 
 
 @dataclass(frozen=True)
@@ -315,11 +360,15 @@ TRACKER_PARAMETERS = (
              range=(0.1, 60.0)),
     _tracker('seed', 'seed', "Seed of the filter's random generator", range=(0, 2**31 - 1)),
     _tracker('frame_prefix', 'frame_prefix', "Prefix of the link names of the body's URDF, "
-             'published on robot_description, and of the frames on /tf (e.g. left/ for a second '
-             'tracker)'),
+             "published on robot_description, and of the frames on /tf (e.g. left/); 'auto': "
+             "the node's namespace (left/ under /left, none under /); '': none"),
     _tracker('publish_tf', 'publish_tf', "Broadcast the body's part and marker frames on /tf "
-             '(world -> <frame_prefix>pelvis, ...); turn off when robot_state_publisher '
+             '(world -> <frame_prefix>pelvis, ...); ignored with robot_state_publisher, which '
              'publishes them from robot_description and hmmapf/joint_states', read_only=False),
+    _tracker('robot_state_publisher', 'robot_state_publisher', 'A robot_state_publisher node '
+             "(name, resolved in this node's namespace) whose robot_description parameter the "
+             "tracker sets to the body's URDF, again when the body's size is estimated; the "
+             "tracker then publishes neither robot_description nor /tf. '': none"),
 )
 
 

@@ -7,7 +7,7 @@ camera image with the model's outline) and :func:`diagnostic_array`
 (``diagnostic_msgs/DiagnosticArray``). Message packages are imported here, so this module is on
 the ROS side of the house (docs/architecture.md).
 
-The two outputs of many elements that the node sends per set, the body's 25 TF frames and the
+The two outputs of many elements that the node sends per set, the body's 26 TF frames and the
 MarkerArray, are built by :class:`BodyFrames` and :class:`BodyMarkerArray` as serialised bytes
 from arrays (:class:`hmmapf_ros.ros.serialized.SerializedTemplate`), without a Python loop over
 frames, markers or points; :func:`transforms` and :func:`body_markers` build the same messages
@@ -23,7 +23,7 @@ from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import Marker, MarkerArray
 
 from hmmapf_ros.body import CONE_NAMES, DOF_NAMES, forward_kinematics, MARKER_NAMES
-from hmmapf_ros.body.urdf import part_frame_names
+from hmmapf_ros.body.urdf import marker_frame_positions, part_frame_names
 from hmmapf_ros.camera import matrices_to_quaternions, matrix_to_quaternion
 from hmmapf_ros.msg import PoseEstimate
 from hmmapf_ros.render.cone_raster import draw_cone_outlines
@@ -176,7 +176,7 @@ def _header(sec, nanosec, frame):
 
 
 class BodyFrames:
-    """The body's 25 frames (:func:`hmmapf_ros.body.urdf.part_frames`) as a serialised TFMessage.
+    """The body's 26 frames (:func:`hmmapf_ros.body.urdf.part_frames`) as a serialised TFMessage.
 
     Equal to :func:`transforms` of the same frames; built from arrays, with no Python loop
     over the frames.
@@ -230,7 +230,7 @@ class BodyFrames:
         values = self._transform
         values[:parts, :3] = geometry.t_world_part[0]
         values[:parts, 3:] = matrices_to_quaternions(geometry.R_world_part[0])
-        values[parts:, :3] = geometry.markers[0]
+        values[parts:, :3] = marker_frame_positions(geometry)
         return self._template.fill(sec=self._sec, nanosec=self._nanosec, transform=values)
 
 

@@ -9,7 +9,8 @@ import pytest
 
 from hmmapf_ros.body import BodyShape, CONE_NAMES, default_body_shape, DOF_NAMES, \
     forward_kinematics, MARKER_NAMES
-from hmmapf_ros.body.urdf import body_urdf, CONE_LINKS, matrix_to_rpy, part_frames
+from hmmapf_ros.body.urdf import body_urdf, CONE_LINKS, matrix_to_rpy, part_frame_names, \
+    part_frames
 
 
 def _rotation(axis, angle):
@@ -96,18 +97,43 @@ def test_the_broadcast_frames_are_the_urdfs(shape, rng):
     frames, _ = _urdf_frames(body_urdf(shape, prefix='p/'), dict(zip(DOF_NAMES, pose)))
     truth = forward_kinematics(pose, shape)
     broadcast = part_frames(truth, prefix='p/')
-    assert len(broadcast) == 25
+    assert len(broadcast) == 26
     for name, R, t in broadcast:
+        assert name in frames, name
+        np.testing.assert_allclose(t, frames[name][1], rtol=0, atol=1e-9)
         if name.startswith('p/marker_'):
-            marker = name[len('p/marker_'):]
-            np.testing.assert_allclose(t, truth.markers[0, MARKER_NAMES.index(marker)],
-                                       atol=1e-12)
             np.testing.assert_array_equal(R, np.eye(3))
-            if marker != 'thorax':
-                np.testing.assert_allclose(t, frames[name][1], rtol=0, atol=1e-9)
+            marker = name[len('p/marker_'):]
+            if marker in MARKER_NAMES:
+                np.testing.assert_allclose(t, truth.markers[0, MARKER_NAMES.index(marker)],
+                                           rtol=0, atol=1e-12)
         else:
             np.testing.assert_allclose(R, frames[name][0], rtol=0, atol=1e-9)
-            np.testing.assert_allclose(t, frames[name][1], rtol=0, atol=1e-9)
+    # the thorax marker is the midpoint of the two frames it has instead of its own
+    positions = {name: t for name, _, t in broadcast}
+    np.testing.assert_allclose(
+        0.5 * (positions['p/marker_torso_top'] + positions['p/marker_chest']),
+        truth.markers[0, MARKER_NAMES.index('thorax')], rtol=0, atol=1e-12)
+
+
+def test_the_urdf_names_every_frame_the_tracker_broadcasts_and_the_same_markers(shape):
+    """One source of the names: the URDF's marker links are the broadcast marker frames, its
+    cone links the broadcast part frames; its other links are the kinematic chain's own."""
+    prefix = 'left/'
+    links = [link.get('name') for link in ElementTree.fromstring(
+        body_urdf(shape, prefix=prefix)).iter('link')]
+    broadcast = part_frame_names(prefix)
+    assert len(broadcast) == len(set(broadcast)) == 26
+    assert set(broadcast) <= set(links)
+    assert {n for n in links if n.startswith(f'{prefix}marker_')} == \
+        {n for n in broadcast if n.startswith(f'{prefix}marker_')}
+    assert {f'{prefix}{CONE_LINKS[c]}' for c in CONE_NAMES} == \
+        {n for n in broadcast if not n.startswith(f'{prefix}marker_')}
+    # what robot_state_publisher adds: the chest, the clavicles and the chain's helper links
+    chain = set(links) - set(broadcast) - {'world'}
+    assert {n for n in chain if not n.endswith(('_offset', '_link'))} == {
+        f'{prefix}chest', f'{prefix}left_clavicle', f'{prefix}right_clavicle'}
+    assert f'{prefix}marker_thorax' not in links
 
 
 def test_prefix_and_rpy_known_answers(shape):

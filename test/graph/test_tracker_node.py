@@ -187,8 +187,8 @@ def test_two_trackers_in_their_own_namespaces_run_side_by_side():
     env = isolated_ros_env()
     common = ['-p', 'background_frames:=5', '-p', 'n_particles:=20', '-p', 'init_mode:=auto',
               '-p', 'diagnostics_period_s:=0.2'] + PACED
-    trackers = [subprocess.Popen([_tracker_exe(), '--ros-args', '-r', f'__ns:=/{side}',
-                                  '-p', f'frame_prefix:={side}/'] + common,
+    # frame_prefix left at its default, 'auto': the namespace
+    trackers = [subprocess.Popen([_tracker_exe(), '--ros-args', '-r', f'__ns:=/{side}'] + common,
                                  env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                 for side in ('left', 'right')]
     try:
@@ -213,13 +213,63 @@ def test_two_trackers_in_their_own_namespaces_run_side_by_side():
     assert '/left/hmmapf_tracker: tracking' in names and '/right/hmmapf_tracker: tracking' in names
     # each URDF hangs its own prefixed links from the shared world frame
     assert lines['left'][-1]['summary']['description_root'] == 'world'
-    # the left body's 10 parts and 15 markers on /tf, under its prefix; none from the right
+    # the left body's 10 parts and 16 marker frames on /tf, under its prefix; none from the right
     tf = lines['left'][-1]['summary']
-    assert tf['tf_parents'] == ['world'] and len(tf['tf_frames']) == 25
+    assert tf['tf_parents'] == ['world'] and len(tf['tf_frames']) == 26
     assert all(f.startswith('left/') for f in tf['tf_frames'])
     assert {'left/pelvis', 'left/head', 'left/marker_right_ankle'} <= set(tf['tf_frames'])
     subscribers = lines['left'][-1]['summary']['image_subscriptions']
     assert subscribers == [{'node': 'hmmapf_tracker', 'reliability': 'best_effort'}]
+
+
+def _run_side_by_side(extra_args, script='best_effort'):
+    """Trackers in /left and /right, each fed ``script`` by its own feeder; their JSON lines."""
+    env = isolated_ros_env()
+    common = ['-p', 'background_frames:=5', '-p', 'n_particles:=20', '-p', 'init_mode:=auto'] \
+        + PACED
+    trackers = [subprocess.Popen([_tracker_exe(), '--ros-args', '-r', f'__ns:=/{side}']
+                                 + common + extra_args, env=env, stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.DEVNULL)
+                for side in ('left', 'right')]
+    try:
+        feeders = {side: subprocess.Popen(
+            [PYTHON, str(HELPERS / 'tracker_feeder.py'), script, f'/{side}'], env=env,
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            for side in ('left', 'right')}
+        out = {side: f.communicate(timeout=180) for side, f in feeders.items()}
+    finally:
+        codes = [_stop(t) for t in trackers]
+    assert codes == [0, 0]
+    lines = {}
+    for side, (stdout, stderr) in out.items():
+        assert feeders[side].returncode == 0, stderr
+        print(stdout)                              # shown when a test fails
+        lines[side] = [json.loads(line) for line in stdout.splitlines()]
+    return lines
+
+
+def test_two_namespaced_trackers_publish_disjoint_frames_named_as_in_their_urdfs():
+    """Both track; frame_prefix defaults to the namespace, so /tf holds two disjoint bodies,
+    and each body's frames on /tf are the ones its URDF names (the same marker frames)."""
+    require_built_package()
+    from hmmapf_ros.body.urdf import part_frame_names
+    lines = _run_side_by_side([])
+    frames = {}
+    for side in ('left', 'right'):
+        estimates, summary = _answered(lines[side], 22)
+        assert sum(e['status'] == 3 for e in estimates) >= 5
+        links = summary['description_links']
+        assert links[0] == 'world' and all(n.startswith(f'{side}/') for n in links[1:])
+        # /tf is global: each feeder sees both bodies; this side's are its own URDF's links
+        frames[side] = {f for f in summary['tf_frames'] if f.startswith(f'{side}/')}
+        assert frames[side] == set(part_frame_names(f'{side}/')) and len(frames[side]) == 26
+        assert frames[side] <= set(links)
+        assert {n for n in links if '/marker_' in n} == {f for f in frames[side]
+                                                         if '/marker_' in f}
+        assert summary['tf_parents'] == ['world']
+    assert not frames['left'] & frames['right']
+    # nothing but the two prefixed bodies on /tf (no unprefixed pelvis, head, ...)
+    assert set(lines['left'][-1]['summary']['tf_frames']) <= frames['left'] | frames['right']
 
 
 def test_every_lens_model_with_roi_and_binning_is_tracked_under_a_namespace(tmp_path):

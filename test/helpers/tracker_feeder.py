@@ -132,6 +132,7 @@ def main(script, namespace=''):
     summary = {'debug_images': 0, 'debug_size': None, 'visualizations': 0, 'vis_markers': 0,
                'vis_cleared': 0, 'diagnostics': [], 'joint_frame_ids': [],
                'descriptions': 0, 'description_joints': 0, 'description_root': None,
+               'description_links': [],
                'tf_frames': [], 'tf_parents': [], 'debug_stamps': [], 'vis_stamps': [],
                'tracker_diagnostics': {}, 'unanswered': []}
 
@@ -154,6 +155,7 @@ def main(script, namespace=''):
         summary['descriptions'] += 1
         summary['description_joints'] = sum(j.get('type') != 'fixed' for j in root.iter('joint'))
         summary['description_root'] = next(root.iter('link')).get('name')
+        summary['description_links'] = [link.get('name') for link in root.iter('link')]
 
     def on_tf(msg):
         for item in msg.transforms:

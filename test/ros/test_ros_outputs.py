@@ -81,7 +81,7 @@ def test_body_frames_from_arrays_equal_the_per_element_tf_message(out, rng, pref
         expected = out.transforms(part_frames(geometry, prefix), stamp_ns, parent)
         (got_fields, got_values), (want_fields, want_values) = _tf_arrays(got), \
             _tf_arrays(expected)
-        assert len(got_fields) == 25
+        assert len(got_fields) == 26
         assert got_fields == want_fields
         np.testing.assert_allclose(got_values, want_values, rtol=0, atol=1e-12)
 
@@ -130,9 +130,9 @@ def test_a_template_writes_exactly_the_values_given(rng):
     from tf2_msgs.msg import TFMessage
     from hmmapf_ros.ros.outputs import BodyFrames
     frames = BodyFrames('p/', 'world')
-    sec = rng.integers(0, 2**31 - 1, 25)
-    nanosec = rng.integers(0, 10**9, 25)
-    values = rng.normal(size=(25, 7)) * 1e3
+    sec = rng.integers(0, 2**31 - 1, 26)
+    nanosec = rng.integers(0, 10**9, 26)
+    values = rng.normal(size=(26, 7)) * 1e3
     values[0, 0] = 0.0                      # a zero, where a marker value would never be
     data = frames._template.fill(sec=sec, nanosec=nanosec, transform=values)
     reference = frames._build(sec, nanosec, values)

@@ -124,3 +124,26 @@ def test_each_integer_range_is_declared_to_rclpy_with_both_ends_and_no_more(spec
                 declared(outside)
     finally:
         rclpy.shutdown(context=context)
+
+
+def test_frame_prefix_auto_is_the_namespace_and_any_other_value_is_kept():
+    from hmmapf_ros.ros.node_parameters import resolve_frame_prefix, TrackerNodeSettings
+    assert TrackerNodeSettings().frame_prefix == 'auto'
+    assert resolve_frame_prefix('auto', '/') == ''
+    assert resolve_frame_prefix('auto', '/left') == 'left/'
+    assert resolve_frame_prefix('auto', '/rig/left') == 'rig/left/'
+    assert resolve_frame_prefix('', '/left') == ''            # no prefix, on request
+    assert resolve_frame_prefix('body_a/', '/left') == 'body_a/'
+
+
+@pytest.mark.parametrize('name, ok', [('', True), ('robot_state_publisher', True),
+                                      ('/left/robot_state_publisher', True), ('a/b', True),
+                                      ('/', False), ('a//b', False), ('2rsp', False),
+                                      ('rsp node', False)])
+def test_the_robot_state_publisher_parameter_must_name_a_node(name, ok):
+    from hmmapf_ros.ros.node_parameters import TrackerNodeSettings
+    if ok:
+        assert TrackerNodeSettings(robot_state_publisher=name).robot_state_publisher == name
+    else:
+        with pytest.raises(ConfigError, match='robot_state_publisher must name a node'):
+            TrackerNodeSettings(robot_state_publisher=name)
