@@ -272,6 +272,33 @@ def test_two_namespaced_trackers_publish_disjoint_frames_named_as_in_their_urdfs
     assert set(lines['left'][-1]['summary']['tf_frames']) <= frames['left'] | frames['right']
 
 
+def test_the_urdf_is_handed_to_robot_state_publisher_as_its_parameter():
+    """With robot_state_publisher set, the tracker sets that node's robot_description
+    parameter (resolved in its namespace, links prefixed by it) and publishes neither the
+    robot_description topic nor /tf: the body's TF has one source. The node that receives it
+    stands in for robot_state_publisher, which has no wheel here (test/helpers/
+    description_target.py)."""
+    require_built_package()
+    env = isolated_ros_env()
+    tracker = subprocess.Popen([_tracker_exe(), '--ros-args', '-r', '__ns:=/left', '-p',
+                                'robot_state_publisher:=robot_state_publisher'], env=env,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        target = subprocess.run([PYTHON, str(HELPERS / 'description_target.py'), '/left'],
+                                env=env, capture_output=True, text=True, timeout=120)
+    finally:
+        assert _stop(tracker) == 0
+    assert target.returncode == 0, target.stderr
+    print(target.stdout)
+    result = json.loads(target.stdout.splitlines()[-1])
+    assert result['descriptions'], 'the tracker never set robot_description'
+    links = result['descriptions'][-1]
+    assert links[0] == 'world' and 'left/pelvis' in links and 'left/marker_chest' in links
+    assert all(n.startswith('left/') for n in links[1:])
+    assert 'hmmapf_tracker' not in result['publishers']['/tf']
+    assert 'hmmapf_tracker' not in result['publishers']['/left/robot_description']
+
+
 def test_every_lens_model_with_roi_and_binning_is_tracked_under_a_namespace(tmp_path):
     """A rational_polynomial camera and a fisheye one whose driver crops and bins, under a
     namespace; then a lens model the tracker does not know, named in a warning.
