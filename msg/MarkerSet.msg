@@ -5,3 +5,7 @@
 std_msgs/Header header          # frame_id: the world frame
 string[] names                  # marker names, see below
 geometry_msgs/Point[] positions # metres, in header.frame_id
+# Per marker, how far the tracker's particles spread about it (the weighted RMS distance from
+# their weighted mean, metres): small where the cameras pin the marker, larger where they do
+# not (a limb no camera sees). Empty where unknown (ground truth, the best particle).
+float64[] spread_m

@@ -286,8 +286,8 @@ class DatasetBagWriter:
             point = types['geometry_msgs/msg/Point']
             self._write(MARKERS_TOPIC, types['hmmapf_ros/msg/MarkerSet'](
                 header=self._header(stamp, WORLD_FRAME), names=list(self._marker_names),
-                positions=[point(x=float(x), y=float(y), z=float(z)) for x, y, z in markers]),
-                stamp)
+                positions=[point(x=float(x), y=float(y), z=float(z)) for x, y, z in markers],
+                spread_m=np.zeros(0)), stamp)
             self._write(JOINT_STATES_TOPIC, types['sensor_msgs/msg/JointState'](
                 header=self._header(stamp, WORLD_FRAME), name=list(self._dof_names),
                 position=pose.copy(), velocity=np.zeros(0), effort=np.zeros(0)), stamp)

@@ -128,6 +128,10 @@ class Estimate:
         The particle with the highest weight.
     mean_markers, best_markers : numpy.ndarray, shape (15, 3)
         Their 15 virtual markers, metres.
+    marker_spread_m : numpy.ndarray, shape (15,)
+        How far the particles' markers spread about their weighted mean, per marker, metres
+        (:func:`marker_spread`): small where the evidence pins a marker, larger where it does
+        not (a limb no camera sees); 0 when every particle agrees.
     particle_poses : numpy.ndarray, shape (B, 31)
         Every particle of the final layer.
     weights : numpy.ndarray, shape (B,)
@@ -160,7 +164,42 @@ class Estimate:
     mean_log_weight: float
     betas: np.ndarray
     hmm_state: int
+    marker_spread_m: np.ndarray
     timing_s: dict = field(default_factory=dict)
+
+
+def marker_spread(markers, weights):
+    """The weighted particle set's spread of each marker, metres.
+
+    The final layer's weighted set approximates the posterior of the pose (Sec. 6); its
+    spread per marker k is the weighted RMS distance from the weighted mean::
+
+        s_k = sqrt(sum_i w_i |m_ik - mbar_k|^2),    mbar_k = sum_i w_i m_ik
+
+    computed about the first particle's markers (``sum w |d|^2 - |sum w d|^2`` with
+    ``d = m_i - m_0``), so that identical particles give exactly 0.
+
+    Parameters
+    ----------
+    markers : numpy.ndarray, shape (B, K, 3)
+        Every particle's markers, metres.
+    weights : numpy.ndarray, shape (B,)
+        Their normalised weights (sum 1).
+
+    Returns
+    -------
+    numpy.ndarray, shape (K,), float64
+    """
+    markers = np.asarray(markers, dtype=np.float64)
+    weights = np.asarray(weights, dtype=np.float64)
+    if markers.ndim != 3 or markers.shape[2] != 3 or weights.shape != markers.shape[:1]:
+        raise ConfigError(f'marker_spread needs markers (B, K, 3) and weights (B,), got '
+                          f'{markers.shape} and {weights.shape}')
+    offsets = markers - markers[:1]
+    mean_square = np.einsum('i,ikc,ikc->k', weights, offsets, offsets)
+    mean_offset = np.einsum('i,ikc->kc', weights, offsets)
+    return np.sqrt(np.maximum(mean_square - np.einsum('kc,kc->k', mean_offset, mean_offset),
+                              0.0))
 
 
 class AnnealedParticleFilter:
@@ -346,9 +385,10 @@ class AnnealedParticleFilter:
             mean_state = circular_weighted_mean(states, weights, self.space.angle_mask)
             mean_pose = self.space.to_poses(mean_state[None, :])[0]
         best = int(np.argmax(log_weights))
-        pair = np.stack([mean_pose, poses[best]])
-        markers = (forward_kinematics(pair, self.shape).markers if self._native is None
-                   else self._native.markers(pair, self.shape))
+        # The mean pose, the best particle and every particle, posed in one call.
+        every = np.concatenate([mean_pose[None, :], poses[best][None, :], poses])
+        markers = (forward_kinematics(every, self.shape).markers if self._native is None
+                   else self._native.markers(every, self.shape))
         finite = np.isfinite(log_w)
         hmm_state = -1
         if self.hmm is not None:
@@ -361,7 +401,8 @@ class AnnealedParticleFilter:
             best_log_weight=float(log_w.max()),
             mean_log_weight=float(weights[finite] @ log_w[finite]) if finite.any()
             else -np.inf,
-            betas=betas, hmm_state=hmm_state)
+            betas=betas, hmm_state=hmm_state,
+            marker_spread_m=marker_spread(markers[2:], weights))
 
 
 def make_filter(model, shape, settings, rng, mean_pose=None, *, n_cameras):

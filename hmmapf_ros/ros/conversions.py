@@ -256,7 +256,7 @@ def joint_state_to_msg(pose, stamp_ns=0, names=None, frame_id=''):
     return msg
 
 
-def markers_to_msg(names, positions, stamp_ns=0, frame_id='world'):
+def markers_to_msg(names, positions, stamp_ns=0, frame_id='world', spread_m=None):
     """Return a ``hmmapf_ros/MarkerSet`` of marker names and positions.
 
     Parameters
@@ -265,6 +265,11 @@ def markers_to_msg(names, positions, stamp_ns=0, frame_id='world'):
         (n,) marker names (the 15 of ``hmmapf_ros.body.MARKER_NAMES``).
     positions : array_like
         (n, 3) float64 metres in ``frame_id``.
+    stamp_ns : int
+    frame_id : str
+    spread_m : array_like, optional
+        (n,) float64 metres: the particles' spread per marker
+        (``hmmapf_ros.filters.Estimate.marker_spread_m``); None leaves ``spread_m`` empty.
     """
     from geometry_msgs.msg import Point
     from hmmapf_ros.msg import MarkerSet
@@ -273,5 +278,12 @@ def markers_to_msg(names, positions, stamp_ns=0, frame_id='world'):
     if positions.shape != (len(names), 3):
         raise ConfigError(f'marker positions must have shape ({len(names)}, 3), got '
                           f'{positions.shape}')
-    return MarkerSet(header=make_header(stamp_ns, frame_id), names=names,
-                     positions=[Point(x=x, y=y, z=z) for x, y, z in positions.tolist()])
+    msg = MarkerSet(header=make_header(stamp_ns, frame_id), names=names,
+                    positions=[Point(x=x, y=y, z=z) for x, y, z in positions.tolist()])
+    if spread_m is not None:
+        spread_m = np.asarray(spread_m, dtype=np.float64)
+        if spread_m.shape != (len(names),):
+            raise ConfigError(f'marker spread must have shape ({len(names)},), got '
+                              f'{spread_m.shape}')
+        msg.spread_m = spread_m.tolist()
+    return msg

@@ -72,7 +72,7 @@ def pose_estimate(result, stamp_ns, filter_settings, world_frame=WORLD_FRAME):
         msg.joint_positions = estimate.mean_pose.tolist()
         msg.best_joint_positions = estimate.best_pose.tolist()
         msg.markers = conversions.markers_to_msg(MARKER_NAMES, estimate.mean_markers, stamp_ns,
-                                                 world_frame)
+                                                 world_frame, estimate.marker_spread_m)
         msg.best_markers = conversions.markers_to_msg(MARKER_NAMES, estimate.best_markers,
                                                       stamp_ns, world_frame)
         msg.effective_sample_size = estimate.effective_sample_size

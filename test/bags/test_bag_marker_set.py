@@ -22,7 +22,8 @@ def _marker_set(store, rng, index):
     msg = MarkerSet(header=Header(stamp=Time(sec=100 + index, nanosec=5 * index),
                                   frame_id='world'),
                     names=[f'm{i}' for i in range(15)],
-                    positions=[Point(x=x, y=y, z=z) for x, y, z in positions])
+                    positions=[Point(x=x, y=y, z=z) for x, y, z in positions],
+                    spread_m=np.abs(positions[:, 0]))
     return msg, positions
 
 

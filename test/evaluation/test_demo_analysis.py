@@ -28,7 +28,7 @@ def _marker_set(types, stamp_ns, markers):
         header=types['std_msgs/msg/Header'](stamp=_time(types, stamp_ns), frame_id='world'),
         names=[f'm{i}' for i in range(15)],
         positions=[types['geometry_msgs/msg/Point'](x=float(x), y=float(y), z=float(z))
-                   for x, y, z in markers])
+                   for x, y, z in markers], spread_m=np.zeros(0))
 
 
 def _estimate(types, stamp_ns, status, markers):

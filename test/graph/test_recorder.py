@@ -77,7 +77,7 @@ def test_bag_recorder_stores_bytes_and_log_times(tmp_path, rng):
                 header=types['std_msgs/msg/Header'](stamp=stamp, frame_id='world'),
                 names=[f'm{i}' for i in range(15)],
                 positions=[types['geometry_msgs/msg/Point'](x=x, y=y, z=z)
-                           for x, y, z in positions])
+                           for x, y, z in positions], spread_m=np.zeros(0))
             data = bytes(store.serialize_cdr(msg, 'hmmapf_ros/msg/MarkerSet'))
             # DDS hands over messages padded to 4 bytes: stored as they come.
             data += b'\x00' * (-len(data) % 4)

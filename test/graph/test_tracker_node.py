@@ -179,6 +179,11 @@ def test_a_camera_publishing_best_effort_feeds_the_tracker():
     assert 'head' in summary['tf_frames'] and summary['tf_parents'] == ['world']
     tracked = [e for e in estimates if e['status'] == 3]
     assert len(tracked) >= 5 and all(e['n_cameras'] == 2 for e in tracked)
+    # every estimate's markers carry the particles' spread of each, in metres
+    for e in tracked:
+        spread = np.asarray(e['marker_spread_m'])
+        assert spread.shape == (15,) and np.all(np.isfinite(spread)) and np.all(spread >= 0)
+        assert 0.0 < spread.max() < 1.0
 
 
 def test_two_trackers_in_their_own_namespaces_run_side_by_side():

@@ -161,7 +161,7 @@ def write_test_bag(path, *, n_cameras=2, n_frames=5, width=32, height=24, fps=30
                   t['hmmapf_ros/msg/MarkerSet'](
                       header=header(stamp_ns, 'world'), names=list(MARKER_NAMES),
                       positions=[t['geometry_msgs/msg/Point'](x=x, y=y, z=z)
-                                 for x, y, z in markers]),
+                                 for x, y, z in markers], spread_m=np.zeros(0)),
                   {'stamp_ns': stamp_ns, 'markers': markers})
             joints = np.linspace(-1.0, 1.0, 31) * (frame + 1)
             write('/ground_truth/joint_states', 'sensor_msgs/msg/JointState', stamp_ns,

@@ -96,6 +96,8 @@ def main(script, namespace=''):
         stamp = conversions.time_to_ns(m.header.stamp)
         item = {'stamp': stamp, 'status': int(m.status), 'n_cameras': int(m.n_cameras),
                 'has_pose': len(m.joint_positions) == 31}
+        if item['has_pose']:
+            item['marker_spread_m'] = list(m.markers.spread_m)
         if item['has_pose'] and stamp in truth:     # the pelvis position's error, metres
             item['pelvis_error_m'] = float(np.linalg.norm(
                 np.asarray(m.joint_positions)[3:6] - truth[stamp][3:6]))

@@ -283,6 +283,12 @@ def test_markers_round_trip(conv, rng):
     np.testing.assert_array_equal(back, positions)
     with pytest.raises(ConfigError, match=r'shape \(15, 3\)'):
         conv.markers_to_msg(MARKER_NAMES, positions[:14])
+    assert len(msg.spread_m) == 0                   # unknown: empty
+    spread = rng.uniform(0.0, 0.2, size=15)
+    with_spread = conv.markers_to_msg(MARKER_NAMES, positions, spread_m=spread)
+    np.testing.assert_array_equal(np.asarray(with_spread.spread_m), spread)
+    with pytest.raises(ConfigError, match=r'spread must have shape \(15,\)'):
+        conv.markers_to_msg(MARKER_NAMES, positions, spread_m=spread[:3])
 
 
 def test_time_round_trip(conv):
