@@ -1,36 +1,26 @@
 """Launch the tracker: ros2 launch hmmapf_ros tracker.launch.py [namespace:=left] ...
 
-Arguments: namespace (every topic moves with it), params_file (default the installed
-config/tracker.yaml), use_sim_time (true when a player publishes /clock), calibration_file (a
-rig YAML; empty: the cameras' camera_pose topics).
+Arguments (hmmapf_ros.ros.launch_plan.TRACKER_ARGUMENTS): namespace (every topic moves with
+it), params_file (default the installed config/tracker.yaml), use_sim_time (true when a player
+publishes /clock), calibration_file (a rig YAML; empty: TF or the cameras' camera_pose topics),
+world_frame, cameras (e.g. cam0,cam1), frame_prefix (default the namespace), rviz (start rviz2),
+robot_state_publisher (start one with the tracker's URDF, remapped to hmmapf/joint_states; the
+tracker then sends no /tf of its own). An argument left empty keeps the params file's value.
 """
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
-from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
-from launch_ros.actions import Node
-from launch_ros.parameter_descriptions import ParameterValue
-from launch_ros.substitutions import FindPackageShare
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+
+from hmmapf_ros.ros.launch_plan import launch_actions, tracker_plan, TRACKER_ARGUMENTS
+
+
+def _nodes(context):
+    return launch_actions(tracker_plan(
+        {a.name: context.launch_configurations.get(a.name, a.default)
+         for a in TRACKER_ARGUMENTS}))
 
 
 def generate_launch_description():
     return LaunchDescription([
-        DeclareLaunchArgument('namespace', default_value='',
-                              description='Namespace of the tracker and all its topics'),
-        DeclareLaunchArgument(
-            'params_file',
-            default_value=PathJoinSubstitution([FindPackageShare('hmmapf_ros'), 'config',
-                                                'tracker.yaml']),
-            description='Parameters file of the tracker'),
-        DeclareLaunchArgument('use_sim_time', default_value='false',
-                              description='Follow /clock (a bag player)'),
-        DeclareLaunchArgument('calibration_file', default_value='',
-                              description='Rig YAML with every camera; empty: camera_pose topics'),
-        Node(package='hmmapf_ros', executable='tracker', name='hmmapf_tracker',
-             namespace=LaunchConfiguration('namespace'), output='screen',
-             parameters=[LaunchConfiguration('params_file'),
-                         {'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
-                                                         value_type=bool),
-                          'calibration_file': ParameterValue(
-                              LaunchConfiguration('calibration_file'), value_type=str)}]),
-    ])
+        DeclareLaunchArgument(a.name, default_value=a.default, description=a.description)
+        for a in TRACKER_ARGUMENTS] + [OpaqueFunction(function=_nodes)])

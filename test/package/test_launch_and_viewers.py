@@ -1,8 +1,9 @@
 """The launch files and viewer layouts name executables, parameters and topics that exist.
 
-`launch` and `launch_ros` do not install here, so the launch files are compiled and read, not
-run: every executable they start is one the package installs, every parameter they set is one
-the node declares (or use_sim_time), every launch argument they use is declared.
+`launch` and `launch_ros` have no Jazzy wheels, so here the launch files are compiled and read;
+what they start is hmmapf_ros.ros.launch_plan's plan, checked here (every executable one the
+package installs or depends on, every parameter one the node declares) and run for real in
+test/graph/test_launch.py.
 """
 
 import ast
@@ -39,24 +40,37 @@ def test_the_launch_files_exist_and_compile():
         compile(path.read_text(), str(path), 'exec')
 
 
+def _every_plan():
+    from hmmapf_ros.ros.launch_plan import play_and_track_plan, tracker_plan
+    flags = {'rviz': 'true', 'robot_state_publisher': 'true', 'cameras': 'cam0,cam1',
+             'world_frame': 'map', 'frame_prefix': 'auto'}
+    return tracker_plan({'namespace': 'left', 'calibration_file': 'rig.yaml', **flags}) + \
+        play_and_track_plan({'bag': 'some_bag', **flags})
+
+
 @pytest.mark.parametrize('path', LAUNCH, ids=lambda p: p.name)
-def test_launch_files_start_real_executables_with_declared_parameters(path):
+def test_the_launch_files_declare_the_plans_arguments(path):
+    """Each launch file declares its argument table and starts what the plan makes of it."""
     tree = ast.parse(path.read_text())
-    declared_args = {c.args[0].value for c in _calls(tree, 'DeclareLaunchArgument')}
-    used_args = {c.args[0].value for c in _calls(tree, 'LaunchConfiguration')}
-    assert used_args <= declared_args, used_args - declared_args
-    nodes = _calls(tree, 'Node')
-    assert nodes
-    for node in nodes:
-        assert _keyword(node, 'package').value == 'hmmapf_ros'
-        executable = _keyword(node, 'executable').value
-        assert executable in _executables()
-        declared = {s.name for s in NODE_TABLES[executable][0]} | {'use_sim_time'}
-        for item in _keyword(node, 'parameters').elts:
-            if isinstance(item, ast.Dict):
-                names = {k.value for k in item.keys}
-                assert names <= declared, names - declared
-    assert 'launch' in (REPO / 'package.xml').read_text()
+    table = {'tracker.launch.py': 'TRACKER_ARGUMENTS',
+             'play_and_track.launch.py': 'PLAY_AND_TRACK_ARGUMENTS'}[path.name]
+    names = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)}
+    plan = table.replace('_ARGUMENTS', '').lower() + '_plan'
+    assert {table, plan, 'launch_actions', 'DeclareLaunchArgument', 'OpaqueFunction'} <= names
+
+
+def test_the_plans_start_real_executables_with_declared_parameters():
+    package = (REPO / 'package.xml').read_text()
+    for plan in _every_plan():
+        if plan.package != 'hmmapf_ros':        # robot_state_publisher and rviz2
+            assert f'<exec_depend>{plan.package}</exec_depend>' in package
+            continue
+        assert plan.executable in _executables()
+        declared = {s.name for s in NODE_TABLES[plan.executable][0]} | {'use_sim_time'}
+        for item in plan.parameters:
+            if isinstance(item, dict):
+                assert set(item) <= declared, set(item) - declared
+    assert 'launch' in package
     assert 'install(DIRECTORY launch/' in (REPO / 'CMakeLists.txt').read_text()
 
 
