@@ -9,7 +9,9 @@
     annealed particle filtering as the baseline. Tracker and bag-player nodes, messages, and a
     ROS-free Python library.
   </description>
-  <maintainer email="hmmapf-ros@example.invalid">hmmapf_ros developers</maintainer>
+  <!-- the project team, not a person; the team has no public address yet (.invalid:
+       nothing is sent there) -->
+  <maintainer email="hmmapf-ros@example.invalid">The hmmapf_ros project team</maintainer>
   <license>Apache-2.0</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>

@@ -7,7 +7,7 @@
     TFMessage only, as in ROS 2 Jazzy's tf2_msgs, for machines where tf2_msgs is not
     installed (vendored by hmmapf_ros; see ../README.md).
   </description>
-  <maintainer email="hmmapf-ros@example.invalid">hmmapf_ros developers</maintainer>
+  <maintainer email="hmmapf-ros@example.invalid">The hmmapf_ros project team</maintainer>
   <license>BSD-3-Clause</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>
