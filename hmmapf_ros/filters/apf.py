@@ -196,10 +196,9 @@ def marker_spread(markers, weights):
         raise ConfigError(f'marker_spread needs markers (B, K, 3) and weights (B,), got '
                           f'{markers.shape} and {weights.shape}')
     offsets = markers - markers[:1]
-    mean_square = np.einsum('i,ikc,ikc->k', weights, offsets, offsets)
-    mean_offset = np.einsum('i,ikc->kc', weights, offsets)
-    return np.sqrt(np.maximum(mean_square - np.einsum('kc,kc->k', mean_offset, mean_offset),
-                              0.0))
+    mean_square = weights @ np.square(offsets).sum(axis=2)             # (K,)
+    mean_offset = np.tensordot(weights, offsets, axes=1)                # (K, 3)
+    return np.sqrt(np.maximum(mean_square - np.square(mean_offset).sum(axis=1), 0.0))
 
 
 class AnnealedParticleFilter:
