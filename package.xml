@@ -29,6 +29,9 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <!-- the tracker's ~/reset service; its lifecycle (rclpy.lifecycle) -->
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <!-- TF (/tf, /tf_static): on this machine built from ros_vendor/tf2_msgs -->
   <exec_depend>tf2_msgs</exec_depend>

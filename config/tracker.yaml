@@ -132,6 +132,10 @@
     # ignored with robot_state_publisher, which publishes them from robot_description and
     # hmmapf/joint_states.
     publish_tf: true
+    # Configure and activate at start (the tracker is a lifecycle node); false: wait
+    # unconfigured for change_state (configure loads the model and calibration, activate
+    # subscribes to the inputs). (read-only)
+    autostart: true
     # A robot_state_publisher node (name, resolved in this node's namespace) whose
     # robot_description parameter the tracker sets to the body's URDF, again when the body's
     # size is estimated; the tracker then publishes neither robot_description nor /tf. '':

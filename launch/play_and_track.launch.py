@@ -2,8 +2,8 @@
 
 Arguments (hmmapf_ros.ros.launch_plan.PLAY_AND_TRACK_ARGUMENTS): bag (required), rate
 (playback speed), params_file (the tracker's), init_mode (auto, or ground_truth from the bag's
-/ground_truth/joint_states), world_frame, cameras, frame_prefix, rviz, robot_state_publisher
-(as in tracker.launch.py). The tracker follows the player's /clock (use_sim_time), the player
+/ground_truth/joint_states), world_frame, cameras, frame_prefix, rviz, robot_state_publisher,
+autostart (as in tracker.launch.py). The tracker follows the player's /clock (use_sim_time), the player
 waits for the tracker's image subscriptions, and the launch ends when the player has played
 the bag.
 """

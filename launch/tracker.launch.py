@@ -5,7 +5,9 @@ it), params_file (default the installed config/tracker.yaml), use_sim_time (true
 publishes /clock), calibration_file (a rig YAML; empty: TF or the cameras' camera_pose topics),
 world_frame, cameras (e.g. cam0,cam1), frame_prefix (default the namespace), rviz (start rviz2),
 robot_state_publisher (start one with the tracker's URDF, remapped to hmmapf/joint_states; the
-tracker then sends no /tf of its own). An argument left empty keeps the params file's value.
+tracker then sends no /tf of its own), autostart (false: the tracker, a lifecycle node, waits
+unconfigured for change_state). An argument left empty keeps the params file's value. The
+tracker offers ~/reset (std_srvs/Trigger) and reads ~/initial_pose (sensor_msgs/JointState).
 """
 
 from launch import LaunchDescription

@@ -13,6 +13,10 @@ that long before it counts as stale).
 Outputs: ``/hmmapf/joint_states``, ``/hmmapf/markers``, ``/hmmapf/estimate``,
 ``/hmmapf/visualization``, ``/hmmapf/debug/<cam>/image`` (when enabled), ``/diagnostics``.
 Every output is stamped with its input set's stamp.
+
+A managed (lifecycle) node: configure loads, activate subscribes (``autostart`` does both at
+start); ``~/reset`` forgets the track and background, ``~/initial_pose`` starts the track from
+a pose (docs/interfaces.md).
 """
 
 from collections import deque
@@ -27,12 +31,16 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rcl_interfaces.srv import SetParameters
+from rclpy.client import Client
 from rclpy.exceptions import ParameterException
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.service import Service
+from rclpy.timer import Timer
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, JointState
 from std_msgs.msg import String
+from std_srvs.srv import Trigger
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
@@ -85,33 +93,120 @@ class SetWork:
         camera -> (image message, Camera), for the debug overlay.
     time_jumps : int
         Jumps back in time seen when the set was prepared (a new one restarts the track).
+    resets : int
+        Resets asked for (``~/reset``, ``~/initial_pose``) when the set was prepared (a new
+        one restarts the track).
     """
 
     evidence: object
     synced: object
     messages: dict
     time_jumps: int = 0
+    resets: int = 0
 
 
-class TrackerNode(Node):
-    """The tracker node (see the module docstring)."""
+class TrackerNode(LifecycleNode):
+    """The tracker node (see the module docstring), a managed (lifecycle) node.
+
+    configure loads the model, body shape and calibration and creates the outputs and the
+    ``~/reset`` service; activate subscribes to the inputs (cameras, TF, ground truth,
+    ``~/initial_pose``), so the node tracks; deactivate unsubscribes them; cleanup undoes
+    configure. With ``autostart`` (the default) the node configures and activates itself at
+    start, so ``ros2 run`` behaves as an unmanaged node; a configuration it cannot start with
+    then ends the process (exit status 2), as before.
+    """
 
     def __init__(self):
         super().__init__('hmmapf_tracker')
+        self._configure_error = None
+        self._inputs = []               # what activate creates, deactivate destroys
+        self._configured = []           # what configure creates, cleanup destroys
         try:
             self.p = declare(self, TRACKER_PARAMETERS, on_set=self._check_new_value)
         except (ParameterException, ValueError, TypeError) as error:
             raise StartupError(f'bad parameter: {error}') from None
+        if self.p['autostart']:
+            self.trigger_configure()
+            if self._configure_error is not None:
+                raise StartupError(self._configure_error)
+            self.trigger_activate()
+
+    # ------------------------------------------------------------------ lifecycle
+    def on_configure(self, state):
+        """Load the model, shape and calibration; create the outputs (not the inputs)."""
+        self._configure_error = None
         try:
             self._setup(self.p)
-        except (HmmapfError, OSError) as error:
-            raise StartupError(str(error)) from None
+        except (HmmapfError, OSError, StartupError) as error:
+            self._configure_error = str(error)
+            self.get_logger().error(f'configure failed: {error}')
+            self._undo_setup()
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state):
+        """Subscribe to the inputs: the node tracks."""
+        self._subscribe_inputs(self.p)
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state):
+        """Unsubscribe the inputs: no new set enters (the ones in the pipeline finish)."""
+        self._unsubscribe_inputs()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state):
+        """Undo configure: stop the worker, forget the track and background, drop outputs."""
+        self._undo_setup()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state):
+        self._unsubscribe_inputs()
+        self.stop()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _unsubscribe_inputs(self):
+        for entity in self._inputs:
+            if isinstance(entity, Timer):
+                self.destroy_timer(entity)
+            else:
+                self.destroy_subscription(entity)
+        self._inputs = []
+        if hasattr(self, 'transports'):
+            self.transports = {}        # auto: chosen again on the next activation
+
+    def _undo_setup(self):
+        self._unsubscribe_inputs()
+        self.stop()
+        for entity in self._configured:
+            if isinstance(entity, Timer):
+                self.destroy_timer(entity)
+            elif isinstance(entity, Service):
+                self.destroy_service(entity)
+            elif isinstance(entity, Client):
+                self.destroy_client(entity)
+            else:
+                self.destroy_publisher(entity)
+        self._configured = []
+        for name in ('settings', '_pipeline', 'live'):
+            if hasattr(self, name):
+                delattr(self, name)
+
+    def _own(self, entity):
+        self._configured.append(entity)
+        return entity
+
+    def _input(self, entity):
+        self._inputs.append(entity)
+        return entity
 
     # ------------------------------------------------------------------ setup
     def _check_new_value(self, spec, value):
         """Refuse what the settings refuse; apply a value the running node can change."""
         if not hasattr(self, 'settings'):
-            return None          # start-up: _setup judges the values given
+            # start-up, or not configured: configure (_setup) judges the values given
+            if hasattr(self, 'p'):
+                self.p[spec.name] = value
+            return None
         reason = refusal(spec, value, self.settings[spec.root])
         if reason:
             return reason
@@ -179,29 +274,8 @@ class TrackerNode(Node):
         self.last_ess = 0.0
         self.last_problem = ''
 
-        # Best effort, so that reliable and best-effort (sensor-data) publishers both match;
-        # qos_overrides.<topic>.subscription.* parameters can change it.
-        camera_qos = camera_input_qos()
-        overrides = QoSOverridingOptions.with_default_policies()
         self.transports = {}            # camera -> 'raw' or 'compressed', once subscribed
         self.evidence_input = node.input_mode == 'evidence'
-        for cam in self.cameras:
-            if self.evidence_input:
-                # One evidence node per camera publishes its maps and scaled calibration.
-                for topic, kind, name in (('silhouette', Image, SILHOUETTE),
-                                          ('edges', Image, EDGES),
-                                          ('camera_info', CameraInfo, EVIDENCE_INFO)):
-                    self.create_subscription(kind, f'{cam}/{name}',
-                                             self._evidence_callback(cam, topic), camera_qos,
-                                             qos_overriding_options=overrides)
-            else:
-                if p['image_transport'] != 'auto':
-                    self._subscribe_images(cam, p['image_transport'])
-                self.create_subscription(CameraInfo, f'{cam}/camera_info',
-                                         self._info_callback(cam), camera_qos,
-                                         qos_overriding_options=overrides)
-            self.create_subscription(PoseStamped, f'{cam}/camera_pose',
-                                     self._pose_callback(cam), latched_qos())
         # Camera extrinsics may come from TF: the optical frames' poses in world_frame. /tf
         # only for moving cameras: it carries this node's own 26 body frames of every set.
         self.tf_tree = TransformTree()
@@ -210,18 +284,21 @@ class TrackerNode(Node):
         self._body_frames = outputs.BodyFrames(self.frame_prefix, node.world_frame)
         self._own_frames = frozenset(self._body_frames.names)
         self._body_markers = outputs.BodyMarkerArray(node.world_frame)
-        self.create_subscription(TFMessage, '/tf_static', self._on_tf_static, tf_static_qos())
-        if node.moving_cameras:
-            self.create_subscription(TFMessage, '/tf', self._on_tf, tf_qos())
-        if p['init_mode'] == 'ground_truth':
-            self.create_subscription(JointState, 'ground_truth/joint_states',
-                                     self._on_ground_truth, sensor_qos())
         out = output_qos()
-        self.pub_joints = self.create_publisher(JointState, 'hmmapf/joint_states', out)
-        self.pub_markers = self.create_publisher(MarkerSet, 'hmmapf/markers', out)
-        self.pub_estimate = self.create_publisher(PoseEstimate, 'hmmapf/estimate', out)
-        self.pub_vis = self.create_publisher(MarkerArray, 'hmmapf/visualization', out)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', out)
+        self.pub_joints = self._own(self.create_publisher(JointState, 'hmmapf/joint_states',
+                                                          out))
+        self.pub_markers = self._own(self.create_publisher(MarkerSet, 'hmmapf/markers', out))
+        self.pub_estimate = self._own(self.create_publisher(PoseEstimate, 'hmmapf/estimate',
+                                                            out))
+        self.pub_vis = self._own(self.create_publisher(MarkerArray, 'hmmapf/visualization',
+                                                       out))
+        self.pub_diag = self._own(self.create_publisher(DiagnosticArray, '/diagnostics', out))
+        # ~/reset: forget the track and every camera's background (learned anew from the next
+        # background_frames frames); ~/initial_pose (an input) starts the track from a pose.
+        self._resets = 0                # track resets asked for (the worker acts on them)
+        self._resets_handled = 0
+        self._given_pose = None         # from ~/initial_pose, until the filter starts from it
+        self._own(self.create_service(Trigger, '~/reset', self._on_reset))
         # The body as a URDF for robot_state_publisher and RViz (sent again when the body's
         # size is estimated): latched on robot_description, or handed to robot_state_publisher
         # as its parameter, which then publishes robot_description and the body's TF itself.
@@ -229,22 +306,18 @@ class TrackerNode(Node):
         self._description_pending = None        # URDF not yet accepted by the publisher
         self._description_call = None
         if node.robot_state_publisher:
-            self._description_client = self.create_client(
-                SetParameters, f'{node.robot_state_publisher}/set_parameters')
-            self.create_timer(0.5, self._hand_over_description)
+            self._description_client = self._own(self.create_client(
+                SetParameters, f'{node.robot_state_publisher}/set_parameters'))
+            self._own(self.create_timer(0.5, self._hand_over_description))
         else:
-            self.pub_description = self.create_publisher(String, 'robot_description',
-                                                         latched_qos())
-            self.pub_tf = self.create_publisher(TFMessage, '/tf', tf_qos())
+            self.pub_description = self._own(self.create_publisher(
+                String, 'robot_description', latched_qos()))
+            self.pub_tf = self._own(self.create_publisher(TFMessage, '/tf', tf_qos()))
         self._described_shape = None
         self._describe(shape)
-        self.pub_debug = {cam: self.create_publisher(Image, f'hmmapf/debug/{cam}/image',
-                                                     out) for cam in self.cameras}
-        self.create_timer(p['diagnostics_period_s'], self._publish_diagnostics)
-        self.create_timer(0.25, self._update_active_cameras)
-        if p['image_transport'] == 'auto' and not self.evidence_input:
-            self._choose_transports()
-            self.create_timer(0.25, self._choose_transports)
+        self.pub_debug = {cam: self._own(self.create_publisher(
+            Image, f'hmmapf/debug/{cam}/image', out)) for cam in self.cameras}
+        self._own(self.create_timer(p['diagnostics_period_s'], self._publish_diagnostics))
 
         # evidence of set n + 1 overlapping the filter step of set n, and the drop rule
         self._pipeline = TwoStagePipeline(self._prepare, self._finish,
@@ -254,6 +327,67 @@ class TrackerNode(Node):
             f'{self.cameras} ' + ('(evidence from the evidence nodes)' if self.evidence_input
                                   else f'({p["image_transport"]}); learning the background '
                                   f'from {p["background_frames"]} frames per camera'))
+
+    def _subscribe_inputs(self, p):
+        """Subscribe to every input (activate): cameras, TF, ground truth, ~/initial_pose."""
+        # Best effort, so that reliable and best-effort (sensor-data) publishers both match;
+        # qos_overrides.<topic>.subscription.* parameters can change it.
+        camera_qos = camera_input_qos()
+        overrides = QoSOverridingOptions.with_default_policies()
+        for cam in self.cameras:
+            if self.evidence_input:
+                # One evidence node per camera publishes its maps and scaled calibration.
+                for topic, kind, name in (('silhouette', Image, SILHOUETTE),
+                                          ('edges', Image, EDGES),
+                                          ('camera_info', CameraInfo, EVIDENCE_INFO)):
+                    self._input(self.create_subscription(
+                        kind, f'{cam}/{name}', self._evidence_callback(cam, topic), camera_qos,
+                        qos_overriding_options=overrides))
+            else:
+                if p['image_transport'] != 'auto':
+                    self._subscribe_images(cam, p['image_transport'])
+                self._input(self.create_subscription(
+                    CameraInfo, f'{cam}/camera_info', self._info_callback(cam), camera_qos,
+                    qos_overriding_options=overrides))
+            self._input(self.create_subscription(
+                PoseStamped, f'{cam}/camera_pose', self._pose_callback(cam), latched_qos()))
+        self._input(self.create_subscription(TFMessage, '/tf_static', self._on_tf_static,
+                                             tf_static_qos()))
+        if p['moving_cameras']:
+            self._input(self.create_subscription(TFMessage, '/tf', self._on_tf, tf_qos()))
+        if p['init_mode'] == 'ground_truth':
+            self._input(self.create_subscription(JointState, 'ground_truth/joint_states',
+                                                 self._on_ground_truth, sensor_qos()))
+        self._input(self.create_subscription(JointState, '~/initial_pose',
+                                             self._on_initial_pose, latched_qos()))
+        self._input(self.create_timer(0.25, self._update_active_cameras))
+        if p['image_transport'] == 'auto' and not self.evidence_input:
+            self._choose_transports()
+            self._input(self.create_timer(0.25, self._choose_transports))
+
+    def _on_reset(self, request, response):
+        """~/reset: forget the track and every camera's background."""
+        if not self.evidence_input:
+            self.live.rig.forget_backgrounds()
+        self._resets += 1
+        self.ground_truth.clear()
+        response.success = True
+        response.message = ('track forgotten; ' + ('the evidence nodes keep their backgrounds'
+                            if self.evidence_input else 'learning the background anew from the '
+                            f'next {self.p["background_frames"]} frames of each camera'))
+        self.get_logger().info(f'reset: {response.message}')
+        return response
+
+    def _on_initial_pose(self, msg):
+        """~/initial_pose: the track starts again from this pose (31 JointState names)."""
+        try:
+            pose = conversions.msg_to_joint_positions(msg)
+        except HmmapfError as error:
+            self._warn('initial_pose', f'~/initial_pose ignored: {error}')
+            return
+        self._given_pose = pose
+        self._resets += 1
+        self.get_logger().info('initial pose received: the track starts again from it')
 
     def _describe(self, shape):
         if shape is self._described_shape:
@@ -295,9 +429,9 @@ class TrackerNode(Node):
     def _subscribe_images(self, cam, transport):
         kind, topic = (Image, f'{cam}/image_raw') if transport == 'raw' else \
             (CompressedImage, f'{cam}/image_raw/compressed')
-        self.create_subscription(kind, topic, self._image_callback(cam), camera_input_qos(),
-                                 qos_overriding_options=QoSOverridingOptions
-                                 .with_default_policies())
+        self._input(self.create_subscription(
+            kind, topic, self._image_callback(cam), camera_input_qos(),
+            qos_overriding_options=QoSOverridingOptions.with_default_policies()))
         self.transports[cam] = transport
 
     def _choose_transports(self):
@@ -316,11 +450,11 @@ class TrackerNode(Node):
                     break
 
     def stop(self):
-        """Stop the worker thread and the evidence threads."""
-        if not hasattr(self, '_pipeline'):
-            return
-        self._pipeline.stop()
-        self.live.close()
+        """Stop the worker thread and the evidence threads (if configured)."""
+        if hasattr(self, '_pipeline'):
+            self._pipeline.stop()
+        if hasattr(self, 'live'):
+            self.live.close()
 
     # ------------------------------------------------------------------ inputs
     def _warn(self, key, message):
@@ -543,7 +677,7 @@ class TrackerNode(Node):
         if not maps:
             return None
         return SetWork(evidence_of_maps(synced.stamp_ns, maps), synced, {},
-                       self.stats['time_jumps'])
+                       self.stats['time_jumps'], self._resets)
 
     def _prepare(self, synced):
         """Build the set's camera frames and start their evidence; None if none usable."""
@@ -572,7 +706,8 @@ class TrackerNode(Node):
             messages[cam] = (items['image'], camera)
         if not frames:
             return None
-        return SetWork(self.live.prepare(frames), synced, messages, self.stats['time_jumps'])
+        return SetWork(self.live.prepare(frames), synced, messages, self.stats['time_jumps'],
+                       self._resets)
 
     def _finish(self, prepared):
         """Run the filter step of a prepared set and publish its outputs."""
@@ -580,6 +715,10 @@ class TrackerNode(Node):
         if work.time_jumps > self._jumps_handled:
             # The first set after a jump back: the track starts again (worker thread only).
             self._jumps_handled = work.time_jumps
+            self.live.tracker.reset()
+        if work.resets > self._resets_handled:
+            # ~/reset or ~/initial_pose since the last set (worker thread only)
+            self._resets_handled = work.resets
             self.live.tracker.reset()
         result = self.live.finish(work.evidence, initial_pose=self._initial_pose(
             synced.stamp_ns))
@@ -601,7 +740,10 @@ class TrackerNode(Node):
     def _initial_pose(self, stamp_ns):
         tracker = self.live.tracker
         if tracker.filter.initialised:
+            self._given_pose = None         # the track has started (from it, if given)
             return None
+        if self._given_pose is not None:    # ~/initial_pose, whatever init_mode says
+            return self._given_pose
         mode = self.p['init_mode']
         if mode == 'pose':
             return self.initial_pose

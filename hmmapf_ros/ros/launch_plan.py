@@ -44,6 +44,8 @@ _COMMON = (
                    "the params file's"),
     LaunchArgument('frame_prefix', '', "Prefix of the body's frames; '': the params file's "
                    "(default auto: the namespace)"),
+    LaunchArgument('autostart', '', 'The tracker (a lifecycle node) configures and activates '
+                   "itself at start; false: it waits for change_state; '': the params file's"),
     LaunchArgument('rviz', 'false', 'Start rviz2 with config/hmmapf.rviz'),
     LaunchArgument('robot_state_publisher', 'false',
                    "Start robot_state_publisher with the tracker's URDF (the tracker hands it "
@@ -131,6 +133,8 @@ def _tracker_overrides(values):
     for name in ('world_frame', 'frame_prefix', 'calibration_file'):
         if values.get(name):
             overrides[name] = values[name]
+    if values.get('autostart'):
+        overrides['autostart'] = _flag(values, 'autostart')
     cameras = parse_cameras(values.get('cameras', ''))
     if cameras is not None:
         overrides['cameras'] = cameras

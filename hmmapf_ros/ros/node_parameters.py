@@ -129,6 +129,9 @@ class TrackerNodeSettings:
     publish_tf : bool
         Broadcast the body's part and marker frames on /tf (ignored with
         ``robot_state_publisher``, which makes the body's TF instead).
+    autostart : bool
+        The managed (lifecycle) node configures and activates itself at start, as an
+        unmanaged node would; off, it waits unconfigured for a lifecycle manager.
     robot_state_publisher : str
         A robot_state_publisher node (its name, resolved in the tracker's namespace): the
         tracker sets its ``robot_description`` parameter to the body's URDF (again when the
@@ -169,6 +172,7 @@ class TrackerNodeSettings:
     frame_prefix: str = NAMESPACE_PREFIX
     publish_tf: bool = True
     robot_state_publisher: str = ''
+    autostart: bool = True
     world_frame: str = 'world'
     camera_info_pairing: str = 'stamp'
     input_mode: str = 'images'
@@ -365,6 +369,9 @@ TRACKER_PARAMETERS = (
     _tracker('publish_tf', 'publish_tf', "Broadcast the body's part and marker frames on /tf "
              '(world -> <frame_prefix>pelvis, ...); ignored with robot_state_publisher, which '
              'publishes them from robot_description and hmmapf/joint_states', read_only=False),
+    _tracker('autostart', 'autostart', 'Configure and activate at start (the tracker is a '
+             'lifecycle node); false: wait unconfigured for change_state (configure loads the '
+             'model and calibration, activate subscribes to the inputs)'),
     _tracker('robot_state_publisher', 'robot_state_publisher', 'A robot_state_publisher node '
              "(name, resolved in this node's namespace) whose robot_description parameter the "
              "tracker sets to the body's URDF, again when the body's size is estimated; the "

@@ -54,7 +54,7 @@ def test_ros_helpers_do_not_import_the_nodes():
 def test_the_rules_see_imports():
     """The checker finds what it must (a rule that sees nothing passes for nothing)."""
     found = set(_imports(PACKAGE / 'nodes' / 'tracker.py'))
-    assert {'rclpy.node', 'hmmapf_ros.tracking.live', 'hmmapf_ros.msg'} <= found
+    assert {'rclpy.lifecycle', 'hmmapf_ros.tracking.live', 'hmmapf_ros.msg'} <= found
     assert _is_ros('sensor_msgs.msg') and not _is_ros('hmmapf_ros.tracking')
 
 

@@ -36,11 +36,11 @@ def test_the_arguments_reach_the_tracker():
     (tracker,) = tracker_plan({'namespace': '/left', 'params_file': 'mine.yaml',
                                'use_sim_time': 'true', 'world_frame': 'map',
                                'cameras': '[rig/a, rig/b]', 'frame_prefix': 'body/',
-                               'calibration_file': 'rig.yaml'})
+                               'calibration_file': 'rig.yaml', 'autostart': 'false'})
     assert tracker.namespace == 'left' and tracker.parameters[0] == 'mine.yaml'
     assert _overrides(tracker) == {'use_sim_time': True, 'world_frame': 'map',
                                    'cameras': ['rig/a', 'rig/b'], 'frame_prefix': 'body/',
-                                   'calibration_file': 'rig.yaml'}
+                                   'calibration_file': 'rig.yaml', 'autostart': False}
 
 
 def test_robot_state_publisher_gets_the_urdf_and_the_tracker_hands_over():
