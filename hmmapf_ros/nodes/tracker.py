@@ -32,6 +32,7 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rcl_interfaces.srv import SetParameters
 from rclpy.client import Client
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.parameter import Parameter
@@ -76,6 +77,8 @@ annealed particle filter (or standard APF), publishing /hmmapf/joint_states, /hm
 
 
 DATA = Path(__file__).resolve().parents[1] / 'data'
+#: The clock of the node's housekeeping timers (transports, camera watchdog, hand-over).
+STEADY = Clock(clock_type=ClockType.STEADY_TIME)
 GIL_SWITCH_INTERVAL_S = 0.001
 
 
@@ -308,7 +311,7 @@ class TrackerNode(LifecycleNode):
         if node.robot_state_publisher:
             self._description_client = self._own(self.create_client(
                 SetParameters, f'{node.robot_state_publisher}/set_parameters'))
-            self._own(self.create_timer(0.5, self._hand_over_description))
+            self._own(self.create_timer(0.5, self._hand_over_description, clock=STEADY))
         else:
             self.pub_description = self._own(self.create_publisher(
                 String, 'robot_description', latched_qos()))
@@ -360,10 +363,12 @@ class TrackerNode(LifecycleNode):
                                                  self._on_ground_truth, sensor_qos()))
         self._input(self.create_subscription(JointState, '~/initial_pose',
                                              self._on_initial_pose, latched_qos()))
-        self._input(self.create_timer(0.25, self._update_active_cameras))
+        # On the steady clock: with use_sim_time, ROS time stands still until a player sends
+        # /clock, and a player waits for the image subscriptions these timers make.
+        self._input(self.create_timer(0.25, self._update_active_cameras, clock=STEADY))
         if p['image_transport'] == 'auto' and not self.evidence_input:
             self._choose_transports()
-            self._input(self.create_timer(0.25, self._choose_transports))
+            self._input(self.create_timer(0.25, self._choose_transports, clock=STEADY))
 
     def _on_reset(self, request, response):
         """~/reset: forget the track and every camera's background."""

@@ -9,6 +9,7 @@ itself wherever launch_ros is installed.
 """
 
 import json
+from pathlib import Path
 import signal
 import subprocess
 import time
@@ -58,13 +59,19 @@ def test_play_and_track_tracks_the_bag_and_ends_when_the_bag_ends(bag, tmp_path)
     listener = subprocess.Popen([PYTHON, str(HELPERS / 'estimate_listener.py'),
                                  str(estimates)], env=env)
     logs, processes = {}, {}
+    (ender,) = [p for p in plans if p.ends_launch]
     try:
-        for plan in plans:
+        # the player last, once this test's listener has found the tracker's estimates (it
+        # waits for the tracker's image subscriptions itself, as under ros2 launch)
+        for plan in sorted(plans, key=lambda p: p.ends_launch):
+            if plan is ender:
+                deadline = time.monotonic() + 60
+                while not Path(f'{estimates}.ready').exists() and time.monotonic() < deadline:
+                    time.sleep(0.1)
             logs[plan.name] = open(tmp_path / f'{plan.name}.log', 'w')
             processes[plan.name] = subprocess.Popen(
                 command_line(plan, executable(plan.executable)), env=env,
                 stdout=logs[plan.name], stderr=subprocess.STDOUT)
-        (ender,) = [p for p in plans if p.ends_launch]
         # the player plays the bag once and exits 0 by itself ...
         assert processes[ender.name].wait(timeout=240) == 0
         time.sleep(2.0)                     # the tracker's last set
@@ -77,6 +84,8 @@ def test_play_and_track_tracks_the_bag_and_ends_when_the_bag_ends(bag, tmp_path)
     assert codes == {'player': 0, 'hmmapf_tracker': 0}
     tracker_log = (tmp_path / 'hmmapf_tracker.log').read_text()
     assert 'Traceback' not in tracker_log and "cameras ['cam0', 'cam1']" in tracker_log
+    # the tracker subscribed before the player played (no 10 s wait for /clock to start)
+    assert 'every image topic has a subscriber' in (tmp_path / 'player.log').read_text()
     lines = [json.loads(line) for line in estimates.read_text().splitlines()]
     assert lines and any(e['status'] == 3 for e in lines), [e['status'] for e in lines]
 

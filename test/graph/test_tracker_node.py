@@ -186,6 +186,18 @@ def test_a_camera_publishing_best_effort_feeds_the_tracker():
         assert 0.0 < spread.max() < 1.0
 
 
+def test_a_tracker_on_sim_time_subscribes_to_images_before_any_clock():
+    """use_sim_time and no /clock yet (a player waits for the image subscriptions before it
+    sends one): the tracker still finds the cameras' publishers and subscribes."""
+    require_built_package()
+    args = [_tracker_exe(), '--ros-args', '-p', 'use_sim_time:=true', '-p',
+            'background_frames:=5', '-p', 'n_particles:=20', '-p', 'init_mode:=auto'] + PACED
+    estimates, summary = _answered(_feed(args, 'best_effort'), 22)
+    assert summary['image_subscriptions'] == [{'node': 'hmmapf_tracker',
+                                              'reliability': 'best_effort'}]
+    assert sum(e['status'] == 3 for e in estimates) >= 5
+
+
 def test_two_trackers_in_their_own_namespaces_run_side_by_side():
     """Under -r __ns:=/left and /right every input and output moves: no crosstalk."""
     require_built_package()
