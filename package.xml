@@ -9,7 +9,9 @@
     annealed particle filtering as the baseline. Tracker and bag-player nodes, messages, and a
     ROS-free Python library.
   </description>
-  <maintainer email="hmmapf-ros@example.invalid">hmmapf_ros developers</maintainer>
+  <!-- the project team, not a person; the team has no public address yet (.invalid:
+       nothing is sent there) -->
+  <maintainer email="hmmapf-ros@example.invalid">The hmmapf_ros project team</maintainer>
   <license>Apache-2.0</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>
@@ -27,6 +29,9 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <!-- the tracker's ~/reset service; its lifecycle (rclpy.lifecycle) -->
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <!-- TF (/tf, /tf_static): on this machine built from ros_vendor/tf2_msgs -->
   <exec_depend>tf2_msgs</exec_depend>
@@ -44,6 +49,9 @@
   <!-- launch/*.launch.py -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <!-- started by the launch files on request (robot_state_publisher:=true, rviz:=true) -->
+  <exec_depend>robot_state_publisher</exec_depend>
+  <exec_depend>rviz2</exec_depend>
 
   <test_depend>ament_cmake_pytest</test_depend>
   <test_depend>python3-pytest</test_depend>

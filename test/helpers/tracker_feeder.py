@@ -96,6 +96,8 @@ def main(script, namespace=''):
         stamp = conversions.time_to_ns(m.header.stamp)
         item = {'stamp': stamp, 'status': int(m.status), 'n_cameras': int(m.n_cameras),
                 'has_pose': len(m.joint_positions) == 31}
+        if item['has_pose']:
+            item['marker_spread_m'] = list(m.markers.spread_m)
         if item['has_pose'] and stamp in truth:     # the pelvis position's error, metres
             item['pelvis_error_m'] = float(np.linalg.norm(
                 np.asarray(m.joint_positions)[3:6] - truth[stamp][3:6]))
@@ -132,6 +134,7 @@ def main(script, namespace=''):
     summary = {'debug_images': 0, 'debug_size': None, 'visualizations': 0, 'vis_markers': 0,
                'vis_cleared': 0, 'diagnostics': [], 'joint_frame_ids': [],
                'descriptions': 0, 'description_joints': 0, 'description_root': None,
+               'description_links': [],
                'tf_frames': [], 'tf_parents': [], 'debug_stamps': [], 'vis_stamps': [],
                'tracker_diagnostics': {}, 'unanswered': []}
 
@@ -154,6 +157,7 @@ def main(script, namespace=''):
         summary['descriptions'] += 1
         summary['description_joints'] = sum(j.get('type') != 'fixed' for j in root.iter('joint'))
         summary['description_root'] = next(root.iter('link')).get('name')
+        summary['description_links'] = [link.get('name') for link in root.iter('link')]
 
     def on_tf(msg):
         for item in msg.transforms:
