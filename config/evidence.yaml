@@ -26,3 +26,8 @@
     decode_reduced: true
     # Largest stamp spread within one synchronised set (s). Range [0.0, 1.0].
     sync_slop_s: 0.005
+    # Consecutive messages of one stream at a new time base that make a jump in time (most of
+    # the streams at it make one sooner); fewer are stray stamps, dropped and counted in
+    # /diagnostics (stamp_outliers). A message stamped 0 is always refused (stamps_refused).
+    # Range [1, 100]. (read-only)
+    sync_jump_confirm_messages: 3

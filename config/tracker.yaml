@@ -92,6 +92,20 @@
     max_wait_s: 0.1
     # Largest stamp spread within one synchronised set (s). Range [0.0, 1.0].
     sync_slop_s: 0.005
+    # A stream whose stamps go back by more than this (s) has jumped back in time (a bag
+    # looped, a driver restarted), once sync_jump_confirm_messages of its messages or most
+    # streams agree; less far back, a message is late and refused. Range [0.01, 3600.0].
+    # (read-only)
+    sync_jump_back_s: 0.5
+    # A stream whose stamps go forward by more than this (s) has jumped forward in time (a
+    # clock set forward, a stream back after a long silence), once sync_jump_confirm_messages
+    # of its messages or most streams agree. Range [0.01, 86400.0]. (read-only)
+    sync_jump_forward_s: 10.0
+    # Consecutive messages of one stream at a new time base that make a jump in time (most of
+    # the streams at it make one sooner); fewer are stray stamps, dropped and counted in
+    # /diagnostics (stamp_outliers). A message stamped 0 is always refused (stamps_refused).
+    # Range [1, 100]. (read-only)
+    sync_jump_confirm_messages: 3
     # A camera silent for this long is left out until it returns (s). Range [0.05, 600.0].
     camera_timeout_s: 1.0
     # After a jump in time (a bag looped or replayed, a driver restarted) learn the background

@@ -116,6 +116,14 @@ class EvidenceNode(Node):
         except HmmapfError as error:
             self._warn('input', f'{self.camera}/{topic} refused: {error}')
             return
+        verdict = self.sync.last_verdict
+        if verdict.action == 'refuse':
+            self._warn(('stamp0', topic), f'{self.camera}/{topic}: a message stamped 0 refused '
+                       f'(never stamped: a second, static publisher on the topic?)')
+        for outlier in verdict.dropped:
+            self._warn(('stray', outlier.topic), f'{self.camera}/{outlier.topic}: a message '
+                       f'stamped {outlier.stamp_ns * 1e-9:.3f} s dropped, far from the '
+                       f'stream\'s time base: a stray stamp, not a jump in time')
         if synced is not None:
             self._process(synced)
 

@@ -162,7 +162,8 @@ class TrackerNode(Node):
         self._sync_dirty = True
         self.ground_truth = deque(maxlen=600)   # (stamp_ns, pose)
         self.throttle = Throttle(5.0)
-        self.stats = {'sets': 0, 'processed': 0, 'errors': 0, 'time_jumps': 0}
+        self.stats = {'sets': 0, 'processed': 0, 'errors': 0, 'time_jumps': 0,
+                      'stamps_refused': 0, 'stamp_outliers': 0}
         self._sync_jumps_seen = 0
         self._jumps_handled = 0
         self.in_times = deque(maxlen=300)
@@ -340,11 +341,16 @@ class TrackerNode(Node):
         if self._sync is None or cam not in self.active:
             return
         stamp = conversions.time_to_ns(msg.header.stamp)
-        self._offsets.add(cam, topic, stamp)
         synced = self._sync.add(cam, topic, stamp, msg)
+        verdict = self._sync.last_verdict
+        if verdict.action == 'accept':
+            self._offsets.add(cam, topic, stamp)
+        self._report_stamps(cam, topic, verdict)
         if self._sync.jumps > self._sync_jumps_seen:
             self._sync_jumps_seen = self._sync.jumps
             self._offsets.reset()
+            for (jump_cam, jump_topic), jump_stamp, _ in verdict.released:
+                self._offsets.add(jump_cam, jump_topic, jump_stamp)
             self.stats['time_jumps'] += 1
             jump_cam, jump_topic, before, after = self._sync.last_jump
             cause = ('back', 'a bag looped or replayed, a driver restarted, a clock reset') \
@@ -364,6 +370,33 @@ class TrackerNode(Node):
         now = time.monotonic()
         self.in_times.append(now)
         self._pipeline.submit(synced, synced.stamp_ns, now)
+
+    def _stream_topic(self, cam, topic):
+        """The resolved topic name of a synchroniser stream (camera, topic)."""
+        name = {'image': f'{cam}/image_raw' if self.transports.get(cam) != 'compressed'
+                else f'{cam}/image_raw/compressed', 'camera_info': f'{cam}/camera_info',
+                'silhouette': f'{cam}/{SILHOUETTE}', 'edges': f'{cam}/{EDGES}'}[topic]
+        if self.evidence_input and topic == 'camera_info':
+            name = f'{cam}/{EVIDENCE_INFO}'
+        return self.resolve_topic_name(name)
+
+    def _report_stamps(self, cam, topic, verdict):
+        """Count and warn (throttled, per topic) of messages the time base refused or
+        dropped: stamp 0, or single stray stamps far from their stream's time base."""
+        if verdict.action == 'refuse':
+            self.stats['stamps_refused'] += 1
+            self._warn(('stamp0', cam, topic), f'{self._stream_topic(cam, topic)}: a message '
+                       f'stamped 0 refused (never stamped: a second, static publisher on the '
+                       f'topic?); {self.stats["stamps_refused"]} so far (stamps_refused)')
+        for outlier in verdict.dropped:
+            self.stats['stamp_outliers'] += 1
+            self._warn(('stray', outlier.camera, outlier.topic),
+                       f'{self._stream_topic(outlier.camera, outlier.topic)}: a message '
+                       f'stamped {outlier.stamp_ns * 1e-9:.3f} s dropped, '
+                       f'{(outlier.stamp_ns - outlier.reference_ns) * 1e-9:+.3f} s from the '
+                       f'stream\'s time base: a stray stamp, not a jump in time (that takes '
+                       f'sync_jump_confirm_messages consecutive messages of a stream, or most '
+                       f'streams); {self.stats["stamp_outliers"]} so far (stamp_outliers)')
 
     def _rebuild_sync(self):
         self._sync_dirty = False
@@ -647,6 +680,8 @@ class TrackerNode(Node):
             sets=self.stats['sets'], processed=self.stats['processed'],
             dropped=self._pipeline.dropped, errors=self.stats['errors'],
             time_jumps=self.stats['time_jumps'],
+            stamps_refused=self.stats['stamps_refused'],
+            stamp_outliers=self.stats['stamp_outliers'],
             effective_sample_size=self.last_ess, cameras=tuple(self.cameras),
             active=tuple(self.active), images_received=bool(self.last_heard),
             images_recent_s=(now - max(self.last_heard.values()) if self.last_heard

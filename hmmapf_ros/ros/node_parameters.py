@@ -283,6 +283,19 @@ TRACKER_PARAMETERS = (
                   read_only=False),
     ParameterSpec('sync_slop_s', SyncSettings, 'slop_s', 'Largest stamp spread within one '
                   'synchronised set (s)', range=(0.0, 1.0), read_only=False),
+    ParameterSpec('sync_jump_back_s', SyncSettings, 'jump_back_s', 'A stream whose stamps go '
+                  'back by more than this (s) has jumped back in time (a bag looped, a driver '
+                  'restarted), once sync_jump_confirm_messages of its messages or most streams '
+                  'agree; less far back, a message is late and refused', range=(0.01, 3600.0)),
+    ParameterSpec('sync_jump_forward_s', SyncSettings, 'jump_forward_s', 'A stream whose stamps '
+                  'go forward by more than this (s) has jumped forward in time (a clock set '
+                  'forward, a stream back after a long silence), once sync_jump_confirm_messages '
+                  'of its messages or most streams agree', range=(0.01, 86400.0)),
+    ParameterSpec('sync_jump_confirm_messages', SyncSettings, 'jump_confirm_messages',
+                  'Consecutive messages of one stream at a new time base that make a jump in '
+                  'time (most of the streams at it make one sooner); fewer are stray stamps, '
+                  'dropped and counted in /diagnostics (stamp_outliers). A message stamped 0 is '
+                  'always refused (stamps_refused)', range=(1, 100)),
     _tracker('camera_timeout_s', 'camera_timeout_s', 'A camera silent for this long is left '
              'out until it returns (s)', range=(0.05, 600.0), read_only=False),
     _tracker('relearn_background_on_jump', 'relearn_background_on_jump', 'After a jump in '
@@ -407,7 +420,7 @@ EVIDENCE_PARAMETERS = (
                   'images if the camera publishes them, else compressed; or "raw" or '
                   '"compressed"', choices=TRANSPORTS),
     *(_BY_NAME[name] for name in ('evidence_scale', 'background_frames', 'decode_reduced',
-                                  'sync_slop_s')),
+                                  'sync_slop_s', 'sync_jump_confirm_messages')),
 )
 
 _PREAMBLE = '''Parameters of the {node} node:

@@ -351,7 +351,12 @@ class TrackerHealth:
         Medians (NaN before any output).
     sets, processed, dropped, errors : int
     time_jumps : int
-        Jumps back in time in the input stamps (each restarts the synchroniser and the track).
+        Jumps in time (back, or far forward) in the input stamps, confirmed by several
+        messages (each restarts the synchroniser and the track).
+    stamps_refused : int
+        Input messages stamped 0 (never stamped), refused.
+    stamp_outliers : int
+        Input messages dropped as single stray stamps, far from their stream's time base.
     effective_sample_size : float
     cameras, active : tuple of str
         Every configured camera, and those publishing.
@@ -386,6 +391,8 @@ class TrackerHealth:
     publish_s: float = float('nan')
     visualizations: int = 0
     debug_images: int = 0
+    stamps_refused: int = 0
+    stamp_outliers: int = 0
 
 
 def diagnostic_array(health, stamp, node_name='/hmmapf_tracker'):
@@ -422,6 +429,8 @@ def diagnostic_array(health, stamp, node_name='/hmmapf_tracker'):
               'sets': str(health.sets), 'processed': str(health.processed),
               'dropped_sets': str(health.dropped), 'errors': str(health.errors),
               'time_jumps': str(health.time_jumps),
+              'stamps_refused': str(health.stamps_refused),
+              'stamp_outliers': str(health.stamp_outliers),
               'effective_sample_size': f'{health.effective_sample_size:.2f}',
               'track_status': str(health.status), 'cameras_active': ','.join(health.active),
               'last_problem': health.last_problem}

@@ -10,7 +10,13 @@ every stream, all stamps within ``slop_s`` of each other (max - min <= slop). Th
   of its stream is discarded (counted as dropped), so the output never goes back in time and
   stale partial sets never fire later;
 - a message older than what its stream already contributed is refused (counted as late);
-- queues are bounded (``queue_size`` per stream): a full queue drops its oldest message.
+- queues are bounded (``queue_size`` per stream): a full queue drops its oldest message;
+- every message is first judged by the rig's time base (:class:`TimeBase`): a message stamped
+  0 (never stamped) is refused; one far from its stream's stamps (back by more than
+  ``jump_back_s``, forward by more than ``jump_forward_s``) is held, and becomes a jump in time
+  only when the evidence says so: ``jump_confirm_messages`` consecutive messages of its stream,
+  or most of the rig's streams, at the new time base. The synchroniser then starts again from
+  the held messages; a single outlier is dropped and counted instead.
 
 :meth:`ApproximateTimeSynchronizer.diagnostics` says what is missing or late (streams never
 heard from, streams whose newest stamp lags the newest of all by more than ``stall_after_s``,
@@ -51,6 +57,12 @@ class SyncSettings:
         forward (a clock set forward, a camera back after a long silence, a player skipping a
         gap): counted and handled as a jump back is, so that the track starts again rather
         than carrying particles across the gap.
+    jump_confirm_messages : int
+        Consecutive messages of one stream, each beyond ``jump_back_s`` or ``jump_forward_s``
+        of the stream's stamps and all at one new time base, that make a jump in time (>= 1).
+        Fewer (a stray stamp, a second publisher on the topic) are dropped as outliers. Most of
+        the rig's streams (more than half, at least two) at one new time base make a jump
+        sooner: a bag looped, whose every stream starts again at once.
     """
 
     slop_s: float = 0.005
@@ -58,6 +70,7 @@ class SyncSettings:
     stall_after_s: float = 1.0
     jump_back_s: float = 0.5
     jump_forward_s: float = 10.0
+    jump_confirm_messages: int = 3
 
     def __post_init__(self):
         if not (isinstance(self.slop_s, (int, float)) and 0.0 <= self.slop_s < float('inf')):
@@ -65,6 +78,10 @@ class SyncSettings:
         if isinstance(self.queue_size, bool) or not isinstance(self.queue_size, int) or \
                 self.queue_size < 1:
             raise ConfigError(f'queue_size must be an integer >= 1, got {self.queue_size!r}')
+        if isinstance(self.jump_confirm_messages, bool) or \
+                not isinstance(self.jump_confirm_messages, int) or self.jump_confirm_messages < 1:
+            raise ConfigError(f'jump_confirm_messages must be an integer >= 1, got '
+                              f'{self.jump_confirm_messages!r}')
         for name in ('stall_after_s', 'jump_back_s', 'jump_forward_s'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0.0 < value < float('inf')):
@@ -108,10 +125,14 @@ class StreamStatus:
     n_dropped : int
         Messages discarded unused (queue overflow, or overtaken by a newer set).
     last_stamp_ns : int or None
-        The newest stamp received (None if nothing yet).
+        The newest stamp received at the stream's time base (None if nothing yet).
     lag_s : float or None
         How far ``last_stamp_ns`` is behind the newest stamp of all streams.
     n_queued : int
+    n_refused : int
+        Messages refused for a stamp of 0 (never stamped: :class:`TimeBase`).
+    n_outliers : int
+        Messages dropped as single outliers, stamped far from the stream's time base.
     """
 
     camera: str
@@ -123,6 +144,8 @@ class StreamStatus:
     last_stamp_ns: object
     lag_s: object
     n_queued: int
+    n_refused: int = 0
+    n_outliers: int = 0
 
 
 @dataclass(frozen=True)
@@ -169,7 +192,169 @@ class SyncDiagnostics:
         if late:
             parts.append('late messages refused: ' +
                          ', '.join(f'{s.camera}/{s.topic} {s.n_late}' for s in late))
+        for what, count in (('stamped 0 refused', 'n_refused'),
+                            ('stray stamps dropped', 'n_outliers')):
+            streams = [s for s in self.streams if getattr(s, count)]
+            if streams:
+                parts.append(f'messages {what}: ' + ', '.join(
+                    f'{s.camera}/{s.topic} {getattr(s, count)}' for s in streams))
         return '; '.join(parts)
+
+
+class StampOutlier(NamedTuple):
+    """A message dropped as a single outlier: stamped far from its stream's time base.
+
+    Attributes
+    ----------
+    camera, topic : str
+    stamp_ns : int
+        Its stamp.
+    reference_ns : int
+        The stamp of its stream (or of the rig, for a stream's first message) it lay far from.
+    """
+
+    camera: str
+    topic: str
+    stamp_ns: int
+    reference_ns: int
+
+
+class StampVerdict(NamedTuple):
+    """What :meth:`TimeBase.judge` made of one message.
+
+    Attributes
+    ----------
+    action : {'accept', 'refuse', 'hold', 'jump'}
+        ``'accept'``: the message belongs to its stream's time base. ``'refuse'``: stamped 0,
+        i.e. never stamped. ``'hold'``: far from its stream's stamps; kept until the messages
+        after it show whether it is a jump in time or an outlier. ``'jump'``: it confirmed a
+        new time base, which the messages of ``released`` start.
+    released : tuple of (key, int, object)
+        For ``'jump'``: the held messages of the new time base as ((camera, topic), stamp_ns,
+        item), in arrival order, this one last.
+    dropped : tuple of StampOutlier
+        Held messages that this one showed to be single outliers, now dropped.
+    """
+
+    action: str
+    released: tuple = ()
+    dropped: tuple = ()
+
+
+class TimeBase:
+    """Decides, message by message, whether a rig's time base changed: a jump needs evidence.
+
+    Each stream (camera, topic) has a time base, the newest stamp it was accepted with. A
+    message is accepted when its stamp lies within ``[t - jump_back_s, t + jump_forward_s]`` of
+    its stream's (for a stream's first message: of the newest of the rig). A stamp of 0 is
+    never a time: it is refused. Any other stamp beyond that window is held, and it is judged
+    by the messages that follow:
+
+    - ``jump_confirm_messages`` consecutive messages of its stream at one new time base (each
+      within the window of the one before), or messages of most of the streams (more than
+      half, at least two) at it, make a jump in time: every held message of the new time
+      base is released to start it (:class:`StampVerdict` ``'jump'``);
+    - a message of its stream accepted at the old time base shows it to be a single outlier
+      (a glitched stamp, a second publisher on the topic): it is dropped and counted;
+    - a held message at yet another time base drops the ones held before it.
+
+    After a jump, a stream not yet at the new time base is accepted at either: at the new one
+    it follows the jump (the rest of a looped bag's streams), at its old one it goes on (a
+    camera whose driver alone restarted leaves the others where they are).
+
+    Pure Python, no rclpy: the tracker and evidence nodes use it through
+    :class:`ApproximateTimeSynchronizer`.
+
+    Parameters
+    ----------
+    keys : sequence of (str, str)
+        The streams, (camera, topic).
+    settings : SyncSettings, optional
+        ``jump_back_s``, ``jump_forward_s`` and ``jump_confirm_messages`` are used.
+
+    Examples
+    --------
+    >>> base = TimeBase([('cam0', 'image')])
+    >>> [base.judge(('cam0', 'image'), t).action for t in (10**9, 0, 2 * 10**9)]
+    ['accept', 'refuse', 'accept']
+    """
+
+    def __init__(self, keys, settings=None):
+        self.settings = SyncSettings() if settings is None else settings
+        self._keys = tuple(keys)
+        self._back_ns = int(round(self.settings.jump_back_s * NS_PER_S))
+        self._forward_ns = int(round(self.settings.jump_forward_s * NS_PER_S))
+        self._majority = max(2, len(self._keys) // 2 + 1)
+        #: Messages refused (stamped 0) and dropped as outliers, per stream.
+        self.n_refused = dict.fromkeys(self._keys, 0)
+        self.n_outliers = dict.fromkeys(self._keys, 0)
+        self.reset()
+
+    def reset(self):
+        """Forget every time base and held message (the counts are kept)."""
+        self._last = dict.fromkeys(self._keys)
+        self._held = []                 # (key, stamp_ns, item, reference_ns), arrival order
+        self._jump_base = None          # the newest stamp released by the last jump
+        self._followers = set()         # streams not yet at the last jump's time base
+
+    def _near(self, stamp_ns, reference_ns):
+        return reference_ns - self._back_ns <= stamp_ns <= reference_ns + self._forward_ns
+
+    def judge(self, key, stamp_ns, item=None):
+        """Judge one message of stream ``key`` stamped ``stamp_ns``; return a StampVerdict.
+
+        ``item`` is what a jump releases of a held message (the message itself, usually).
+        """
+        if key not in self._last:
+            raise ConfigError(f'unknown stream {key}: streams are {list(self._keys)}')
+        stamp_ns = int(stamp_ns)
+        if stamp_ns <= 0:
+            self.n_refused[key] += 1
+            return StampVerdict('refuse')
+        reference = self._last[key]
+        if reference is None:
+            seen = [t for t in self._last.values() if t is not None]
+            reference = max(seen) if seen else None
+        if reference is None or self._near(stamp_ns, reference):
+            dropped = self._drop(lambda k: k == key)
+            self._last[key] = stamp_ns if self._last[key] is None else max(self._last[key],
+                                                                         stamp_ns)
+            return StampVerdict('accept', dropped=dropped)
+        if key in self._followers and self._near(stamp_ns, self._jump_base):
+            dropped = self._drop(lambda k: k == key)
+            self._last[key] = stamp_ns
+            self._followers.discard(key)
+            return StampVerdict('accept', dropped=dropped)
+        dropped = ()
+        if self._held and not self._near(stamp_ns, self._held[-1][1]):
+            dropped = self._drop(lambda k: True)        # they and this one disagree
+        self._held.append((key, stamp_ns, item, reference))
+        same_stream = sum(k == key for k, _, _, _ in self._held)
+        streams = len({k for k, _, _, _ in self._held})
+        if same_stream < self.settings.jump_confirm_messages and streams < self._majority:
+            return StampVerdict('hold', dropped=dropped)
+        released = tuple((k, t, i) for k, t, i, _ in self._held)
+        self._held = []
+        jumped = {k for k, _, _ in released}
+        for k in jumped:
+            self._last[k] = max(t for r, t, _ in released if r == k)
+        self._jump_base = max(t for _, t, _ in released)
+        self._followers = set(self._keys) - jumped
+        return StampVerdict('jump', released=released, dropped=dropped)
+
+    def _drop(self, which):
+        """Drop the held messages of the streams ``which(key)`` is True for, as outliers."""
+        dropped = tuple(StampOutlier(k[0], k[1], t, r) for k, t, _, r in self._held if which(k))
+        if dropped:
+            self._held = [h for h in self._held if not which(h[0])]
+            for outlier in dropped:
+                self.n_outliers[(outlier.camera, outlier.topic)] += 1
+        return dropped
+
+    @property
+    def n_held(self):
+        """int: messages held, waiting to be judged."""
+        return len(self._held)
 
 
 class ApproximateTimeSynchronizer:
@@ -213,10 +398,14 @@ class ApproximateTimeSynchronizer:
         self._last = dict.fromkeys(self._keys)
         self._n_sets = 0
         self._last_set_stamp = None
-        #: Jumps in time (back, or forward beyond jump_forward_s) seen so far, and the last as
-        #: (camera, topic, from_ns, to_ns).
+        self.time_base = TimeBase(self._keys, self.settings)
+        #: Jumps in time (back, or forward beyond jump_forward_s) confirmed so far, and the
+        #: last as (camera, topic, from_ns, to_ns): the first message of the new time base.
         self.jumps = 0
         self.last_jump = None
+        #: The :class:`StampVerdict` of the last message added (refused, held, jumped, and
+        #: the outliers it dropped), for a node's warnings.
+        self.last_verdict = None
 
     def add(self, camera, topic, stamp_ns, item):
         """Add one message; return the set it completes, or None.
@@ -233,6 +422,10 @@ class ApproximateTimeSynchronizer:
         Returns
         -------
         SyncedSet or None
+            None too for a message the time base refused or holds (:attr:`last_verdict`).
+            A message that confirms a jump in time starts the synchroniser again from every
+            message of the new time base (:attr:`jumps`, :attr:`last_jump`), and returns the
+            newest set they complete.
 
         Raises
         ------
@@ -240,21 +433,33 @@ class ApproximateTimeSynchronizer:
             For a camera or topic that is not one of the synchroniser's.
         """
         key = (camera, topic)
-        queue = self._queues.get(key)
-        if queue is None:
+        if key not in self._queues:
             raise ConfigError(f'unknown stream {camera}/{topic}: cameras are '
                               f'{list(self.cameras)}, topics {list(self.topics)}')
         stamp_ns = int(stamp_ns)
         self._received[key] += 1
-        last = self._last[key]
-        if last is not None and (
-                stamp_ns < last - int(round(self.settings.jump_back_s * NS_PER_S)) or
-                stamp_ns > last + int(round(self.settings.jump_forward_s * NS_PER_S))):
-            # Time went back, or leapt forward: start again from this message (every
-            # stream's state is stale).
-            self.reset()
-            self.jumps += 1
-            self.last_jump = (camera, topic, last, stamp_ns)
+        verdict = self.time_base.judge(key, stamp_ns, item)
+        self.last_verdict = verdict
+        if verdict.action == 'accept':
+            return self._add_accepted(key, stamp_ns, item)
+        if verdict.action != 'jump':
+            return None
+        # A new time base: every queue and floor is stale. Start again from the held
+        # messages that confirmed it, in the order they came.
+        first_key, first_stamp, _ = verdict.released[0]
+        self.jumps += 1
+        self.last_jump = (first_key[0], first_key[1],
+                          self._last[first_key] if self._last[first_key] is not None
+                          else max(t for t in self._last.values() if t is not None),
+                          first_stamp)
+        self._clear()
+        result = None
+        for other, stamp, held in verdict.released:
+            result = self._add_accepted(other, stamp, held) or result
+        return result
+
+    def _add_accepted(self, key, stamp_ns, item):
+        queue = self._queues[key]
         if self._last[key] is None or stamp_ns > self._last[key]:
             self._last[key] = stamp_ns
         floor = self._floor[key]
@@ -330,13 +535,19 @@ class ApproximateTimeSynchronizer:
             streams.append(StreamStatus(
                 camera=key[0], topic=key[1], n_received=self._received[key],
                 n_used=self._used[key], n_late=self._late[key], n_dropped=self._dropped[key],
-                last_stamp_ns=last, lag_s=lag, n_queued=len(self._queues[key])))
+                last_stamp_ns=last, lag_s=lag, n_queued=len(self._queues[key]),
+                n_refused=self.time_base.n_refused[key],
+                n_outliers=self.time_base.n_outliers[key]))
         return SyncDiagnostics(n_sets=self._n_sets, last_set_stamp_ns=self._last_set_stamp,
                                newest_stamp_ns=newest, streams=tuple(streams),
                                missing=tuple(missing), lagging=tuple(lagging))
 
     def reset(self):
-        """Forget every queued message and stamp (e.g. after a jump in time)."""
+        """Forget every queued message and stamp, and the time base."""
+        self._clear()
+        self.time_base.reset()
+
+    def _clear(self):
         for key in self._keys:
             self._queues[key].clear()
             self._floor[key] = None

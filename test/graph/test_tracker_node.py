@@ -312,6 +312,30 @@ def test_a_replayed_input_whose_stamps_jump_back_is_tracked_again(tmp_path):
     assert text.count('time jumped back') == 1 and 'Traceback' not in text
 
 
+def test_a_second_camera_info_publisher_stamping_0_neither_resets_nor_costs_frames(tmp_path):
+    """The issue-30 case: a static camera_info publisher (stamp 0, 5 Hz) beside cam0's driver
+    made 40 resets in 4 s; its messages are refused, named and counted, the track goes on."""
+    require_built_package()
+    args = [_tracker_exe(), '--ros-args', '-p', 'background_frames:=5', '-p', 'n_particles:=20',
+            '-p', 'init_mode:=auto', '-p', 'diagnostics_period_s:=0.5'] + PACED
+    runs = {}
+    for script in ('walk', 'walk_stray_info'):
+        log = tmp_path / f'{script}.log'
+        estimates, summary = _answered(_feed(args, script, log), 22)
+        runs[script] = (sum(e['status'] == 3 for e in estimates), summary, log.read_text())
+    tracked, summary, text = runs['walk_stray_info']
+    # the stray publisher ran throughout (22 paced sets take seconds), and the tracker lost
+    # no set to it and tracked as without it
+    assert summary['stray_infos_sent'] >= 5
+    assert tracked >= runs['walk'][0] - 2 and tracked >= 10, (tracked, runs['walk'][0])
+    diagnostics = summary['tracker_diagnostics']
+    assert diagnostics['time_jumps'] == '0' and diagnostics['stamp_outliers'] == '0'
+    assert int(diagnostics['stamps_refused']) >= 5, diagnostics
+    assert '/cam0/camera_info: a message stamped 0 refused' in text, text
+    assert 'time jumped' not in text and 'Traceback' not in text
+    assert runs['walk'][1]['tracker_diagnostics']['stamps_refused'] == '0'
+
+
 def test_a_background_learned_with_the_person_in_view_is_learned_anew_after_a_jump(tmp_path):
     require_built_package()
     log = tmp_path / 'tracker.log'

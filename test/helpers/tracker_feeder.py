@@ -103,6 +103,18 @@ def main(script, namespace=''):
 
     node.create_subscription(PoseEstimate, f'{ns}/hmmapf/estimate', on_estimate, output_qos())
 
+    if spec.get('stray_info_hz'):
+        # A second, static camera_info publisher on cam0/camera_info (a common
+        # misconfiguration): cam0's calibration stamped 0, at its own rate throughout.
+        stray = node.create_publisher(CameraInfo, f'{ns}/cam0/camera_info', camera_qos)
+        stray_info, _ = conversions.camera_to_messages(cameras['cam0'], 0)
+        summary_stray = {'sent': 0}
+
+        def publish_stray():
+            stray.publish(stray_info)
+            summary_stray['sent'] += 1
+
+        node.create_timer(1.0 / spec['stray_info_hz'], publish_stray)
     for n in spec['posed']:           # e.g. cam2 never gets a camera_pose
         _, pose = conversions.camera_to_messages(cameras[n])
         poses[n].publish(pose)
@@ -303,6 +315,8 @@ def main(script, namespace=''):
     for key, topic in (('raw_subscribers', f'{ns}/{names[0]}/image_raw'),
                        ('compressed_subscribers', f'{ns}/{names[0]}/image_raw/compressed')):
         summary[key] = sorted(i.node_name for i in node.get_subscriptions_info_by_topic(topic))
+    if spec.get('stray_info_hz'):
+        summary['stray_infos_sent'] = summary_stray['sent']
     for item in received:
         print(json.dumps(item))
     print(json.dumps({'summary': summary}))
@@ -362,6 +376,14 @@ SCRIPTS = {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'best_effort': True,
         'paced': True,
         'steps': [('background', 6), ('person', 16)]},
+    # 16 person sets, and the same with a second, static camera_info publisher on cam0 (stamp
+    # 0, 5 Hz) beside the driver's
+    'walk': {
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'paced': True,
+        'steps': [('background', 6), ('person', 16)]},
+    'walk_stray_info': {
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'paced': True,
+        'stray_info_hz': 5.0, 'steps': [('background', 6), ('person', 16)]},
     # cameras named with a namespace of their own: rig/left/image_raw, ...
     'rig_names': {
         'cameras': ['rig/left', 'rig/right'], 'posed': ['rig/left', 'rig/right'], 'paced': True,

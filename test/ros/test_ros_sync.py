@@ -3,10 +3,12 @@
 import pytest
 
 from hmmapf_ros.errors import ConfigError
-from hmmapf_ros.ros.sync import ApproximateTimeSynchronizer, SyncSettings, Throttle
+from hmmapf_ros.ros.sync import ApproximateTimeSynchronizer, StampOutlier, SyncSettings, \
+    Throttle, TimeBase
 
 MS = 1_000_000
 PERIOD = 33 * MS  # ~30 fps
+T0 = 1000 * PERIOD  # frame 0's stamp (a stamp of 0 is refused: never stamped)
 CAMS = ('cam0', 'cam1')
 TOPICS = ('image', 'camera_info')
 
@@ -27,17 +29,18 @@ def _feed(sync, arrivals):
 
 def _frame(index, offsets=None):
     offsets = offsets or {}
-    return [(c, t, index * PERIOD + offsets.get(c, 0)) for c in CAMS for t in TOPICS]
+    return [(c, t, T0 + index * PERIOD + offsets.get(c, 0)) for c in CAMS for t in TOPICS]
 
 
 def test_in_order_exact_stamps():
     sync = _sync(slop_s=0.0)
     sets = _feed(sync, [a for i in range(5) for a in _frame(i)])
-    assert [s.stamp_ns for s in sets] == [i * PERIOD for i in range(5)]
+    assert [s.stamp_ns for s in sets] == [T0 + i * PERIOD for i in range(5)]
     for index, synced in enumerate(sets):
         assert synced.spread_ns == 0
-        assert synced.items['cam1']['camera_info'] == ('cam1', 'camera_info', index * PERIOD)
-        assert synced.stamps_ns == {c: {t: index * PERIOD for t in TOPICS} for c in CAMS}
+        assert synced.items['cam1']['camera_info'] == ('cam1', 'camera_info',
+                                                       T0 + index * PERIOD)
+        assert synced.stamps_ns == {c: {t: T0 + index * PERIOD for t in TOPICS} for c in CAMS}
     diagnostics = sync.diagnostics()
     assert diagnostics.ok and diagnostics.summary() == ''
     assert diagnostics.n_sets == 5
@@ -49,14 +52,14 @@ def test_out_of_order_within_and_across_frames():
     # Frame i+1 of cam0 arrives before the last message of frame i of cam1.
     arrivals = []
     for index in range(4):
-        arrivals += [('cam1', 'camera_info', index * PERIOD), ('cam0', 'camera_info',
-                                                               index * PERIOD),
-                     ('cam0', 'image', index * PERIOD)]
-    late_images = [('cam1', 'image', index * PERIOD) for index in range(4)]
+        arrivals += [('cam1', 'camera_info', T0 + index * PERIOD),
+                     ('cam0', 'camera_info', T0 + index * PERIOD),
+                     ('cam0', 'image', T0 + index * PERIOD)]
+    late_images = [('cam1', 'image', T0 + index * PERIOD) for index in range(4)]
     order = arrivals[:3] + arrivals[3:6] + late_images[:1] + arrivals[6:9] + late_images[1:2] \
         + arrivals[9:] + late_images[2:]
     sets = _feed(_sync(slop_s=0.0), order)
-    assert [s.stamp_ns for s in sets] == [0, PERIOD, 2 * PERIOD, 3 * PERIOD]
+    assert [s.stamp_ns - T0 for s in sets] == [0, PERIOD, 2 * PERIOD, 3 * PERIOD]
 
 
 def test_missing_camera_never_fires_and_says_so():
@@ -68,7 +71,7 @@ def test_missing_camera_never_fires_and_says_so():
     assert not diagnostics.ok
     assert 'nothing received yet on cam1/image, cam1/camera_info' in diagnostics.summary()
     cam0 = [s for s in diagnostics.streams if s.camera == 'cam0']
-    assert all(s.last_stamp_ns == 4 * PERIOD and s.n_received == 5 for s in cam0)
+    assert all(s.last_stamp_ns == T0 + 4 * PERIOD and s.n_received == 5 for s in cam0)
 
 
 def test_jitter_within_slop_pairs_and_beyond_slop_does_not():
@@ -82,7 +85,7 @@ def test_jitter_within_slop_pairs_and_beyond_slop_does_not():
     jitter = [3 * MS, 7 * MS, 0, -12 * MS, 6 * MS]
     sync = _sync(slop_s=0.006)
     sets = _feed(sync, [a for i, j in enumerate(jitter) for a in _frame(i, {'cam1': j})])
-    assert [s.stamp_ns // PERIOD for s in sets] == [0, 2, 4]
+    assert [(s.stamp_ns - T0) // PERIOD for s in sets] == [0, 2, 4]
     streams = {(s.camera, s.topic): s for s in sync.diagnostics().streams}
     assert streams[('cam0', 'image')].n_used == 3
     assert streams[('cam0', 'image')].n_dropped == 2  # frames 1 and 3, overtaken
@@ -103,12 +106,12 @@ def test_camera_that_stops_is_reported_lagging():
     sync = _sync(stall_after_s=0.1)
     arrivals = [a for i in range(10) for a in _frame(i) if a[0] == 'cam0' or i <= 3]
     sets = _feed(sync, arrivals)
-    assert [s.stamp_ns // PERIOD for s in sets] == [0, 1, 2, 3]
+    assert [(s.stamp_ns - T0) // PERIOD for s in sets] == [0, 1, 2, 3]
     diagnostics = sync.diagnostics()
     assert diagnostics.lagging == (('cam1', 'image'), ('cam1', 'camera_info'))
     status = {(s.camera, s.topic): s for s in diagnostics.streams}[('cam1', 'image')]
     assert status.lag_s == pytest.approx(6 * PERIOD / 1e9, abs=1e-12)
-    assert status.last_stamp_ns == 3 * PERIOD
+    assert status.last_stamp_ns == T0 + 3 * PERIOD
     assert 'cam1/image lags by 0.198 s' in diagnostics.summary()
     # The camera before it stopped lagged by less than stall_after_s: not reported.
     sync = _sync(stall_after_s=0.25)
@@ -123,17 +126,18 @@ def test_bounded_queue_drops_oldest_then_pairs_with_newest():
     assert status[('cam0', 'image')].n_queued == 3
     assert status[('cam0', 'image')].n_dropped == 7
     # cam1's frame 5 is gone from cam0's queue: no set; its frame 8 pairs.
-    assert _feed(sync, [('cam1', 'image', 5 * PERIOD), ('cam1', 'camera_info', 5 * PERIOD)]) \
-        == []
-    sets = _feed(sync, [('cam1', 'image', 8 * PERIOD), ('cam1', 'camera_info', 8 * PERIOD)])
-    assert [s.stamp_ns for s in sets] == [8 * PERIOD]
+    assert _feed(sync, [('cam1', 'image', T0 + 5 * PERIOD),
+                        ('cam1', 'camera_info', T0 + 5 * PERIOD)]) == []
+    sets = _feed(sync, [('cam1', 'image', T0 + 8 * PERIOD),
+                        ('cam1', 'camera_info', T0 + 8 * PERIOD)])
+    assert [s.stamp_ns for s in sets] == [T0 + 8 * PERIOD]
 
 
 def test_drop_to_newest_never_goes_back_in_time():
     sync = _sync()
     _feed(sync, [a for i in range(5) for a in _frame(i) if a[0] == 'cam0'])
     sets = _feed(sync, _frame(4)[2:])  # cam1's frame 4
-    assert [s.stamp_ns for s in sets] == [4 * PERIOD]
+    assert [s.stamp_ns for s in sets] == [T0 + 4 * PERIOD]
     status = {(s.camera, s.topic): s for s in sync.diagnostics().streams}
     assert status[('cam0', 'image')].n_dropped == 4  # frames 0-3, overtaken
     assert status[('cam0', 'image')].n_queued == 0
@@ -147,7 +151,7 @@ def test_drop_to_newest_never_goes_back_in_time():
 
 def test_random_arrivals_keep_the_invariants(rng):
     sync = _sync(slop_s=0.004, queue_size=5)
-    arrivals = [(c, t, i * PERIOD + int(rng.integers(-2, 3)) * MS)
+    arrivals = [(c, t, T0 + i * PERIOD + int(rng.integers(-2, 3)) * MS)
                 for i in range(60) for c in CAMS for t in TOPICS]
     # Local shuffling: each message arrives up to ~6 positions from its place.
     keys = [i + rng.uniform(0, 6) for i in range(len(arrivals))]
@@ -188,7 +192,7 @@ def test_reset_forgets_the_past():
     _feed(sync, _frame(5))
     assert _feed(sync, _frame(1)) == []  # late
     sync.reset()
-    assert [s.stamp_ns for s in _feed(sync, _frame(1))] == [PERIOD]
+    assert [s.stamp_ns for s in _feed(sync, _frame(1))] == [T0 + PERIOD]
 
 
 def test_throttle():
@@ -282,3 +286,145 @@ def test_stamp_rate_lets_sets_through_at_the_rate_of_their_stamps():
     for bad in (-1.0, float('nan'), float('inf'), True, '10'):
         with pytest.raises(ConfigError, match='rate_hz'):
             StampRate(bad)
+
+
+# ---------------------------------------------------------------- the time base (TimeBase)
+S = 10**9
+B = 7_200_000  # ms: a rig's stamps, two hours into its clock
+
+
+def _frames(sync, stamps_ms, streams=None):
+    """Feed every stream (or ``streams``) one message per stamp (ms); the sets' stamps (ms)."""
+    sets = []
+    for stamp in stamps_ms:
+        for cam, topic in streams or [(c, t) for c in CAMS for t in TOPICS]:
+            got = sync.add(cam, topic, stamp * MS, (cam, topic, stamp))
+            if got is not None:
+                sets.append(got.stamp_ns // MS)
+    return sets
+
+
+def test_a_message_stamped_0_is_refused_and_counted_not_a_jump():
+    """A second, static camera_info publisher (stamp 0) beside the driver's."""
+    sync = _sync(slop_s=0.0)
+    sets = []
+    for k in range(30):
+        sets += _frames(sync, [10_000 + 50 * k])
+        if k % 3 == 0:                          # the stray publisher, every third frame
+            assert sync.add('cam0', 'camera_info', 0, 'stray') is None
+            assert sync.last_verdict.action == 'refuse'
+    assert sets == [10_000 + 50 * k for k in range(30)]          # every frame, none lost
+    assert sync.jumps == 0
+    streams = {(s.camera, s.topic): s for s in sync.diagnostics().streams}
+    assert streams[('cam0', 'camera_info')].n_refused == 10
+    assert sum(s.n_refused for s in streams.values()) == 10
+    assert 'messages stamped 0 refused: cam0/camera_info 10' in sync.diagnostics().summary()
+
+
+@pytest.mark.parametrize('glitch_ms', [B - 3_600_000, B + 3_600_000, 1])
+def test_one_glitched_stamp_is_dropped_as_an_outlier_and_costs_only_its_set(glitch_ms):
+    sync = _sync(slop_s=0.0)
+    sets = _frames(sync, [B + 50 * k for k in range(5)])
+    # frame 5: cam1's image carries a glitched stamp (an hour back or forward, or 1 ms)
+    stamp = B + 250
+    for cam, topic in [(c, t) for c in CAMS for t in TOPICS]:
+        value = glitch_ms if (cam, topic) == ('cam1', 'image') else stamp
+        assert sync.add(cam, topic, value * MS, (cam, topic, value)) is None
+    assert sync.last_verdict.action == 'accept' and sync.time_base.n_held == 1
+    sets += _frames(sync, [B + 300 + 50 * k for k in range(5)])
+    assert sets == [B + 50 * k for k in range(11) if k != 5]
+    assert sync.jumps == 0 and sync.time_base.n_held == 0
+    streams = {(s.camera, s.topic): s for s in sync.diagnostics().streams}
+    assert streams[('cam1', 'image')].n_outliers == 1
+    assert sum(s.n_outliers for s in streams.values()) == 1
+    assert 'stray stamps dropped: cam1/image 1' in sync.diagnostics().summary()
+
+
+def test_the_outlier_dropped_is_reported_with_its_stream_and_reference():
+    base = TimeBase([('cam0', 'image')], SyncSettings())
+    key = ('cam0', 'image')
+    assert base.judge(key, 5 * S).action == 'accept'
+    assert base.judge(key, 500 * S).action == 'hold'
+    verdict = base.judge(key, 5 * S + 50 * MS)
+    assert verdict.action == 'accept'
+    assert verdict.dropped == (StampOutlier('cam0', 'image', 500 * S, 5 * S),)
+    assert base.n_outliers == {key: 1} and base.n_refused == {key: 0}
+
+
+@pytest.mark.parametrize('direction', ['back', 'forward'])
+def test_a_real_jump_of_one_stream_takes_jump_confirm_messages_and_loses_nothing(direction):
+    """One camera, images only (the arrival pairing): only consecutive messages can tell."""
+    sync = ApproximateTimeSynchronizer(['cam0'], ['image'], SyncSettings(slop_s=0.0))
+    before = [100_000 + 50 * k for k in range(4)]
+    after = [(1_000 if direction == 'back' else 500_000) + 50 * k for k in range(5)]
+    sets = _frames(sync, before, [('cam0', 'image')])
+    actions = []
+    for stamp in after:
+        got = sync.add('cam0', 'image', stamp * MS, stamp)
+        actions.append(sync.last_verdict.action)
+        if got is not None:
+            sets.append(got.stamp_ns // MS)
+    assert actions == ['hold', 'hold', 'jump', 'accept', 'accept']
+    # the three messages that confirmed it start the new time base: the last of them is a set
+    # (drop to newest), and the two before it are what a one-stream rig loses to a jump
+    assert sets == before + after[2:]
+    assert sync.jumps == 1 and sync.last_jump == ('cam0', 'image', before[-1] * MS,
+                                                  after[0] * MS)
+    assert sync.time_base.n_outliers == {('cam0', 'image'): 0}
+
+
+@pytest.mark.parametrize('direction', ['back', 'forward'])
+def test_all_streams_jumping_together_restart_at_once_without_losing_a_set(direction):
+    """A bag looped (back) or a clock set forward: most streams at one new time base."""
+    sync = _sync(slop_s=0.0)
+    before = [100_000 + 50 * k for k in range(4)]
+    after = [(1_000 if direction == 'back' else 500_000) + 50 * k for k in range(4)]
+    sets = _frames(sync, before)
+    first = []
+    for cam, topic in [(c, t) for c in CAMS for t in TOPICS]:
+        sync.add(cam, topic, after[0] * MS, after[0])
+        first.append(sync.last_verdict.action)
+    # 4 streams: the third at the new time base is most of them
+    assert first == ['hold', 'hold', 'jump', 'accept']
+    sets += [after[0]] + _frames(sync, after[1:])
+    assert sync.diagnostics().n_sets == len(before) + len(after)
+    assert sets == before + after and sync.jumps == 1
+
+
+def test_a_second_publisher_with_its_own_clock_never_makes_a_jump():
+    """A stray publisher on cam0/camera_info stamping by another clock (sim time from 5 s)."""
+    sync = _sync(slop_s=0.0)
+    sets = []
+    for k in range(60):
+        sets += _frames(sync, [1_700_000_000 + 50 * k])
+        if k % 12 == 5:
+            sync.add('cam0', 'camera_info', 5 * S + k * 17 * MS, 'stray')
+    assert sets == [1_700_000_000 + 50 * k for k in range(60)]
+    assert sync.jumps == 0
+    assert sync.time_base.n_outliers[('cam0', 'camera_info')] == 5
+
+
+def test_one_camera_restarting_moves_its_streams_only():
+    """cam1's driver restarts with its clock from 2 s: 3 consecutive messages of each of its
+    streams make the jump; cam0 goes on at its own time base (no second jump)."""
+    sync = _sync(slop_s=0.0)
+    _frames(sync, [100_000 + 50 * k for k in range(3)])
+    for k in range(4):
+        for cam, topic in [(c, t) for c in CAMS for t in TOPICS]:
+            stamp = (100_150 if cam == 'cam0' else 2_000) + 50 * k
+            assert sync.add(cam, topic, stamp * MS, None) is None
+    assert sync.jumps == 1          # cam1's streams at their new time base, cam0 at its own
+    streams = {(s.camera, s.topic): s.last_stamp_ns // MS for s in sync.diagnostics().streams}
+    assert streams == {('cam0', 'image'): 100_300, ('cam0', 'camera_info'): 100_300,
+                       ('cam1', 'image'): 2_150, ('cam1', 'camera_info'): 2_150}
+    assert sum(sync.time_base.n_outliers.values()) == 0
+
+
+def test_jump_confirm_messages_1_makes_every_stray_stamp_a_jump():
+    sync = _sync(slop_s=0.0, jump_confirm_messages=1)
+    _frames(sync, [100_000, 100_050])
+    sync.add('cam0', 'image', 1 * MS, None)
+    assert sync.last_verdict.action == 'jump' and sync.jumps == 1
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ConfigError, match='jump_confirm_messages must be an integer >= 1'):
+            SyncSettings(jump_confirm_messages=bad)
