@@ -12,7 +12,13 @@ breaks one thing and asserts that the system comes back, and what it loses:
 - SIGINT or SIGTERM to the tracker during its start-up (from its first line of code on),
   before any input, while it learns the background and while it tracks: exit status 0, no
   traceback, within seconds;
-- SIGTERM to the recorder mid-recording: a complete bag (metadata.yaml, MCAP footer).
+- SIGTERM to the recorder mid-recording: a complete bag (metadata.yaml, MCAP footer);
+- a second, static camera_info publisher (stamp 0, 5 Hz) beside the looped playback: no set
+  lost, no jump of its own (the looped test, parametrised);
+- SIGKILL to the recorder mid-recording, and after its input stopped (past the flush period):
+  ``recover_bag`` gives back everything older than the flush period, and everything;
+- one flipped byte in the first chunk of a recorder's bag: ``recover_bag`` keeps every other
+  chunk and exits 3.
 
 A camera that stops and returns is covered by ``test_tracker_node.py`` (feeder script
 ``bad_input``: cam1 silent for 25 sets, then back).
@@ -140,11 +146,17 @@ def _tracked_after(wall, n=3):
                                  for e in estimates) >= n
 
 
-def test_looped_playback_with_recorded_stamps_is_tracked_in_every_pass(graph, loop_bag):
+@pytest.mark.parametrize('stray', [False, True], ids=['alone', 'stray_stamp_0_publisher'])
+def test_looped_playback_with_recorded_stamps_is_tracked_in_every_pass(graph, loop_bag, stray):
     # The player paced on the estimates: every set of every pass is processed, whatever the
-    # machine's speed (the cameras are silent meanwhile: not for camera_timeout_s).
+    # machine's speed (the cameras are silent meanwhile: not for camera_timeout_s). stray: a
+    # second, static camera_info publisher (stamp 0, 5 Hz) on /cam0/camera_info throughout,
+    # which must cost no set and make no jump of its own.
     graph.listener()
     tracker = graph.tracker('tracker', 'camera_timeout_s:=30.0')
+    if stray:
+        graph.start('stray', [PYTHON, '-P', str(HELPERS / 'stray_camera_info.py'),
+                              '/cam0/camera_info', '5.0'])
     time.sleep(2.0)
     graph.player(loop_bag, paced=True)
 
@@ -164,7 +176,10 @@ def test_looped_playback_with_recorded_stamps_is_tracked_in_every_pass(graph, lo
     assert all(sum(e['status'] == TRACKING for e in one) >= N_PERSON // 2 for one in done), \
         [[e['status'] for e in one] for one in done]
     text = graph.log(tracker)
-    assert text.count('time jumped back') >= 3 and 'Traceback' not in text
+    # one jump per pass begun (the log read first: no more jumps than passes seen after it)
+    assert 3 <= text.count('time jumped back') <= len(passes(graph.read())), text[-3000:]
+    assert 'Traceback' not in text
+    assert ('/cam0/camera_info: a message stamped 0 refused' in text) == stray
 
 
 def test_a_tracker_killed_and_started_again_tracks_again(graph, loop_bag):
@@ -301,3 +316,73 @@ def test_a_recorder_killed_by_sigkill_loses_at_most_its_flush_period(graph, loop
     # camera_info comes at 18 Hz: the newest recovered one is at most the bound old
     assert killed_wall_ns - log_times[-1] < (0.5 + 0.1 + 0.5) * 1e9, \
         (killed_wall_ns - log_times[-1]) / 1e9
+
+
+def test_a_stream_that_stops_is_flushed_and_survives_a_sigkill(graph, loop_bag, tmp_path):
+    """Issue 30: the player plays the bag once and ends; past the recorder's flush period
+    (the default, 1 s) it is SIGKILLed: recover_bag gives back every message played."""
+    from hmmapf_ros.bags.mcap_storage import StorageSettings
+    from hmmapf_ros.bags.reader import BagReader
+    from hmmapf_ros.bags.salvage import recover_bag
+    out = tmp_path / 'stopped'
+    topics = ['/cam0/camera_info', '/ground_truth/markers']
+    recorder = graph.start('recorder', [
+        executable('recorder'), '--ros-args', '-p', f'out:={out}', '-p',
+        f'topics:=[{", ".join(topics)}]'])
+    # Once: the player waits for the recorder's subscriptions, then plays to the end.
+    player = graph.start('player', [
+        executable('player'), '--ros-args', '-p', f'bag:={loop_bag}', '-p', f'rate:={RATE}',
+        '-p', 'wait_for_subscribers_s:=60.0', '-p', f'wait_for_topics:=[{", ".join(topics)}]'])
+    assert player.wait(timeout=PASS_S + 90) == 0, graph.log(player)
+    assert 'recording 2 topics' in graph.log(recorder)
+    time.sleep(StorageSettings().flush_period_s + 1.0)   # no message since the last one
+    recorder.kill()
+    recorder.wait(timeout=10)
+    recovery = recover_bag(out)
+    with BagReader(loop_bag) as bag:
+        played = {t: info.message_count for t, info in bag.topics.items() if t in topics}
+    assert played == {'/cam0/camera_info': N_BACKGROUND + N_PERSON,
+                      '/ground_truth/markers': N_PERSON}
+    assert recovery.counts == played, recovery.describe()
+    assert recovery.skipped == () and 'Traceback' not in graph.log(recorder)
+
+
+def test_a_flipped_byte_in_the_first_chunk_of_a_recorders_bag_costs_only_that_chunk(
+        graph, loop_bag, tmp_path):
+    """The outside check of issue 30: one byte of chunk 0 of a bag the recorder node wrote
+    (stopped by SIGTERM, so complete) flipped; recover_bag keeps every other chunk, names the
+    one it skipped and exits 3."""
+    from mcap.reader import make_reader
+    from hmmapf_ros.bags.reader import BagReader
+    from hmmapf_ros.cli import recover_bag as recover_cli
+    out = tmp_path / 'recorded'
+    recorder = graph.start('recorder', [
+        executable('recorder'), '--ros-args', '-p', f'out:={out}', '-p',
+        'topics:=[/cam0/camera_info, /ground_truth/markers]', '-p', 'flush_period_s:=0.3'])
+    time.sleep(2.0)
+    graph.player(loop_bag, wait=False)
+    _wait_for_log(graph, recorder, 'recording 2 topics')
+    time.sleep(PASS_S + 2.0)
+    recorder.send_signal(signal.SIGTERM)
+    assert recorder.wait(timeout=15) == 0
+    mcap = next(out.glob('*.mcap'))
+    with BagReader(out) as bag:
+        intact = [tuple(m) for m in bag.messages()]
+    with open(mcap, 'rb') as stream:
+        chunks = sorted(make_reader(stream).get_summary().chunk_indexes,
+                        key=lambda c: c.chunk_start_offset)
+    assert len(chunks) >= 3
+    first = chunks[0]
+    in_first = [m for m in intact
+                if first.message_start_time <= m[2] <= first.message_end_time]
+    data = bytearray(mcap.read_bytes())
+    # the middle of chunk 0's records (opcode, length, 4 times, size, CRC, compression name)
+    records = first.chunk_start_offset + 9 + 8 + 8 + 8 + 4 + 4 + len(first.compression) + 8
+    data[records + first.compressed_size // 2] ^= 0x10
+    mcap.write_bytes(bytes(data))
+    recovered = tmp_path / 'recovered'
+    status = recover_cli.main([str(out), '--out', str(recovered)])
+    assert status == recover_cli.EXIT_INCOMPLETE
+    with BagReader(recovered) as bag:
+        kept = [tuple(m) for m in bag.messages()]
+    assert in_first and kept == [m for m in intact if m not in in_first]
