@@ -119,9 +119,10 @@
     # evidence nodes'. One of: images, evidence. (read-only)
     input_mode: 'images'
     # "stamp": each image pairs with the camera_info of the same stamp (within sync_slop_s; a
-    # camera whose camera_info is stamped further off is warned about, naming the offset).
-    # "arrival": only the images are synchronised and each uses the latest camera_info of its
-    # camera, for drivers that stamp the two differently. One of: stamp, arrival. (read-only)
+    # camera whose camera_info is stamped further off is warned about, naming the offset, and
+    # its images take its latest camera_info from then on). "arrival": only the images are
+    # synchronised and each uses the latest camera_info of its camera, for drivers that stamp
+    # the two differently. One of: stamp, arrival. (read-only)
     camera_info_pairing: 'stamp'
     # Publish hmmapf/visualization (MarkerArray) while it has a subscriber.
     publish_visualization: true

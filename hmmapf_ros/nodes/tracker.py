@@ -152,6 +152,8 @@ class TrackerNode(Node):
                 raise StartupError(f'calibration_file has no camera {missing}')
 
         self.poses = {}                 # camera -> latest PoseStamped
+        self._info_frames = {}          # camera -> frame_id of its last camera_info used
+        self._arrival_cams = set()      # cameras paired by arrival: camera_info off its images
         self.camera_cache = {}          # camera -> (key, Camera)
         self.latest_info = {}           # camera -> CameraInfo (camera_info_pairing 'arrival')
         self._offsets = StampOffsets(0.0)
@@ -311,7 +313,7 @@ class TrackerNode(Node):
 
     def _info_callback(self, cam):
         def callback(msg):
-            if self.p['camera_info_pairing'] == 'arrival':
+            if self.p['camera_info_pairing'] == 'arrival' or cam in self._arrival_cams:
                 self.latest_info[cam] = msg
                 return
             self._add(cam, 'camera_info', msg)
@@ -404,8 +406,11 @@ class TrackerNode(Node):
         if self.evidence_input:
             topics = ('silhouette', 'edges', 'camera_info')
         else:
-            topics = ('image',) if self.p['camera_info_pairing'] == 'arrival' else (
-                'image', 'camera_info')
+            # A camera whose camera_info is stamped off its images contributes its images only
+            # (its latest camera_info is used), so that it does not stall the rig's sets.
+            topics = {cam: ('image',) if self.p['camera_info_pairing'] == 'arrival' or
+                      cam in self._arrival_cams else ('image', 'camera_info')
+                      for cam in self.active}
         self._offsets = StampOffsets(self.settings[SyncSettings].slop_s)
         self._sync = (ApproximateTimeSynchronizer(
             self.active, topics, self.settings[SyncSettings]) if self.active else None)
@@ -436,8 +441,11 @@ class TrackerNode(Node):
                 self._warn(('info_offset', cam), f'{cam}: camera_info is stamped '
                            f'{offset_ns * 1e-6:+.1f} ms from its image, beyond sync_slop_s '
                            f'({self.settings[SyncSettings].slop_s * 1e3:g} ms): no set of '
-                           f'the rig completes. Fix the driver\'s stamps, or set '
+                           f'the rig would complete, so {cam}\'s images take its latest '
+                           f'camera_info from now on. Fix the driver\'s stamps, or set '
                            f'camera_info_pairing:=arrival (or a larger sync_slop_s)')
+                self._arrival_cams.add(cam)
+                self._sync_dirty = True
             diag = self._sync.diagnostics()
             if diag.missing or diag.lagging:
                 streams = ', '.join(self.resolve_topic_name(f'{c}/{t}')
@@ -459,6 +467,7 @@ class TrackerNode(Node):
     def _camera(self, cam, info):
         """The camera of a frame: from the calibration file, else the pose of its optical frame
         (camera_info.header.frame_id) in world_frame on TF, else its camera_pose topic."""
+        self._check_frame(cam, info.header.frame_id)
         if cam in self.file_cameras:
             return self.file_cameras[cam]
         pose, source = self._tf_pose(info.header.frame_id), 'tf'
@@ -478,6 +487,18 @@ class TrackerNode(Node):
             cached = (key, conversions.camera_from_messages(cam, info, pose))
             self.camera_cache[cam] = cached
         return cached[1]
+
+    def _check_frame(self, cam, frame_id):
+        """Warn (throttled) when a camera's camera_info names another frame than before."""
+        before = self._info_frames.get(cam)
+        self._info_frames[cam] = frame_id
+        if before is None or frame_id == before:
+            return
+        placed = ('calibration_file places the camera, not its frame' if cam in self.file_cameras
+                  else f'the camera is placed by {frame_id or "(no frame_id)"} from now on (TF, '
+                  f'else {self.resolve_topic_name(f"{cam}/camera_pose")})')
+        self._warn(('frame_id', cam), f'{cam}: camera_info frame_id changed from '
+                   f'{before or "(none)"!r} to {frame_id or "(none)"!r}: {placed}')
 
     def _tf_pose(self, frame_id):
         """PoseStamped of ``frame_id`` in world_frame from the TF tree, or None if unknown."""

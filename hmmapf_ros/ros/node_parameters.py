@@ -310,7 +310,8 @@ TRACKER_PARAMETERS = (
              "evidence nodes'", choices=INPUT_MODES),
     _tracker('camera_info_pairing', 'camera_info_pairing', '"stamp": each image pairs with '
              'the camera_info of the same stamp (within sync_slop_s; a camera whose camera_info '
-             'is stamped further off is warned about, naming the offset). "arrival": only the '
+             'is stamped further off is warned about, naming the offset, and its images take '
+             'its latest camera_info from then on). "arrival": only the '
              'images are synchronised and each uses the latest camera_info of its camera, for '
              'drivers that stamp the two differently', choices=INFO_PAIRINGS),
     _tracker('publish_visualization', 'publish_visualization', 'Publish hmmapf/visualization '

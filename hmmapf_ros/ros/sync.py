@@ -26,6 +26,7 @@ the last stamps seen, the drop counts), so a node can warn with :class:`Throttle
 """
 
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -364,8 +365,9 @@ class ApproximateTimeSynchronizer:
     ----------
     cameras : sequence of str
         Camera names (``cam0``, ...), in the order sets report them.
-    topics : sequence of str
-        The topics every camera contributes (default ``('image', 'camera_info')``).
+    topics : sequence of str, or mapping of str to sequence of str
+        The topics every camera contributes (default ``('image', 'camera_info')``), or each
+        camera's own (a camera whose camera_info is paired by arrival: its images only).
     settings : SyncSettings, optional
 
     Examples
@@ -380,14 +382,24 @@ class ApproximateTimeSynchronizer:
     def __init__(self, cameras, topics=('image', 'camera_info'), settings=None):
         self.settings = SyncSettings() if settings is None else settings
         self.cameras = tuple(cameras)
-        self.topics = tuple(topics)
         if not self.cameras or len(set(self.cameras)) != len(self.cameras):
             raise ConfigError(f'cameras must be distinct names, at least one, got '
                               f'{list(self.cameras)}')
-        if not self.topics or len(set(self.topics)) != len(self.topics):
-            raise ConfigError(f'topics must be distinct names, at least one, got '
-                              f'{list(self.topics)}')
-        self._keys = [(c, t) for c in self.cameras for t in self.topics]
+        if isinstance(topics, Mapping):
+            missing = [c for c in self.cameras if c not in topics]
+            if missing:
+                raise ConfigError(f'topics names no topics for the cameras {missing}')
+            per_camera = {c: tuple(topics[c]) for c in self.cameras}
+        else:
+            per_camera = dict.fromkeys(self.cameras, tuple(topics))
+        for camera, own in per_camera.items():
+            if not own or len(set(own)) != len(own):
+                raise ConfigError(f'topics must be distinct names, at least one, got '
+                                  f'{list(own)} for {camera}')
+        #: Every topic of any camera, in order; and the topics of each camera.
+        self.topics = tuple(dict.fromkeys(t for c in self.cameras for t in per_camera[c]))
+        self.camera_topics = per_camera
+        self._keys = [(c, t) for c in self.cameras for t in per_camera[c]]
         self._slop_ns = int(round(self.settings.slop_s * NS_PER_S))
         self._queues = {k: deque() for k in self._keys}
         self._floor = dict.fromkeys(self._keys)  # stamp each stream last contributed

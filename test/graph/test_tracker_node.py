@@ -355,26 +355,52 @@ def test_a_background_learned_with_the_person_in_view_is_learned_anew_after_a_ju
     assert 'learning the background anew' in text and 'Traceback' not in text
 
 
-def test_camera_info_stamped_off_its_image_is_named_and_paired_by_arrival_on_request(tmp_path):
+def test_camera_info_stamped_off_its_image_is_named_and_that_camera_paired_by_arrival(tmp_path):
+    """Paired by stamp, cam1's camera_info 8 ms off its images would stall every set of the
+    rig: the tracker names the camera and the offset and pairs that camera's camera_info by
+    arrival; camera_info_pairing:=arrival does so for every camera from the start."""
     require_built_package()
     base = [_tracker_exe(), '--ros-args', '-p', 'background_frames:=5', '-p',
-            'n_particles:=20', '-p', 'init_mode:=auto']
+            'n_particles:=20', '-p', 'init_mode:=auto'] + PACED
     runs = {}
-    # paired by stamp no set completes, so nothing answers; paired by arrival, paced
-    for pairing, script, extra in (('stamp', 'info_offset', []),
-                                   ('arrival', 'info_offset_paced', PACED)):
+    for pairing, script in (('stamp', 'info_offset'), ('arrival', 'info_offset_paced')):
         log = tmp_path / f'{pairing}.log'
-        lines = _feed(base + ['-p', f'camera_info_pairing:={pairing}'] + extra, script, log)
-        runs[pairing] = (lines[:-1], log.read_text())
+        lines = _feed(base + ['-p', f'camera_info_pairing:={pairing}'], script, log)
+        runs[pairing] = (lines[:-1], lines[-1]['summary'], log.read_text())
         if pairing == 'arrival':
             _answered(lines, 36)
-    estimates, text = runs['stamp']
-    assert estimates == [], estimates                   # no set of the rig completes
+    estimates, summary, text = runs['stamp']
+    assert summary['unanswered'] == [], summary['unanswered']     # every paced set answered
+    person = {FIRST_STAMP + SET_NS * k for k in range(21, 37)}
+    tracked = [e for e in estimates if e['status'] == 3 and e['stamp'] in person]
+    assert len(tracked) >= 10 and all(e['n_cameras'] == 2 for e in tracked), estimates
     assert 'cam1: camera_info is stamped +8.0 ms from its image, beyond sync_slop_s (5 ms)' \
-        in text and 'camera_info_pairing:=arrival' in text, text
-    estimates, text = runs['arrival']
+        in text and "so cam1's images take its latest camera_info" in text, text
+    assert text.count('camera_info is stamped') == 1 and 'Traceback' not in text
+    estimates, _, text = runs['arrival']
     assert sum(e['status'] == 3 for e in estimates) >= 10, estimates
     assert 'camera_info is stamped' not in text and 'Traceback' not in text
+
+
+def test_a_camera_info_whose_frame_id_changes_is_reported_and_placed_by_its_new_frame(
+        tmp_path):
+    require_built_package()
+    log = tmp_path / 'tracker.log'
+    args = [_tracker_exe(), '--ros-args', '-p', 'background_frames:=5', '-p', 'n_particles:=20',
+            '-p', 'init_mode:=auto', '-p', 'world_frame:=map'] + PACED
+    estimates, _ = _answered(_feed(args, 'frame_change', log), 22)
+    text = log.read_text()
+    assert "cam1: camera_info frame_id changed from 'cam1_optical' to 'cam1_elsewhere': the " \
+        'camera is placed by cam1_elsewhere from now on' in text, text
+    assert "cam1: camera_info frame_id changed from 'cam1_elsewhere' to 'cam1_optical'" in text
+    # cam1's 4 sets in a frame nowhere on TF: left out (named), never placed by its old pose
+    by_stamp = {e['stamp']: e for e in estimates}
+    moved = [by_stamp[FIRST_STAMP + SET_NS * k] for k in range(13, 17)]
+    assert all(e['n_cameras'] == 1 for e in moved), moved
+    assert 'no transform map -> cam1_elsewhere' in text, text
+    after = [by_stamp[FIRST_STAMP + SET_NS * k] for k in range(17, 23)]
+    assert sum(e['status'] == 3 and e['n_cameras'] == 2 for e in after) >= 3, after
+    assert 'Traceback' not in text
 
 
 def test_camera_names_may_hold_a_namespace():

@@ -231,6 +231,9 @@ def main(script, namespace=''):
         if what == 'rewind':              # the input starts again from its first stamp
             stamp, frame = 1_000_000_000_000, 0
             continue
+        if what == 'pause':               # n_frames seconds without input
+            steps.append((what, n_frames))
+            continue
         for _ in range(n_frames):
             stamp += 50_000_000
             person = what not in ('background', 'empty')
@@ -272,6 +275,8 @@ def main(script, namespace=''):
                         info.k = [float('nan')] + list(info.k)[1:]
                     elif what == 'unknown_lens':
                         info.distortion_model = 'fov'
+                    elif what == 'frame_moved':     # a frame that is nowhere on TF
+                        info.header.frame_id = 'cam1_elsewhere'
                     elif what == 'corrupt_compressed':
                         img = CompressedImage(format='jpeg', data=bytes(range(256)) * 20)
                         img.header = info.header
@@ -281,6 +286,11 @@ def main(script, namespace=''):
         steps.append((what, sets))
     tf = node.create_publisher(TFMessage, '/tf', tf_qos()) if moving else None
     for what, sets in steps:
+        if what == 'pause':
+            end = time.monotonic() + sets
+            while time.monotonic() < end:
+                rclpy.spin_once(node, timeout_sec=0.05)
+            continue
         burst = what == 'burst'        # published back to back, no pause between sets
         paced = spec.get('paced') is True or what in spec.get('paced', ())
         for i, (set_stamp, messages) in enumerate(sets):
@@ -406,10 +416,18 @@ SCRIPTS = {
     'empty_room': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'paced': True,
         'steps': [('background', 6), ('empty', 10)]},
-    # cam1's driver stamps camera_info 8 ms after its image (the default slop is 5 ms)
+    # cam1's driver stamps camera_info 8 ms after its image (the default slop is 5 ms): 12
+    # sets unpaced (no set completes until the tracker has judged 10 camera_info messages and
+    # pairs cam1's by arrival), a pause, then the empty room and the person paced
     'info_offset': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'info_offset_ns': 8_000_000,
-        'steps': [('background', 6), ('person', 30)]},
+        'paced': ('empty', 'person'),
+        'steps': [('background', 12), ('pause', 2), ('empty', 8), ('person', 16)]},
+    # extrinsics from TF; for 4 sets cam1's camera_info names a frame nowhere on TF, then its
+    # own again
+    'frame_change': {
+        'cameras': ['cam0', 'cam1'], 'posed': [], 'tf_parent': 'map', 'paced': True,
+        'steps': [('background', 6), ('person', 6), ('frame_moved', 4), ('person', 6)]},
     # the same, paced: for a tracker that pairs camera_info by arrival and so answers every set
     'info_offset_paced': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'info_offset_ns': 8_000_000,

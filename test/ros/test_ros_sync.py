@@ -428,3 +428,18 @@ def test_jump_confirm_messages_1_makes_every_stray_stamp_a_jump():
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ConfigError, match='jump_confirm_messages must be an integer >= 1'):
             SyncSettings(jump_confirm_messages=bad)
+
+
+def test_each_camera_may_have_topics_of_its_own():
+    """cam1's camera_info paired by arrival: its images alone join cam0's image and info."""
+    sync = ApproximateTimeSynchronizer(CAMS, {'cam0': TOPICS, 'cam1': ('image',)},
+                                       SyncSettings(slop_s=0.0))
+    assert sync.topics == TOPICS and sync.camera_topics['cam1'] == ('image',)
+    sets = _feed(sync, [a for i in range(3) for a in _frame(i)
+                        if a[:2] != ('cam1', 'camera_info')])
+    assert [s.stamp_ns for s in sets] == [T0 + i * PERIOD for i in range(3)]
+    assert set(sets[0].items['cam1']) == {'image'} and set(sets[0].items['cam0']) == set(TOPICS)
+    with pytest.raises(ConfigError, match='unknown stream cam1/camera_info'):
+        sync.add('cam1', 'camera_info', T0, None)
+    with pytest.raises(ConfigError, match=r"no topics for the cameras \['cam1'\]"):
+        ApproximateTimeSynchronizer(CAMS, {'cam0': TOPICS})
