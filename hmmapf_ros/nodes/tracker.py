@@ -412,8 +412,11 @@ class TrackerNode(Node):
                       cam in self._arrival_cams else ('image', 'camera_info')
                       for cam in self.active}
         self._offsets = StampOffsets(self.settings[SyncSettings].slop_s)
+        previous = self._sync
         self._sync = (ApproximateTimeSynchronizer(
             self.active, topics, self.settings[SyncSettings]) if self.active else None)
+        if previous is not None and self._sync is not None:
+            self._sync.time_base.carry_over(previous.time_base)
 
     def _update_active_cameras(self):
         # Every camera starts active; one that has sent no image for camera_timeout_s (or

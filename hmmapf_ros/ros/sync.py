@@ -235,11 +235,15 @@ class StampVerdict(NamedTuple):
         item), in arrival order, this one last.
     dropped : tuple of StampOutlier
         Held messages that this one showed to be single outliers, now dropped.
+    left_ns : int or None
+        For ``'jump'``: the stamp of the time base it left (the first released message's
+        stream's, or the rig's).
     """
 
     action: str
     released: tuple = ()
     dropped: tuple = ()
+    left_ns: object = None
 
 
 class TimeBase:
@@ -298,6 +302,17 @@ class TimeBase:
         self._jump_base = None          # the newest stamp released by the last jump
         self._followers = set()         # streams not yet at the last jump's time base
 
+    def carry_over(self, previous):
+        """Take the time base of every stream ``previous`` (a TimeBase) shares with this one.
+
+        For a synchroniser built anew for other cameras (one left or came back): the streams
+        that stayed keep their time base, so a stray stamp that happens to come first is not
+        taken for it; a stream new to the rig starts from the rig's newest stamp.
+        """
+        for key, stamp in previous._last.items():
+            if key in self._last and stamp is not None:
+                self._last[key] = stamp
+
     def _near(self, stamp_ns, reference_ns):
         return reference_ns - self._back_ns <= stamp_ns <= reference_ns + self._forward_ns
 
@@ -335,13 +350,14 @@ class TimeBase:
         if same_stream < self.settings.jump_confirm_messages and streams < self._majority:
             return StampVerdict('hold', dropped=dropped)
         released = tuple((k, t, i) for k, t, i, _ in self._held)
+        left_ns = self._held[0][3]
         self._held = []
         jumped = {k for k, _, _ in released}
         for k in jumped:
             self._last[k] = max(t for r, t, _ in released if r == k)
         self._jump_base = max(t for _, t, _ in released)
         self._followers = set(self._keys) - jumped
-        return StampVerdict('jump', released=released, dropped=dropped)
+        return StampVerdict('jump', released=released, dropped=dropped, left_ns=left_ns)
 
     def _drop(self, which):
         """Drop the held messages of the streams ``which(key)`` is True for, as outliers."""
@@ -460,10 +476,7 @@ class ApproximateTimeSynchronizer:
         # messages that confirmed it, in the order they came.
         first_key, first_stamp, _ = verdict.released[0]
         self.jumps += 1
-        self.last_jump = (first_key[0], first_key[1],
-                          self._last[first_key] if self._last[first_key] is not None
-                          else max(t for t in self._last.values() if t is not None),
-                          first_stamp)
+        self.last_jump = (first_key[0], first_key[1], verdict.left_ns, first_stamp)
         self._clear()
         result = None
         for other, stamp, held in verdict.released:

@@ -443,3 +443,24 @@ def test_each_camera_may_have_topics_of_its_own():
         sync.add('cam1', 'camera_info', T0, None)
     with pytest.raises(ConfigError, match=r"no topics for the cameras \['cam1'\]"):
         ApproximateTimeSynchronizer(CAMS, {'cam0': TOPICS})
+
+
+def test_a_synchroniser_built_anew_keeps_the_time_base_of_the_streams_that_stayed():
+    """cam1 left (the node builds a synchroniser for cam0 alone): a stray stamp arriving first
+    is held, not taken for the time base; cam1, back later, starts from the rig's stamps."""
+    old = _sync(slop_s=0.0)
+    _frames(old, [B + 50 * k for k in range(3)])
+    alone = ApproximateTimeSynchronizer(['cam0'], TOPICS, SyncSettings(slop_s=0.0))
+    alone.time_base.carry_over(old.time_base)
+    alone.add('cam0', 'image', 5 * S, 'stray')
+    assert alone.last_verdict.action == 'hold'
+    sets = _frames(alone, [B + 150, B + 200], [('cam0', 'image'), ('cam0', 'camera_info')])
+    assert sets == [B + 150, B + 200] and alone.time_base.n_outliers[('cam0', 'image')] == 1
+    both = _sync(slop_s=0.0)
+    both.time_base.carry_over(alone.time_base)      # cam1 back, 2 s later in stamp
+    assert _frames(both, [B + 2_000]) == [B + 2_000] and both.jumps == 0
+    # 20 s later: beyond jump_forward_s for every stream, a jump, from cam0's last stamp
+    later = _sync(slop_s=0.0)
+    later.time_base.carry_over(both.time_base)
+    assert _frames(later, [B + 22_000]) == [B + 22_000] and later.jumps == 1
+    assert later.last_jump == ('cam0', 'image', (B + 2_000) * MS, (B + 22_000) * MS)
