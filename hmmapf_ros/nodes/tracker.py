@@ -252,6 +252,8 @@ class TrackerNode(LifecycleNode):
                 raise StartupError(f'calibration_file has no camera {missing}')
 
         self.poses = {}                 # camera -> latest PoseStamped
+        self._info_frames = {}          # camera -> frame_id of its last camera_info used
+        self._arrival_cams = set()      # cameras paired by arrival: camera_info off its images
         self.camera_cache = {}          # camera -> (key, Camera)
         self.latest_info = {}           # camera -> CameraInfo (camera_info_pairing 'arrival')
         self._offsets = StampOffsets(0.0)
@@ -262,7 +264,8 @@ class TrackerNode(LifecycleNode):
         self._sync_dirty = True
         self.ground_truth = deque(maxlen=600)   # (stamp_ns, pose)
         self.throttle = Throttle(5.0)
-        self.stats = {'sets': 0, 'processed': 0, 'errors': 0, 'time_jumps': 0}
+        self.stats = {'sets': 0, 'processed': 0, 'errors': 0, 'time_jumps': 0,
+                      'stamps_refused': 0, 'stamp_outliers': 0}
         self._sync_jumps_seen = 0
         self._jumps_handled = 0
         self.in_times = deque(maxlen=300)
@@ -493,7 +496,7 @@ class TrackerNode(LifecycleNode):
 
     def _info_callback(self, cam):
         def callback(msg):
-            if self.p['camera_info_pairing'] == 'arrival':
+            if self.p['camera_info_pairing'] == 'arrival' or cam in self._arrival_cams:
                 self.latest_info[cam] = msg
                 return
             self._add(cam, 'camera_info', msg)
@@ -523,11 +526,16 @@ class TrackerNode(LifecycleNode):
         if self._sync is None or cam not in self.active:
             return
         stamp = conversions.time_to_ns(msg.header.stamp)
-        self._offsets.add(cam, topic, stamp)
         synced = self._sync.add(cam, topic, stamp, msg)
+        verdict = self._sync.last_verdict
+        if verdict.action == 'accept':
+            self._offsets.add(cam, topic, stamp)
+        self._report_stamps(cam, topic, verdict)
         if self._sync.jumps > self._sync_jumps_seen:
             self._sync_jumps_seen = self._sync.jumps
             self._offsets.reset()
+            for (jump_cam, jump_topic), jump_stamp, _ in verdict.released:
+                self._offsets.add(jump_cam, jump_topic, jump_stamp)
             self.stats['time_jumps'] += 1
             jump_cam, jump_topic, before, after = self._sync.last_jump
             cause = ('back', 'a bag looped or replayed, a driver restarted, a clock reset') \
@@ -548,17 +556,50 @@ class TrackerNode(LifecycleNode):
         self.in_times.append(now)
         self._pipeline.submit(synced, synced.stamp_ns, now)
 
+    def _stream_topic(self, cam, topic):
+        """The resolved topic name of a synchroniser stream (camera, topic)."""
+        name = {'image': f'{cam}/image_raw' if self.transports.get(cam) != 'compressed'
+                else f'{cam}/image_raw/compressed', 'camera_info': f'{cam}/camera_info',
+                'silhouette': f'{cam}/{SILHOUETTE}', 'edges': f'{cam}/{EDGES}'}[topic]
+        if self.evidence_input and topic == 'camera_info':
+            name = f'{cam}/{EVIDENCE_INFO}'
+        return self.resolve_topic_name(name)
+
+    def _report_stamps(self, cam, topic, verdict):
+        """Count and warn (throttled, per topic) of messages the time base refused or
+        dropped: stamp 0, or single stray stamps far from their stream's time base."""
+        if verdict.action == 'refuse':
+            self.stats['stamps_refused'] += 1
+            self._warn(('stamp0', cam, topic), f'{self._stream_topic(cam, topic)}: a message '
+                       f'stamped 0 refused (never stamped: a second, static publisher on the '
+                       f'topic?); {self.stats["stamps_refused"]} so far (stamps_refused)')
+        for outlier in verdict.dropped:
+            self.stats['stamp_outliers'] += 1
+            self._warn(('stray', outlier.camera, outlier.topic),
+                       f'{self._stream_topic(outlier.camera, outlier.topic)}: a message '
+                       f'stamped {outlier.stamp_ns * 1e-9:.3f} s dropped, '
+                       f'{(outlier.stamp_ns - outlier.reference_ns) * 1e-9:+.3f} s from the '
+                       f'stream\'s time base: a stray stamp, not a jump in time (that takes '
+                       f'sync_jump_confirm_messages consecutive messages of a stream, or most '
+                       f'streams); {self.stats["stamp_outliers"]} so far (stamp_outliers)')
+
     def _rebuild_sync(self):
         self._sync_dirty = False
         self._sync_jumps_seen = 0
         if self.evidence_input:
             topics = ('silhouette', 'edges', 'camera_info')
         else:
-            topics = ('image',) if self.p['camera_info_pairing'] == 'arrival' else (
-                'image', 'camera_info')
+            # A camera whose camera_info is stamped off its images contributes its images only
+            # (its latest camera_info is used), so that it does not stall the rig's sets.
+            topics = {cam: ('image',) if self.p['camera_info_pairing'] == 'arrival' or
+                      cam in self._arrival_cams else ('image', 'camera_info')
+                      for cam in self.active}
         self._offsets = StampOffsets(self.settings[SyncSettings].slop_s)
+        previous = self._sync
         self._sync = (ApproximateTimeSynchronizer(
             self.active, topics, self.settings[SyncSettings]) if self.active else None)
+        if previous is not None and self._sync is not None:
+            self._sync.time_base.carry_over(previous.time_base)
 
     def _update_active_cameras(self):
         # Every camera starts active; one that has sent no image for camera_timeout_s (or
@@ -586,8 +627,11 @@ class TrackerNode(LifecycleNode):
                 self._warn(('info_offset', cam), f'{cam}: camera_info is stamped '
                            f'{offset_ns * 1e-6:+.1f} ms from its image, beyond sync_slop_s '
                            f'({self.settings[SyncSettings].slop_s * 1e3:g} ms): no set of '
-                           f'the rig completes. Fix the driver\'s stamps, or set '
+                           f'the rig would complete, so {cam}\'s images take its latest '
+                           f'camera_info from now on. Fix the driver\'s stamps, or set '
                            f'camera_info_pairing:=arrival (or a larger sync_slop_s)')
+                self._arrival_cams.add(cam)
+                self._sync_dirty = True
             diag = self._sync.diagnostics()
             if diag.missing or diag.lagging:
                 streams = ', '.join(self.resolve_topic_name(f'{c}/{t}')
@@ -609,6 +653,7 @@ class TrackerNode(LifecycleNode):
     def _camera(self, cam, info):
         """The camera of a frame: from the calibration file, else the pose of its optical frame
         (camera_info.header.frame_id) in world_frame on TF, else its camera_pose topic."""
+        self._check_frame(cam, info.header.frame_id)
         if cam in self.file_cameras:
             return self.file_cameras[cam]
         pose, source = self._tf_pose(info.header.frame_id), 'tf'
@@ -628,6 +673,18 @@ class TrackerNode(LifecycleNode):
             cached = (key, conversions.camera_from_messages(cam, info, pose))
             self.camera_cache[cam] = cached
         return cached[1]
+
+    def _check_frame(self, cam, frame_id):
+        """Warn (throttled) when a camera's camera_info names another frame than before."""
+        before = self._info_frames.get(cam)
+        self._info_frames[cam] = frame_id
+        if before is None or frame_id == before:
+            return
+        placed = ('calibration_file places the camera, not its frame' if cam in self.file_cameras
+                  else f'the camera is placed by {frame_id or "(no frame_id)"} from now on (TF, '
+                  f'else {self.resolve_topic_name(f"{cam}/camera_pose")})')
+        self._warn(('frame_id', cam), f'{cam}: camera_info frame_id changed from '
+                   f'{before or "(none)"!r} to {frame_id or "(none)"!r}: {placed}')
 
     def _tf_pose(self, frame_id):
         """PoseStamped of ``frame_id`` in world_frame from the TF tree, or None if unknown."""
@@ -838,6 +895,8 @@ class TrackerNode(LifecycleNode):
             sets=self.stats['sets'], processed=self.stats['processed'],
             dropped=self._pipeline.dropped, errors=self.stats['errors'],
             time_jumps=self.stats['time_jumps'],
+            stamps_refused=self.stats['stamps_refused'],
+            stamp_outliers=self.stats['stamp_outliers'],
             effective_sample_size=self.last_ess, cameras=tuple(self.cameras),
             active=tuple(self.active), images_received=bool(self.last_heard),
             images_recent_s=(now - max(self.last_heard.values()) if self.last_heard

@@ -105,6 +105,18 @@ def main(script, namespace=''):
 
     node.create_subscription(PoseEstimate, f'{ns}/hmmapf/estimate', on_estimate, output_qos())
 
+    if spec.get('stray_info_hz'):
+        # A second, static camera_info publisher on cam0/camera_info (a common
+        # misconfiguration): cam0's calibration stamped 0, at its own rate throughout.
+        stray = node.create_publisher(CameraInfo, f'{ns}/cam0/camera_info', camera_qos)
+        stray_info, _ = conversions.camera_to_messages(cameras['cam0'], 0)
+        summary_stray = {'sent': 0}
+
+        def publish_stray():
+            stray.publish(stray_info)
+            summary_stray['sent'] += 1
+
+        node.create_timer(1.0 / spec['stray_info_hz'], publish_stray)
     for n in spec['posed']:           # e.g. cam2 never gets a camera_pose
         _, pose = conversions.camera_to_messages(cameras[n])
         poses[n].publish(pose)
@@ -223,6 +235,9 @@ def main(script, namespace=''):
         if what == 'rewind':              # the input starts again from its first stamp
             stamp, frame = 1_000_000_000_000, 0
             continue
+        if what == 'pause':               # n_frames seconds without input
+            steps.append((what, n_frames))
+            continue
         for _ in range(n_frames):
             stamp += 50_000_000
             person = what not in ('background', 'empty')
@@ -264,6 +279,8 @@ def main(script, namespace=''):
                         info.k = [float('nan')] + list(info.k)[1:]
                     elif what == 'unknown_lens':
                         info.distortion_model = 'fov'
+                    elif what == 'frame_moved':     # a frame that is nowhere on TF
+                        info.header.frame_id = 'cam1_elsewhere'
                     elif what == 'corrupt_compressed':
                         img = CompressedImage(format='jpeg', data=bytes(range(256)) * 20)
                         img.header = info.header
@@ -273,6 +290,11 @@ def main(script, namespace=''):
         steps.append((what, sets))
     tf = node.create_publisher(TFMessage, '/tf', tf_qos()) if moving else None
     for what, sets in steps:
+        if what == 'pause':
+            end = time.monotonic() + sets
+            while time.monotonic() < end:
+                rclpy.spin_once(node, timeout_sec=0.05)
+            continue
         burst = what == 'burst'        # published back to back, no pause between sets
         paced = spec.get('paced') is True or what in spec.get('paced', ())
         for i, (set_stamp, messages) in enumerate(sets):
@@ -307,6 +329,8 @@ def main(script, namespace=''):
     for key, topic in (('raw_subscribers', f'{ns}/{names[0]}/image_raw'),
                        ('compressed_subscribers', f'{ns}/{names[0]}/image_raw/compressed')):
         summary[key] = sorted(i.node_name for i in node.get_subscriptions_info_by_topic(topic))
+    if spec.get('stray_info_hz'):
+        summary['stray_infos_sent'] = summary_stray['sent']
     for item in received:
         print(json.dumps(item))
     print(json.dumps({'summary': summary}))
@@ -366,6 +390,14 @@ SCRIPTS = {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'best_effort': True,
         'paced': True,
         'steps': [('background', 6), ('person', 16)]},
+    # 16 person sets, and the same with a second, static camera_info publisher on cam0 (stamp
+    # 0, 5 Hz) beside the driver's
+    'walk': {
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'paced': True,
+        'steps': [('background', 6), ('person', 16)]},
+    'walk_stray_info': {
+        'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'paced': True,
+        'stray_info_hz': 5.0, 'steps': [('background', 6), ('person', 16)]},
     # cameras named with a namespace of their own: rig/left/image_raw, ...
     'rig_names': {
         'cameras': ['rig/left', 'rig/right'], 'posed': ['rig/left', 'rig/right'], 'paced': True,
@@ -388,10 +420,18 @@ SCRIPTS = {
     'empty_room': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'paced': True,
         'steps': [('background', 6), ('empty', 10)]},
-    # cam1's driver stamps camera_info 8 ms after its image (the default slop is 5 ms)
+    # cam1's driver stamps camera_info 8 ms after its image (the default slop is 5 ms): 12
+    # sets unpaced (no set completes until the tracker has judged 10 camera_info messages and
+    # pairs cam1's by arrival), a pause, then the empty room and the person paced
     'info_offset': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'info_offset_ns': 8_000_000,
-        'steps': [('background', 6), ('person', 30)]},
+        'paced': ('empty', 'person'),
+        'steps': [('background', 12), ('pause', 2), ('empty', 8), ('person', 16)]},
+    # extrinsics from TF; for 4 sets cam1's camera_info names a frame nowhere on TF, then its
+    # own again
+    'frame_change': {
+        'cameras': ['cam0', 'cam1'], 'posed': [], 'tf_parent': 'map', 'paced': True,
+        'steps': [('background', 6), ('person', 6), ('frame_moved', 4), ('person', 6)]},
     # the same, paced: for a tracker that pairs camera_info by arrival and so answers every set
     'info_offset_paced': {
         'cameras': ['cam0', 'cam1'], 'posed': ['cam0', 'cam1'], 'info_offset_ns': 8_000_000,
