@@ -130,12 +130,18 @@ def test_a_burst_of_sets_is_caught_up_or_dropped_to_the_newest(max_wait_s):
     set_stamps = [first + 50_000_000 * i for i in range(28)]
     bursts = set_stamps[12:17] + set_stamps[20:25]
     answered = [s for s in bursts if s in stamps]
+    # The rule itself (every set of a burst caught up within max_wait_s, a standing queue
+    # dropped) is held by test/tracking/test_tracking_scheduler.py without ROS; here, that the
+    # node applies it whatever the machine's speed: each burst's newest set is answered; with
+    # a second to wait, sets a newer one overtook inside a burst are answered too; with none,
+    # some of a burst is dropped.
+    assert set_stamps[16] in stamps and set_stamps[24] in stamps        # each burst's newest
+    overtaken = set_stamps[13:16] + set_stamps[21:24]
     if max_wait_s > 0:
-        assert answered == bursts
+        assert any(s in stamps for s in overtaken)
         assert estimates[-1]['status'] == 3
     else:
         assert len(answered) < len(bursts)
-        assert set_stamps[16] in stamps and set_stamps[24] in stamps    # each burst's newest
 
 
 def test_compressed_images_are_read_when_no_raw_ones_are_offered(tmp_path):
