@@ -435,7 +435,8 @@ class Tracker:
         ----------
         evidence : sequence of hmmapf_ros.evidence.CameraEvidence
         initial_pose : array_like, shape (31,), optional
-            Start (or restart) the filter from this pose before stepping.
+            Start (or restart) the filter from this pose before stepping; ignored when no
+            camera sees the person in this frame.
 
         Returns
         -------
@@ -446,6 +447,10 @@ class Tracker:
             raise ConfigError('process() needs the evidence of at least one camera')
         likelihood = FrameLikelihood(self.shape, evidence, self.settings.weighting, self.limits)
         status = TrackStatus.TRACKING
+        if initial_pose is not None and not self.person_visible(evidence):
+            # A pose given for a frame in which no camera sees the person starts nothing (the
+            # node gives a pose from ~/initial_pose again with every set until a track starts).
+            initial_pose = None
         if initial_pose is not None:
             if self.adaptation is not None:      # a given pose may be another person's
                 self.adaptation.reset()

@@ -14,6 +14,7 @@ from hmmapf_ros.filters.initialisation import (
     candidate_poses, locate_person, MonitorSettings, TrackMonitor)
 from hmmapf_ros.mocap.dataset import HELD_OUT_TRIALS
 from hmmapf_ros.tracking import Tracker, TrackerSettings
+from hmmapf_ros.tracking.status import TrackStatus
 from helpers.paths import REPO
 
 
@@ -159,3 +160,19 @@ def test_the_track_status_codes_are_the_messages_constants():
     assert TrackStatus.TRACKING == 'tracking' and f'{TrackStatus.LOST}' == 'lost'
     with pytest.raises(ValueError):
         TrackStatus.from_code(5)
+
+
+def test_a_pose_given_for_a_frame_without_the_person_starts_nothing():
+    """The node hands ~/initial_pose's pose with every set until a track starts: an empty
+    room's frame must not use it up (the track would then start from nothing and, without
+    automatic initialisation, never again)."""
+    from hmmapf_ros.evidence import CameraEvidence
+    scene = ConeScene('07_01', n_frames=3, n_cameras=2)
+    empty = [CameraEvidence(e.camera, np.zeros_like(e.silhouette), np.zeros_like(e.edges))
+             for e in scene.evidence[0]]
+    settings = TrackerSettings(auto_initialise=False, auto_reinitialise=False)
+    tracker = Tracker(shipped_model(), scene.shape, settings, np.random.default_rng(2))
+    result = tracker.process(empty, initial_pose=scene.poses[0])
+    assert result.status == TrackStatus.NO_PERSON and not tracker.filter.initialised
+    result = tracker.process(scene.evidence[1], initial_pose=scene.poses[1])
+    assert result.status == TrackStatus.TRACKING and tracker.filter.initialised
